@@ -40,6 +40,10 @@ __all__ = [
 
 def __getattr__(name):
     # scenario helpers are imported lazily so `import antiswing` stays light
+    if name in ("linearize", "as_nlsys"):
+        from . import interop
+
+        return getattr(interop, name)
     if name in ("load_scenario", "Scenario", "simulate_scenario", "bundled_scenarios"):
         from . import scenario
 
