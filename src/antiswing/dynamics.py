@@ -54,19 +54,28 @@ def plant_constants(p):
 
 
 @kernel
-def accelerations_c(x, xdot, theta, thetadot, force, c):
-    """:func:`accelerations` with the constants of :func:`plant_constants` (the one
-    implementation of eqs. (27)-(28))."""
+def equations_of_motion(force, s, cth, thetadot, f_r, c):
+    """Eqs. (28) then (27) given ``sin(theta)``, ``cos(theta)`` and the friction ``f_r``:
+    ``(xddot, thetaddot)``.
+
+    Arithmetic only, so the same source also builds the symbolic crane (CasADi, in
+    :mod:`antiswing.planning`) from its ``py_func``; ``c`` is :func:`plant_constants`.
+    """
     M, m, ml, mg, d_l, inv_l, g_l, d_ml2, f_r0, k_r, inv_eps = c
-    s = math.sin(theta)
-    cth = math.cos(theta)
-    f_r = friction_force_c(xdot, f_r0, k_r, inv_eps)  # (3)
     # (28): the pivot torque d*thetadot reaches the trolley through the rope as (d/l) cos.
     xdd = (force - f_r + d_l * cth * thetadot + ml * thetadot * thetadot * s
            + mg * s * cth) / (M + m * s * s)
     # (27)
     thdd = -cth * xdd * inv_l - g_l * s - d_ml2 * thetadot
     return xdd, thdd
+
+
+@kernel
+def accelerations_c(x, xdot, theta, thetadot, force, c):
+    """:func:`accelerations` with the constants of :func:`plant_constants` (the one
+    implementation of eqs. (27)-(28))."""
+    f_r = friction_force_c(xdot, c[8], c[9], c[10])  # (3)
+    return equations_of_motion(force, math.sin(theta), math.cos(theta), thetadot, f_r, c)
 
 
 @kernel
