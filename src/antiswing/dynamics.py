@@ -140,3 +140,48 @@ def derivative(state, force, p) -> np.ndarray:
     x, xd, th, thd = (float(v) for v in state)
     xdd, thdd = accelerations(x, xd, th, thd, float(force), p)
     return np.array([xd, xdd, thd, thdd])
+
+
+#: RK4's stability interval on the negative real axis is h |lambda| <= 2.785 and on the
+#: imaginary axis h |omega| <= 2 sqrt(2) = 2.83; the engine keeps h * rate <= this.
+RK4_STABLE_RATE = 2.0
+#: Largest number of RK4 steps per control period the engine takes on its own.
+MAX_AUTO_SUBSTEPS = 1000
+
+
+def stiffest_rate(p) -> float:
+    """Largest rate [1/s] of the linearised plant that fixed-step RK4 must resolve.
+
+    * the friction slope: d F_r / d xdot = f_r0 / eps at xdot = 0 (the tanh of (3) is
+      steepest there) over the smallest effective mass M (the M + m sin^2 theta of (28)
+      is never below M): ``lambda_f = f_r0 / (eps M)``, a real eigenvalue;
+    * the swing: the linearised coupled pendulum of (27)-(28) oscillates at
+      ``omega = sqrt(g (M + m) / (M l))``, an imaginary pair;
+    * the pivot damping: ``d (M + m) / (M m l^2)``, real.
+
+    The quadratic friction term adds ``2 |k_r| |xdot| / M``, negligible at the speeds of a
+    crane (0.14 1/s at 1 m/s with the defaults) and not included.
+    """
+    M, m, l, g, d = p[P_M], p[P_m], p[P_l], p[P_g], p[P_d]
+    lam_f = p[P_FR0] / (p[P_EPS] * M)
+    omega = math.sqrt(g * (M + m) / (M * l))
+    lam_d = d * (M + m) / (M * m * l * l)
+    return max(lam_f, omega, lam_d)
+
+
+def stable_substeps(p, T: float, substeps: int) -> int:
+    """RK4 steps per control period ``T`` [s]: ``substeps``, or more when a step of
+    ``T / substeps`` would leave RK4's stability region for the plant ``p`` (the engine
+    never integrates outside it).  Raises InputError (one line) when more than
+    :data:`MAX_AUTO_SUBSTEPS` would be needed."""
+    rate = stiffest_rate(p)
+    need = max(1, math.ceil(T * rate / RK4_STABLE_RATE - 1e-12))
+    if need > MAX_AUTO_SUBSTEPS:
+        from .errors import InputError
+
+        raise InputError(
+            f"friction.static / friction.smoothing = {p[P_FR0]:.4g} N / {p[P_EPS]:.4g} m/s "
+            f"(stiffest plant rate {rate:.4g} 1/s): RK4 needs {need} substeps per "
+            f"control_period {T:g} s to stay stable, allowed <= {MAX_AUTO_SUBSTEPS}; use a "
+            "shorter control_period or a larger smoothing")
+    return max(substeps, need)

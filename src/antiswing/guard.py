@@ -47,7 +47,7 @@ GP_CHI = 2  # rail limit [m]
 GP_EX = 3  # position error bound [m]
 GP_EV = 4  # velocity error bound, absolute part [m/s]
 GP_JREL = 5  # relative velocity error from jitter [-]
-GP_L = 6  # latency window [s]
+GP_L = 6  # latency window of the history-free bound (far_distance) [s]
 GP_A1 = 7  # worst-case acceleration towards the limit [m/s^2]
 GP_A2 = 8  # guaranteed braking deceleration [m/s^2] (<= 0: cannot stop)
 GP_TH_B = 9  # swing bound [rad]
@@ -61,18 +61,28 @@ GP_M_LO = 16  # smallest effective mass [kg]
 GP_M_HI = 17  # largest effective mass [kg]
 GP_DMAX = 18  # worst-case swing force on the trolley [N]
 GP_DRIVE_DYN = 19  # 1.0: the drive has lag or slew (the candidate's force is not known)
-GP_HIST = 20  # how many of the guard's own past outputs can still act in the window
+GP_HIST = 20  # past samples the exact pipeline needs (-1: more than kept, history-free)
 GP_NS = 21  # measurement delay [whole periods]
 GP_DA = 22  # drive delay [s]
 GP_J = 23  # jitter bound [s]
+GP_LDRIVE = 24  # drive transition time from +F_b to -beta F_b [s]
+GP_NBACK = 25  # commands before the measurement that can still act after it [periods]
+GP_BETA = 26  # braking fraction beta credited under lag/slew [-]
+GP_FAILSAFE_KX = 27  # position gain of the fail-safe (towards the middle) [N/m]
 N_GUARD = 32
 #: Scale of the measurement-error bounds when a command is accepted (see guard_margin).
 ACCEPT = 3.0
-#: Guard work array: [count, head, outputs...] (the guard's own recent outputs).
+#: Guard work array: [outputs kept, head, samples so far, outputs..., their instants...].
 GW_COUNT = 0
 GW_HEAD = 1
+GW_K = 2
+GW_STRONG = 3  # 1.0: the plan of an accepted (3x-certified) command is being continued
 GW_HIST_MAX = 64
-N_GUARD_WORK = 2 + GW_HIST_MAX
+GW_F0 = 4
+GW_T0 = GW_F0 + GW_HIST_MAX
+N_GUARD_WORK = GW_T0 + GW_HIST_MAX
+#: Flag bits raised by the guard and the simulator's checks (antiswing.metrics has the text).
+FLAG_START = 256
 
 
 class GuardParams(Frozen):
@@ -88,6 +98,8 @@ class GuardParams(Frozen):
     trolley_mass: tuple[float, float] = (4.0, 12.0)
     payload_mass: tuple[float, float] = (0.5, 3.0)
     rope_length: tuple[float, float] = (0.4, 1.5)
+    gravity: tuple[float, float] = Field(
+        (9.8, 9.81), description="range of g [m/s^2] (the swing force uses its top)")
     pivot_damping_max: float = Field(0.05, ge=0)
     swing_bound_deg: float = Field(15.0, gt=0, le=80)
     swing_rate_bound_deg_s: float = Field(60.0, gt=0)
@@ -99,7 +111,7 @@ class GuardParams(Frozen):
 
     @model_validator(mode="after")
     def _ranges(self) -> GuardParams:
-        for name in ("trolley_mass", "payload_mass", "rope_length"):
+        for name in ("trolley_mass", "payload_mass", "rope_length", "gravity"):
             lo, hi = getattr(self, name)
             if not (0 < lo <= hi and math.isfinite(hi)):
                 raise ValueError(f"guard.{name} = [{lo!r}, {hi!r}]: must be 0 < low <= high")
@@ -129,10 +141,11 @@ def pack_guard(guard: GuardParams, plant, drive, sensors, timing, rail,
     M_lo, M_hi = guard.trolley_mass
     m_lo, m_hi = guard.payload_mass
     l_lo, l_hi = guard.rope_length
+    g_lo, g_hi = guard.gravity
     sc = 0.5 if th_b >= math.pi / 4 else math.sin(th_b) * math.cos(th_b)
     # worst-case force the swing exerts on the trolley, from (28)
     d_max = (guard.pivot_damping_max / l_lo * w_b + m_hi * l_hi * w_b * w_b * math.sin(th_b)
-             + m_hi * 9.81 * sc)
+             + m_hi * g_hi * sc)
     a1 = (f_b + d_max) / M_lo
     beta = guard.braking_fraction
     a2 = (beta * f_b - d_max) / (M_hi + m_hi * math.sin(th_b) ** 2)
@@ -160,7 +173,7 @@ def pack_guard(guard: GuardParams, plant, drive, sensors, timing, rail,
              if timing.jitter > 0 and sensors.velocity_filter is not None else 0.0)
     flags = 0
     if not (M_lo <= plant.trolley_mass <= M_hi and m_lo <= plant.payload_mass <= m_hi
-            and l_lo <= plant.rope_length <= l_hi
+            and l_lo <= plant.rope_length <= l_hi and g_lo <= plant.gravity <= g_hi
             and plant.pivot_damping <= guard.pivot_damping_max):
         flags |= 1
     if a2 <= 0:
@@ -182,15 +195,21 @@ def pack_guard(guard: GuardParams, plant, drive, sensors, timing, rail,
     gp[GP_MARGIN] = guard.margin
     gp[GP_FLAGS0] = flags
     gp[GP_FAILSAFE_GAIN] = f_b / 0.05  # full force at 5 cm/s
+    # towards the middle at (at most) x / (2 s): overdamped for any mass below
+    # K_v^2 / (4 K_x) = 2 K_v s^2 (600 kg at F_b = 15 N)
+    gp[GP_FAILSAFE_KX] = 0.5 * gp[GP_FAILSAFE_GAIN]
     gp[GP_T] = T
     gp[GP_M_LO] = M_lo
     gp[GP_M_HI] = M_hi + m_hi * math.sin(th_b) ** 2
     gp[GP_DMAX] = d_max
     gp[GP_DRIVE_DYN] = 1.0 if l_drive > 0 else 0.0
-    # commands issued up to (D_s + J + D_a + L_drive) + T before a decision can still be
-    # acting during its window; beyond GW_HIST_MAX periods the guard assumes +-F_b there
-    n_hist = math.ceil((latency + T) / T) + 1
-    gp[GP_HIST] = float(n_hist) if n_hist <= GW_HIST_MAX else -1.0
+    gp[GP_LDRIVE] = l_drive
+    gp[GP_BETA] = beta
+    # commands issued before the measurement that can still act after it: the one in
+    # effect at the measurement instant was issued at most (D_a + L_drive + J) earlier
+    n_back = math.ceil((drive.delay + l_drive) / T) + 2
+    gp[GP_NBACK] = float(n_back)
+    gp[GP_HIST] = float(n_sens + n_back) if n_sens + n_back <= GW_HIST_MAX else -1.0
     gp[GP_NS] = float(n_sens)
     gp[GP_DA] = drive.delay
     gp[GP_J] = timing.jitter
@@ -201,6 +220,8 @@ def pack_guard(guard: GuardParams, plant, drive, sensors, timing, rail,
 def _push(x, v, a, dt):
     """Advance the forward-motion bound (x, v >= 0) by ``dt`` under acceleration ``a``;
     a deceleration stops it at v = 0 (friction can stop a motion but never reverse it)."""
+    if dt <= 0.0:
+        return x, v
     if a >= 0.0 or v + a * dt >= 0.0:
         return x + v * dt + 0.5 * a * dt * dt, max(v + a * dt, 0.0)
     return x + v * v / (-2.0 * a), 0.0
@@ -228,68 +249,109 @@ def _acceleration_bound(force, gp):
 
 
 @kernel
-def _candidate_acceleration(force, gp):
-    """Worst-case (largest) acceleration [m/s^2] towards +x under ``force``."""
-    if gp[GP_DRIVE_DYN] != 0.0:
-        return gp[GP_A1]  # with lag or slew the applied force may still be the old one
-    return _acceleration_bound(force, gp)
+def _is_braking(f, gp):
+    """Whether the (mirrored) force ``f`` is full braking -F_b (as the guard outputs it)."""
+    return f <= -gp[GP_FB] * (1.0 - 1e-12)
 
 
 @kernel
-def _past_output(gw, sign, age):
-    """The guard's output ``age`` samples ago (1 = the last one), times ``sign``; 0 before
-    the run's first output (the drive starts at rest)."""
-    if age > int(gw[GW_COUNT]):
-        return 0.0
-    head = int(gw[GW_HEAD])
-    return sign * gw[2 + (head - age) % GW_HIST_MAX]
+def _hist(gw, age):
+    """The guard's output and its sampling instant ``age`` samples ago (1 = the last)."""
+    i = (int(gw[GW_HEAD]) - age) % GW_HIST_MAX
+    return gw[GW_F0 + i], gw[GW_T0 + i]
 
 
 @kernel
-def _reach(x_m, v_m, force, sign, gw, gp, inflate, use_history):
+def _segment(x, v, t_a, t_b, f, brake_from, gp):
+    """Advance the bound over [t_a, t_b) while the (mirrored) command ``f`` is in effect.
+
+    Without drive dynamics the applied force is ``f`` itself.  With lag or slew it is only
+    known to be <= F_b, except after ``brake_from`` (the start of a run of full-braking
+    commands plus the drive's transition time), from when it is <= -beta F_b.
+    """
+    if t_b <= t_a:
+        return x, v
+    if gp[GP_DRIVE_DYN] == 0.0:
+        return _push(x, v, _acceleration_bound(f, gp), t_b - t_a)
+    a_brake = _acceleration_bound(-gp[GP_BETA] * gp[GP_FB], gp)
+    if brake_from >= t_b:
+        return _push(x, v, gp[GP_A1], t_b - t_a)
+    if brake_from <= t_a:
+        return _push(x, v, a_brake, t_b - t_a)
+    x, v = _push(x, v, gp[GP_A1], brake_from - t_a)
+    return _push(x, v, a_brake, t_b - brake_from)
+
+
+@kernel
+def _reach(x_m, v_m, force, t, sign, gw, gp, inflate):
     """Worst-case reach [m] towards ``sign`` (+1: +chi, -1: -chi, in mirrored coordinates
     ``x_m``, ``v_m``, ``force`` already multiplied by ``sign``) when ``force`` is commanded
-    now.
+    at the sampling instant ``t``.
 
-    Without drive dynamics and with the history at hand, the window before the command
-    acts is integrated command by command: on the nominal interval of the command issued
-    r periods ago, the force is at most the larger of it and its predecessor (jitter moves
-    the switch by less than one period), from the measurement instant (n_s periods ago) to
-    the latest instant the command itself can take effect.  Otherwise the window is pushed
-    with the largest force F_b throughout.
+    The bound starts at the instant the measurement was taken (the sampling instant of
+    sample ``k - n_s``, which the guard recorded: jitter included), and integrates every
+    command in the pipeline over exactly the interval it acts after that instant (command
+    r from ``s_r + D_a`` to ``s_{r+1} + D_a``; zero force before the first one), then the
+    candidate from ``t + D_a`` to the latest instant the next command can take effect,
+    ``(k+1) T + J + D_a``, then full braking until the velocity bound is zero.  When the
+    needed history is longer than the guard keeps, every force in the window is bounded by
+    F_b instead (from the earliest possible measurement instant).
     """
     e_v = gp[GP_EV] + gp[GP_JREL] * (abs(v_m) + gp[GP_EV])
-    x0 = x_m + inflate * gp[GP_EX]
-    v0 = v_m + inflate * e_v
+    x = x_m + inflate * gp[GP_EX]
+    v = max(v_m + inflate * e_v, 0.0)
     T = gp[GP_T]
-    a_c = _candidate_acceleration(force, gp)
-    n_hist = int(gp[GP_HIST])
-    if not use_history or n_hist < 0 or gp[GP_DRIVE_DYN] != 0.0:
-        return worst_reach(x0, v0, gp[GP_L], gp[GP_A1], T, a_c, gp[GP_A2])
     d_a = gp[GP_DA]
-    jit = gp[GP_J]
-    t_start = -gp[GP_NS] * T  # relative to this sample's nominal instant
-    t_end = d_a + jit
-    x = x0
-    v = max(v0, 0.0)
-    r = int(math.floor((t_start - d_a) / T))  # command active at t_start (r <= 0)
-    while r <= 0:
-        seg_a = max(r * T + d_a, t_start)
-        seg_b = min((r + 1) * T + d_a, t_end)
-        if seg_b > seg_a:
-            f_r = force if r == 0 else _past_output(gw, sign, -r)
-            f_prev = _past_output(gw, sign, 1 - r)
-            f = max(f_r, f_prev) if jit > 0.0 else f_r
-            x, v = _push(x, v, _acceleration_bound(f, gp), seg_b - seg_a)
-        r += 1
-    return worst_reach(x, v, 0.0, 0.0, T, a_c, gp[GP_A2])
+    l_d = gp[GP_LDRIVE]
+    k = int(gw[GW_K])
+    n_s = int(gp[GP_NS])
+    m = max(k - n_s, 0)  # the sample whose measurement this is
+    t_start = t + d_a  # the candidate takes effect
+    t_next = (k + 1) * T + gp[GP_J] + d_a  # latest effect of the next decision
+    dyn = gp[GP_DRIVE_DYN] != 0.0
+    run_start = np.inf  # effect instant of the current run of full-braking commands
+    if gp[GP_HIST] < 0.0:
+        # history-free: from the earliest instant the measurement can have been taken
+        x, v = _push(x, v, gp[GP_A1], t_start - m * T)
+        if dyn:
+            x, v = _push(x, v, gp[GP_A1], t_next - t_start + l_d)
+        else:
+            x, v = _push(x, v, _acceleration_bound(force, gp), t_next - t_start)
+        return x + v * v / (2.0 * gp[GP_A2])
+    t_m = t if m == k else _hist(gw, k - m)[1]
+    lo = max(m - int(gp[GP_NBACK]), 0)
+    if lo == 0:
+        # nothing was commanded before the first sample: the drive applies 0 N until the
+        # first command takes effect
+        s_0 = t if k == 0 else _hist(gw, k)[1]
+        x, v = _segment(x, v, t_m, s_0 + d_a, 0.0, np.inf, gp)
+    for r in range(lo, k):
+        f_r, s_r = _hist(gw, k - r)
+        f_r *= sign
+        s_n = t if r == k - 1 else _hist(gw, k - r - 1)[1]
+        if _is_braking(f_r, gp):
+            if run_start == np.inf:
+                run_start = s_r + d_a
+        else:
+            run_start = np.inf
+        x, v = _segment(x, v, max(t_m, s_r + d_a), s_n + d_a, f_r, run_start + l_d, gp)
+    if not dyn:
+        x, v = _push(x, v, _acceleration_bound(force, gp), t_next - t_start)
+    elif _is_braking(force, gp):
+        if run_start == np.inf:
+            run_start = t_start
+        x, v = _push(x, v, gp[GP_A1], run_start + l_d - max(t_m, t_start))
+    else:
+        x, v = _push(x, v, gp[GP_A1], t_next - t_start + l_d)
+    return x + v * v / (2.0 * gp[GP_A2])
 
 
 @kernel
-def guard_margin(x_m, v_m, force, gp, gw, inflate=1.0, sign=1.0, use_history=True):
+def guard_margin(x_m, v_m, force, t, gp, gw, inflate=1.0, sign=1.0):
     """Distance [m] left between the worst-case reach and the limit towards ``sign`` (+1:
     +chi; -1: -chi, with ``x_m``, ``v_m``, ``force`` given in mirrored coordinates, i.e.
-    multiplied by -1) when ``force`` is commanded now (negative: unsafe).
+    multiplied by -1) when ``force`` is commanded at the sampling instant ``t`` (negative:
+    unsafe).
 
     ``inflate`` scales the measurement-error bounds.  A command is *accepted* only with
     ``inflate = 3``: the next sample's plain bounds (``x_m' + e_x``, ``v_m' + e_v``) can
@@ -297,8 +359,7 @@ def guard_margin(x_m, v_m, force, gp, gw, inflate=1.0, sign=1.0, use_history=Tru
     measurement by another, so a command certified from ``x_m + 3 e_x``, ``v_m + 3 e_v``
     leaves full braking certifiable at the next sample.
     """
-    return gp[GP_CHI] - gp[GP_MARGIN] - _reach(x_m, v_m, force, sign, gw, gp, inflate,
-                                                use_history)
+    return gp[GP_CHI] - gp[GP_MARGIN] - _reach(x_m, v_m, force, t, sign, gw, gp, inflate)
 
 
 def far_distance(gp: np.ndarray, speed: float) -> float:
@@ -306,22 +367,23 @@ def far_distance(gp: np.ndarray, speed: float) -> float:
     untouched, for a measured speed ``speed`` [m/s] towards that limit: the worst-case
     reach with the largest force in the pipeline and commanded, from the bounds inflated
     as for acceptance."""
-    gw = np.zeros(N_GUARD_WORK)
-    return gp[GP_CHI] - guard_margin(0.0, abs(speed), gp[GP_FB], gp, gw, ACCEPT, 1.0, False)
+    e_v = gp[GP_EV] + gp[GP_JREL] * (abs(speed) + gp[GP_EV])
+    return worst_reach(ACCEPT * gp[GP_EX], abs(speed) + ACCEPT * e_v, gp[GP_L], gp[GP_A1],
+                       gp[GP_T], gp[GP_A1], gp[GP_A2]) + gp[GP_MARGIN]
 
 
 @kernel
-def _largest_safe(x_m, v_m, f_lo, f_hi, sign, gp, gw):
+def _largest_safe(x_m, v_m, f_lo, f_hi, t, sign, gp, gw):
     """Largest force in [f_lo, f_hi] whose margin towards ``sign`` is positive (mirrored
     coordinates), or NaN when even f_lo is not; the margin decreases with the force, so
     bisection finds it."""
-    if guard_margin(x_m, v_m, f_lo, gp, gw, ACCEPT, sign) <= 0.0:
+    if guard_margin(x_m, v_m, f_lo, t, gp, gw, ACCEPT, sign) <= 0.0:
         return np.nan
-    if guard_margin(x_m, v_m, f_hi, gp, gw, ACCEPT, sign) > 0.0:
+    if guard_margin(x_m, v_m, f_hi, t, gp, gw, ACCEPT, sign) > 0.0:
         return f_hi
     for _ in range(40):
         mid = 0.5 * (f_lo + f_hi)
-        if guard_margin(x_m, v_m, mid, gp, gw, ACCEPT, sign) > 0.0:
+        if guard_margin(x_m, v_m, mid, t, gp, gw, ACCEPT, sign) > 0.0:
             f_lo = mid
         else:
             f_hi = mid
@@ -329,28 +391,28 @@ def _largest_safe(x_m, v_m, f_lo, f_hi, sign, gp, gw):
 
 
 @kernel
-def _margins(x_m, v_m, force, gp, gw, inflate):
+def _margins(x_m, v_m, force, t, gp, gw, inflate):
     """(+chi margin, -chi margin) [m] for ``force`` commanded now."""
-    return (guard_margin(x_m, v_m, force, gp, gw, inflate, 1.0),
-            guard_margin(-x_m, -v_m, -force, gp, gw, inflate, -1.0))
+    return (guard_margin(x_m, v_m, force, t, gp, gw, inflate, 1.0),
+            guard_margin(-x_m, -v_m, -force, t, gp, gw, inflate, -1.0))
 
 
 @kernel
-def _max_min(x_m, v_m, gp, gw):
+def _max_min(x_m, v_m, t, gp, gw):
     """The force in [-F_b, F_b] that maximises the smaller of the two margins (the +chi
     margin decreases with F, the -chi margin increases: bisection on their difference)."""
     f_b = gp[GP_FB]
     lo = -f_b
     hi = f_b
-    up, down = _margins(x_m, v_m, lo, gp, gw, 1.0)
+    up, down = _margins(x_m, v_m, lo, t, gp, gw, 1.0)
     if up <= down:
         return lo
-    up, down = _margins(x_m, v_m, hi, gp, gw, 1.0)
+    up, down = _margins(x_m, v_m, hi, t, gp, gw, 1.0)
     if up >= down:
         return hi
     for _ in range(40):
         mid = 0.5 * (lo + hi)
-        up, down = _margins(x_m, v_m, mid, gp, gw, 1.0)
+        up, down = _margins(x_m, v_m, mid, t, gp, gw, 1.0)
         if up > down:
             lo = mid
         else:
@@ -359,77 +421,144 @@ def _max_min(x_m, v_m, gp, gw):
 
 
 @kernel
-def _record(gw, force):
+def _record(gw, force, t):
+    """Keep ``force`` (the guard's output at the sampling instant ``t``) in the history."""
     head = int(gw[GW_HEAD])
-    gw[2 + head] = force
+    gw[GW_F0 + head] = force
+    gw[GW_T0 + head] = t
     gw[GW_HEAD] = (head + 1) % GW_HIST_MAX
     gw[GW_COUNT] = min(gw[GW_COUNT] + 1.0, float(GW_HIST_MAX))
+    gw[GW_K] += 1.0
     return force
 
 
 @kernel
+def failsafe_force(x_m, xdot_m, gp):
+    """The fail-safe command [N]: a velocity loop with a position term towards the middle
+    of the rail, clipped to +-F_b, and never towards the nearer limit (for ``x_m > 0`` it
+    is <= 0, for ``x_m < 0`` >= 0), so a swing force or a delayed velocity cannot make the
+    fail-safe itself push the trolley outwards."""
+    f_b = gp[GP_FB]
+    f = min(f_b, max(-f_b, -gp[GP_FAILSAFE_GAIN] * xdot_m - gp[GP_FAILSAFE_KX] * x_m))
+    if x_m > 0.0:
+        return min(f, 0.0)
+    if x_m < 0.0:
+        return max(f, 0.0)
+    return f
+
+
+@kernel
+def _start_peak_ok(x_m, t, gp):
+    """Whether the trolley cannot have reached either limit before the first sample.
+
+    Until the first command the drive applies 0 N.  The largest position over [0, t] is
+    the start (inside the rail: checked by the simulator) or an interior peak where the
+    velocity is zero; from that peak to the measurement at ``t`` the trolley can only
+    retreat with at most D_max / M_lo (friction opposes the retreat), so the peak is at
+    most ``x_m + e_x + D_max t^2 / (2 M_lo)``.
+    """
+    back = 0.5 * gp[GP_DMAX] / gp[GP_M_LO] * t * t + gp[GP_EX]
+    lim = gp[GP_CHI] - gp[GP_MARGIN]
+    return x_m + back < lim and -x_m + back < lim
+
+
+@kernel
 def guard_filter(command, t, x_m, xdot_m, theta_m, gp, gw, acc):
-    """The guard's output force [N] for the controller's ``command`` at time ``t``.
+    """The guard's output force [N] for the controller's ``command`` at the sampling
+    instant ``t``.
 
     Passes ``command`` (clipped to +-F_b) when both ends of the rail stay reachable-safe;
-    otherwise returns the force closest to it that keeps both safe.  When no force does
-    (the state is not recoverable under the stated bounds: only possible when the run
-    starts there or the bounds were left), it returns the force that maximises the
-    smaller margin and flags the run.  ``gw`` keeps the guard's own recent outputs (the
-    commands still in the pipeline); the guard slots of ``acc`` record what it did.
+    otherwise returns the force closest to it that keeps both safe.  When no force does,
+    it returns the force that maximises the smaller margin; at the first sample that means
+    the start is not recoverable under the stated bounds (flag 256), later it means the
+    argument failed under the stated bounds or a bound was left (flag 64).  A non-finite
+    command is treated as full braking away from the nearer limit would be: it never
+    passes.  ``gw`` keeps the guard's own recent outputs and their instants (the commands
+    still in the pipeline); the guard slots of ``acc`` record what it did.
     """
     f_b = gp[GP_FB]
     acc[M_G_ON] = 1.0
+    first = gw[GW_K] == 0.0
+    if first and not _start_peak_ok(x_m, t, gp):
+        acc[M_G_FLAGS] = float(int(acc[M_G_FLAGS]) | FLAG_START)
     if not math.isnan(acc[M_G_FAILSAFE]):
-        return _record(gw, min(f_b, max(-f_b, -gp[GP_FAILSAFE_GAIN] * xdot_m)))
+        return _record(gw, failsafe_force(x_m, xdot_m, gp), t)
     swing_out = abs(theta_m) > gp[GP_TH_B] + gp[GP_TH_ALLOW]
     if gp[GP_A2] <= 0.0 or swing_out or abs(x_m) >= gp[GP_CHI] + gp[GP_EX]:
         acc[M_G_FAILSAFE] = t
         flag = 32 if (swing_out or gp[GP_A2] <= 0.0) else 128
         acc[M_G_FLAGS] = float(int(acc[M_G_FLAGS]) | flag)
-        return _record(gw, min(f_b, max(-f_b, -gp[GP_FAILSAFE_GAIN] * xdot_m)))
+        return _record(gw, failsafe_force(x_m, xdot_m, gp), t)
     f = min(f_b, max(-f_b, command))
-    up, down = _margins(x_m, xdot_m, f, gp, gw, ACCEPT)
+    up, down = _margins(x_m, xdot_m, f, t, gp, gw, ACCEPT)
     if up > 0.0 and down > 0.0:
-        return _record(gw, f)
+        gw[GW_STRONG] = 1.0
+        return _record(gw, f, t)
     out = np.nan
     if up <= 0.0:
-        cand = _largest_safe(x_m, xdot_m, -f_b, f, 1.0, gp, gw)  # +chi side wants less
-        if not math.isnan(cand) and guard_margin(-x_m, -xdot_m, -cand, gp, gw, ACCEPT,
+        cand = _largest_safe(x_m, xdot_m, -f_b, f, t, 1.0, gp, gw)  # +chi side wants less
+        if not math.isnan(cand) and guard_margin(-x_m, -xdot_m, -cand, t, gp, gw, ACCEPT,
                                                  -1.0) > 0.0:
             out = cand
     else:
-        cand = -_largest_safe(-x_m, -xdot_m, -f_b, -f, -1.0, gp, gw)  # -chi wants more
-        if not math.isnan(cand) and guard_margin(x_m, xdot_m, cand, gp, gw, ACCEPT,
+        cand = -_largest_safe(-x_m, -xdot_m, -f_b, -f, t, -1.0, gp, gw)  # -chi wants more
+        if not math.isnan(cand) and guard_margin(x_m, xdot_m, cand, t, gp, gw, ACCEPT,
                                                  1.0) > 0.0:
             out = cand
-    if math.isnan(out):
-        out = _max_min(x_m, xdot_m, gp, gw)
-        # no command passes the inflated check; that is expected while braking (the
-        # certificate of the last accepted command covers it) and a failure only when even
-        # the best force is unsafe with the plain bounds
-        up, down = _margins(x_m, xdot_m, out, gp, gw, 1.0)
+    if not math.isnan(out):
+        gw[GW_STRONG] = 1.0
+    else:
+        # no command passes the inflated check: continue the last plan (braking)
+        out = _max_min(x_m, xdot_m, t, gp, gw)
+        up, down = _margins(x_m, xdot_m, out, t, gp, gw, 1.0)
         if min(up, down) <= 0.0:
-            acc[M_G_FLAGS] = float(int(acc[M_G_FLAGS]) | 64)
+            if gw[GW_STRONG] != 0.0:
+                # the plan of the last accepted command covers braking from the plain
+                # bounds of every later sample: failing here breaks the argument
+                acc[M_G_FLAGS] = float(int(acc[M_G_FLAGS]) | 64)
+            elif first:
+                # no certificate at all: the start is not recoverable under the bounds
+                acc[M_G_FLAGS] = float(int(acc[M_G_FLAGS]) | FLAG_START)
+        # (a start certified only by the plain bounds is safe while braking continues;
+        # the plain check may then fail later by measurement error alone: not a flag)
     acc[M_G_INTERVENTIONS] += 1.0
     if math.isnan(acc[M_G_FIRST]):
         acc[M_G_FIRST] = t
-    return _record(gw, out)
+    return _record(gw, out, t)
 
 
 @kernel
 def guard_check_truth(x, xdot, theta, thetadot, xdot_true_measured, xdot_m, gp, acc):
-    """Simulator-side check that the run stays inside the guard's assumptions (the guard
-    never sees these true values)."""
+    """Simulator-side check, at a sampling instant, that the run stays inside the guard's
+    assumptions (the guard never sees these true values)."""
     flags = int(acc[M_G_FLAGS]) | int(gp[GP_FLAGS0])
-    if abs(theta) > gp[GP_TH_B]:
-        flags |= 4
-    if abs(thetadot) > gp[GP_W_B]:
-        flags |= 8
     e_v = gp[GP_EV] + gp[GP_JREL] * (abs(xdot_m) + gp[GP_EV])
     if abs(xdot_m - xdot_true_measured) > e_v * (1.0 + 1e-9) + 1e-12:
         flags |= 16
     acc[M_G_FLAGS] = float(flags)
+    guard_check_swing(theta, thetadot, gp, acc)
+
+
+@kernel
+def guard_check_swing(theta, thetadot, gp, acc):
+    """Simulator-side check of the swing bounds, at every integration node (a swing can
+    exceed its bound between two samples)."""
+    if abs(theta) > gp[GP_TH_B] or abs(thetadot) > gp[GP_W_B]:
+        flags = int(acc[M_G_FLAGS])
+        if abs(theta) > gp[GP_TH_B]:
+            flags |= 4
+        if abs(thetadot) > gp[GP_W_B]:
+            flags |= 8
+        acc[M_G_FLAGS] = float(flags)
+
+
+@kernel
+def guard_check_start(x, gp, acc):
+    """Simulator-side check that the run starts inside the rail (the guard's argument
+    covers the time before its first command from the first measurement on, and assumes
+    the start itself is inside)."""
+    if abs(x) >= gp[GP_CHI]:
+        acc[M_G_FLAGS] = float(int(acc[M_G_FLAGS]) | FLAG_START)
 
 
 def guard_off() -> np.ndarray:

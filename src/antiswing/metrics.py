@@ -146,12 +146,15 @@ GUARD_FLAG_TEXT = (
     (8, "true swing rate exceeded swing_rate_bound_deg_s"),
     (16, "velocity estimate error exceeded its bound"),
     (32, "fail-safe: measured swing beyond its bound (or a force limit that cannot stop)"),
-    (64, "no safe command existed: the state was not recoverable under the stated bounds"),
+    (64, "no safe command existed after the start (a broken guarantee unless a bound "
+         "was left)"),
     (128, "fail-safe: measured position at or beyond the rail (a broken guarantee)"),
+    (256, "start not recoverable under the stated bounds (or outside the rail)"),
 )
-#: Flags that mean the run left the guard's assumptions; 128 is not one of them: it is
-#: the guard's own failure, and a run with only that flag counts against the guard.
-GUARD_ASSUMPTION_FLAGS = 1 | 2 | 4 | 8 | 16 | 32 | 64
+#: Flags that mean the run left the guard's assumptions.  64 and 128 are not among them:
+#: they are the guard's own failures (its argument proves neither can happen while the
+#: stated bounds hold), and a run with only those flags counts against the guard.
+GUARD_ASSUMPTION_FLAGS = 1 | 2 | 4 | 8 | 16 | 32 | 256
 
 
 def _opt(v: float):
