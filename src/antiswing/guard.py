@@ -76,13 +76,15 @@ ACCEPT = 3.0
 GW_COUNT = 0
 GW_HEAD = 1
 GW_K = 2
-GW_STRONG = 3  # 1.0: the plan of an accepted (3x-certified) command is being continued
+GW_STRONG = 3  # 1.0: the +chi plan of the last accepted command is being continued
+GW_STRONG_DOWN = 4  # the same for -chi
 GW_HIST_MAX = 64
-GW_F0 = 4
+GW_F0 = 5
 GW_T0 = GW_F0 + GW_HIST_MAX
 N_GUARD_WORK = GW_T0 + GW_HIST_MAX
 #: Flag bits raised by the guard and the simulator's checks (antiswing.metrics has the text).
 FLAG_START = 256
+FLAG_CONFLICT = 512
 
 
 class GuardParams(Frozen):
@@ -493,6 +495,7 @@ def guard_filter(command, t, x_m, xdot_m, theta_m, gp, gw, acc):
     up, down = _margins(x_m, xdot_m, f, t, gp, gw, ACCEPT)
     if up > 0.0 and down > 0.0:
         gw[GW_STRONG] = 1.0
+        gw[GW_STRONG_DOWN] = 1.0
         return _record(gw, f, t)
     out = np.nan
     if up <= 0.0:
@@ -507,18 +510,32 @@ def guard_filter(command, t, x_m, xdot_m, theta_m, gp, gw, acc):
             out = cand
     if not math.isnan(out):
         gw[GW_STRONG] = 1.0
+        gw[GW_STRONG_DOWN] = 1.0
     else:
         # no command passes the inflated check: continue the last plan (braking)
         out = _max_min(x_m, xdot_m, t, gp, gw)
         up, down = _margins(x_m, xdot_m, out, t, gp, gw, 1.0)
         if min(up, down) <= 0.0:
-            if gw[GW_STRONG] != 0.0:
-                # the plan of the last accepted command covers braking from the plain
-                # bounds of every later sample: failing here breaks the argument
+            # the +chi plan of the last accepted command is full braking -F_b from the
+            # next sample on, and it covers that braking from the plain bounds of every
+            # later sample while it is continued (the same for -chi and +F_b): failing
+            # that breaks the argument (flag 64).  When each limit can still be protected
+            # but not both at once, the limits conflict (flag 512: a limitation, below)
+            up_b = guard_margin(x_m, xdot_m, -f_b, t, gp, gw, 1.0, 1.0)
+            down_b = guard_margin(-x_m, -xdot_m, -f_b, t, gp, gw, 1.0, -1.0)
+            if (gw[GW_STRONG] != 0.0 and up_b <= 0.0) or (gw[GW_STRONG_DOWN] != 0.0
+                                                          and down_b <= 0.0):
                 acc[M_G_FLAGS] = float(int(acc[M_G_FLAGS]) | 64)
             elif first:
                 # no certificate at all: the start is not recoverable under the bounds
                 acc[M_G_FLAGS] = float(int(acc[M_G_FLAGS]) | FLAG_START)
+            elif up_b > 0.0 and down_b > 0.0:
+                acc[M_G_FLAGS] = float(int(acc[M_G_FLAGS]) | FLAG_CONFLICT)
+        # a plan stays continued only while its braking force is the output
+        if out != -f_b:
+            gw[GW_STRONG] = 0.0
+        if out != f_b:
+            gw[GW_STRONG_DOWN] = 0.0
         # (a start certified only by the plain bounds is safe while braking continues;
         # the plain check may then fail later by measurement error alone: not a flag)
     acc[M_G_INTERVENTIONS] += 1.0

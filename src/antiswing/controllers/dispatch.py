@@ -11,6 +11,7 @@ from __future__ import annotations
 from .._jit import kernel
 from .active import active_law, active_telemetry
 from .adaptive import adaptive_law, adaptive_telemetry, lyapunov_rate
+from .attack import attack_law
 from .base import BuiltinController
 from .pd import pd_law
 from .smc import smc_law, smc_telemetry
@@ -19,6 +20,8 @@ KIND_PD = 0
 KIND_ADAPTIVE = 1
 KIND_ACTIVE = 2
 KIND_SMC = 3
+#: Adversarial laws for attacking the rail guard (tests and bench; no Python class).
+KIND_ATTACK = 4
 
 #: Length of every packed controller-parameter array (defined on the base class).
 N_CP = BuiltinController.N_CP
@@ -37,6 +40,8 @@ def control_law(kind, x, xdot, theta, thetadot, cp, z, zdot):
         return active_law(x, xdot, theta, thetadot, cp)
     elif kind == KIND_SMC:
         return smc_law(x, xdot, theta, thetadot, cp)
+    elif kind == KIND_ATTACK:
+        return attack_law(x, xdot, theta, thetadot, cp, z, zdot)
     return pd_law(x, xdot, theta, thetadot, cp)
 
 
