@@ -202,7 +202,7 @@ def _inside_bounds(m) -> bool:
 
     texts = {bit: text for bit, text in GUARD_FLAG_TEXT}
     found = m["guard_violations"] or ""
-    return not any(texts[b] in found for b in (1, 2, 4, 8, 16, 32, 256))
+    return not any(texts[b] in found for b in (1, 2, 4, 8, 16, 32, 256) if b in texts)
 
 
 def test_pipeline_starts_at_the_jittered_measurement_instant():
@@ -233,7 +233,7 @@ def test_pipeline_starts_at_the_jittered_measurement_instant():
     inside = [m for m in metrics if _inside_bounds(m)]
     assert len(inside) >= 30
     assert not any(m["violated"] for m in inside)
-    assert not any("after the start" in (m["guard_violations"] or "") for m in inside)
+    assert not any("no safe command" in (m["guard_violations"] or "") for m in inside)
 
 
 def test_pipeline_reach_matches_an_independent_integration():
@@ -448,3 +448,41 @@ def test_guard_works_for_a_python_controller():
     np.testing.assert_array_equal(r.state, s_out)
     np.testing.assert_array_equal(r.force, f_out)
     np.testing.assert_array_equal(r.info["accumulator"], acc)
+
+
+def test_adversarial_harness_small():
+    """The small version of bench/bench_guard_attack.py: for every adversarial family,
+    random attacks at the ends of the guard's ranges (plants, lowest force limits,
+    10 Hz-1 kHz, jitter, delays, coarse encoders, kicks, starts near -chi and at the
+    swing bound) and one round of local search around the smallest margins.  Inside the
+    stated bounds no run leaves the rail, and neither flag 64 nor 128 is raised; without
+    the guard, most constant pushes leave it (the attacks bite)."""
+    import dataclasses
+
+    from antiswing.controllers.attack import FAMILIES, N_GENES, pack_attack
+    from antiswing.guard import guard_off
+    from antiswing.metrics import M_CHI, M_G_FLAGS, M_MAX_ABS_X, M_VIOLATED
+
+    bound_flags = 1 | 2 | 4 | 8 | 16 | 32 | 256 | 512
+    base = asw.load_scenario("exp1")
+    rng = np.random.default_rng(20261215)
+    inside_total = 0
+    for family in FAMILIES:
+        genes = rng.random((24, N_GENES))
+        for round_ in range(2):
+            runs = [pack_attack(base, family, g) for g in genes]
+            acc, status = run_packed(runs)
+            flags = acc[:, M_G_FLAGS].astype(np.int64)
+            inside = (flags & bound_flags) == 0
+            inside_total += int(inside.sum())
+            assert not (inside & (acc[:, M_VIOLATED] != 0)).any(), family
+            assert not (inside & ((flags & (64 | 128)) != 0)).any(), family
+            if round_ == 0 and inside.any():
+                margin = np.where(inside, acc[:, M_CHI] - acc[:, M_MAX_ABS_X], np.inf)
+                worst = genes[np.argsort(margin)[:4]]
+                genes = np.clip(np.repeat(worst, 6, axis=0)
+                                + 0.05 * rng.standard_normal((24, N_GENES)), 0, 1)
+    assert inside_total >= 200
+    push = [pack_attack(base, "constant-push", g) for g in rng.random((40, N_GENES))]
+    acc, _ = run_packed([dataclasses.replace(r, gp=guard_off()) for r in push])
+    assert (acc[:, M_VIOLATED] != 0).sum() >= 30

@@ -70,6 +70,8 @@ GP_NBACK = 25  # commands before the measurement that can still act after it [pe
 GP_BETA = 26  # braking fraction beta credited under lag/slew [-]
 GP_FAILSAFE_KX = 27  # position gain of the fail-safe (towards the middle) [N/m]
 N_GUARD = 32
+#: Bisection steps for the closest safe force (F_b 2^-26: micro-newtons).
+BISECTIONS = 26
 #: Scale of the measurement-error bounds when a command is accepted (see guard_margin).
 ACCEPT = 3.0
 #: Guard work array: [outputs kept, head, samples so far, outputs..., their instants...].
@@ -383,7 +385,7 @@ def _largest_safe(x_m, v_m, f_lo, f_hi, t, sign, gp, gw):
         return np.nan
     if guard_margin(x_m, v_m, f_hi, t, gp, gw, ACCEPT, sign) > 0.0:
         return f_hi
-    for _ in range(40):
+    for _ in range(BISECTIONS):
         mid = 0.5 * (f_lo + f_hi)
         if guard_margin(x_m, v_m, mid, t, gp, gw, ACCEPT, sign) > 0.0:
             f_lo = mid
@@ -412,7 +414,7 @@ def _max_min(x_m, v_m, t, gp, gw):
     up, down = _margins(x_m, v_m, hi, t, gp, gw, 1.0)
     if up >= down:
         return hi
-    for _ in range(40):
+    for _ in range(BISECTIONS):
         mid = 0.5 * (lo + hi)
         up, down = _margins(x_m, v_m, mid, t, gp, gw, 1.0)
         if up > down:

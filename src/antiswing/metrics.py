@@ -150,14 +150,15 @@ GUARD_FLAG_TEXT = (
          "was left)"),
     (128, "fail-safe: measured position at or beyond the rail (a broken guarantee)"),
     (256, "start not recoverable under the stated bounds (or outside the rail)"),
-    (512, "limits conflict: each limit could be protected but not both at once (the "
-          "rail is short for the stated bounds)"),
+    (512, "limits conflict: each limit could be protected but no command protects both "
+          "(the rail is too short for the stated bounds and force limit)"),
 )
 #: Flags that mean the run left the guard's assumptions.  64 and 128 are not among them:
 #: they are the guard's own failures (its argument proves neither can happen while the
-#: stated bounds hold), and a run with only those flags counts against the guard; nor is
-#: 512, a diagnostic of the two-sided limitation (docs/GUARD.md), which is not a bound.
-GUARD_ASSUMPTION_FLAGS = 1 | 2 | 4 | 8 | 16 | 32 | 256
+#: stated bounds hold), and a run with only those flags counts against the guard.  512 is
+#: the two-sided hypothesis of the argument (one command safe for both limits exists at
+#: every sample), checked at run time (docs/GUARD.md, "What it cannot promise").
+GUARD_ASSUMPTION_FLAGS = 1 | 2 | 4 | 8 | 16 | 32 | 256 | 512
 
 
 def _opt(v: float):

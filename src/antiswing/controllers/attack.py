@@ -89,3 +89,136 @@ def attack_law(x, xdot, theta, thetadot, cp, z, zdot):
     if mode == MODE_TARGET:
         return amp * (cp[A_LEVEL] - x) - cp[A_KD] * xdot + bias
     return bias
+
+
+# --- the attack design: genes in [0, 1] -> a guarded run -----------------------------------
+
+#: Families of adversarial laws (name -> mode); "pump-sine" runs at the pendulum frequency.
+FAMILIES = {
+    "constant-push": MODE_CONSTANT,
+    "bang-bang": MODE_SQUARE,
+    "pump-sine": MODE_SINE,
+    "pump-feedback": MODE_PUMP,
+    "relay": MODE_RELAY,
+    "random": MODE_RANDOM,
+    "brake-brake-push": MODE_PATTERN,
+    "nonfinite": MODE_NONFINITE,
+    "stiff-target": MODE_TARGET,
+}
+#: Number of genes of an attack (see :func:`attack_overrides`).
+N_GENES = 24
+RATES = (0.1, 0.05, 0.02, 0.01, 0.005, 0.002, 0.001)  # control periods [s], 10 Hz-1 kHz
+RATE_CDF = (0.2, 0.35, 0.55, 0.75, 0.9, 0.97)
+ENCODERS = (0.0, 1e-5, 1e-4, 1e-3)  # [m per count]
+
+
+def _pick(g, options):
+    return options[min(int(g * len(options)), len(options) - 1)]
+
+
+def attack_overrides(family: str, genes, t_final: float = 2.0):
+    """Scenario overrides and the law's packed parameters for one attack.
+
+    ``genes`` (``N_GENES`` values in [0, 1]) select: the control rate (10 Hz-1 kHz), the
+    true plant at an end of each of the guard's ranges (M, m, l, d, g), the force limit
+    from 1.02 to 6 times the lowest the guard accepts (``D_max / beta``), the swing bounds
+    (15 deg, 60 deg/s or 25 deg, 120 deg/s), jitter up to 99 % of the period, drive delay
+    up to 3 periods, measurement delay 0-3 periods, an encoder of 0-1 mm, exact velocities
+    or a 1-10 ms filtered difference (derived error bound), a drive lag (sometimes), the
+    clearance chi - p_d/2 (0.5-20 mm: the run starts at rest that close to -chi), the
+    initial swing (up to its bound, sometimes exactly at it), a kick, friction 0-4.4 N,
+    and the law's own amplitude, bias, period, phase, switching level and seed.
+
+    Returns ``(overrides, cp_values)`` for :func:`antiswing.scenario.Scenario.with_overrides`
+    and the ``A_*`` slots.
+    """
+    import math as _m
+
+    import numpy as np
+
+    g = [min(max(float(v), 0.0), 1.0) for v in genes]
+    # low rates are the hard ones (and the cheap ones): 10-100 Hz get 3/4 of the runs
+    T = RATES[int(np.searchsorted(RATE_CDF, g[0], side="right"))]
+    bounds = (15.0, 60.0) if g[6] < 0.5 else (25.0, 120.0)
+    M = (4.0, 12.0)[g[1] >= 0.5]
+    m = (0.5, 3.0)[g[2] >= 0.5]
+    l_ = (0.4, 1.5)[g[3] >= 0.5]
+    d = (0.0, 0.05)[g[4] >= 0.5]
+    grav = (9.8, 9.81)[g[5] >= 0.5]
+    th_b, w_b = _m.radians(bounds[0]), _m.radians(bounds[1])
+    d_max = 0.05 / 0.4 * w_b + 3.0 * 1.5 * w_b * w_b * _m.sin(th_b) + 3.0 * 9.81 * (
+        _m.sin(th_b) * _m.cos(th_b))
+    f_min = d_max / 0.8
+    f_b = f_min * (1.02 + 4.98 * g[7] ** 2)
+    clearance = 5e-4 + 0.0495 * g[14] ** 2
+    chi = 0.3 + clearance
+    swing0 = 0.5 * bounds[0] * (2.0 * g[15] - 1.0)
+    if g[15] > 0.9:
+        swing0 = bounds[0]  # at its bound
+    elif g[15] < 0.1:
+        swing0 = -bounds[0]
+    over = {
+        "guard.enabled": True,
+        "guard.swing_bound_deg": bounds[0],
+        "guard.swing_rate_bound_deg_s": bounds[1],
+        "plant.trolley_mass": M, "plant.payload_mass": m, "plant.rope_length": l_,
+        "plant.pivot_damping": d, "plant.gravity": grav,
+        "friction.static": 4.4 * g[17] if g[17] > 0.3 else 0.0,
+        "friction.quadratic": -0.5 * g[17],
+        "drive.force_limit": f_b,
+        "timing.jitter": 0.99 * T * (2.0 * g[8] - 1.0) if g[8] > 0.5 else 0.0,
+        "drive.delay": 3.0 * T * g[9] if g[9] > 0.3 else 0.0,
+        "sensors.delay": T * min(int(g[10] * 4), 3),
+        "sensors.encoder_resolution": _pick(g[11], ENCODERS) if g[11] > 0.3 else 0.0,
+        "rail.distance": 0.6, "rail.limit": chi, "rail.hard_stop": chi + 0.5,
+        "initial.swing_deg": swing0,
+        "simulation.control_period": T, "simulation.t_final": t_final,
+        "simulation.seed": int(g[23] * 2**40),
+    }
+    if g[12] > 0.7:
+        over["sensors.velocity_filter"] = 0.001 + 0.009 * (g[12] - 0.7) / 0.3
+    if g[13] > 0.8:
+        over["drive.lag"] = T * (1.0 + 4.0 * (g[13] - 0.8) * 5)
+    if g[16] > 0.5:
+        over["disturbance"] = [{"time": 0.2 + 1.6 * g[18] * t_final / 2.0,
+                                "swing_deg": bounds[0] * (g[16] - 0.75) * 2.0}]
+    mode = FAMILIES[family]
+    omega = _m.sqrt(grav * (M + m) / (M * l_))
+    amp = f_b * 1.5 * g[19]
+    cp = {"mode": mode, "amp": amp, "bias": f_b * (2.0 * g[20] - 1.0) * 1.5,
+          "per": T, "phase": 2.0 * _m.pi * g[21], "level": chi - 0.05 * g[22] ** 2,
+          "hyst": 0.0, "seed": int(g[23] * 1e6), "tbad": t_final * g[18], "kd": 0.0}
+    if mode == MODE_CONSTANT:
+        cp["bias"] = f_b * (1.0 + 0.5 * g[19])  # always towards +chi
+    elif mode == MODE_SQUARE:
+        cp["per"] = 2.0 * T * (1 + int(40 * g[22]))
+    elif mode == MODE_SINE:
+        cp["per"] = 2.0 * _m.pi / omega * (0.8 + 0.4 * g[22])
+    elif mode == MODE_RELAY:
+        cp["hyst"] = 0.01 * g[21]
+        cp["amp"] = f_b * (0.5 + g[19])
+    elif mode == MODE_PATTERN:
+        cp["hyst"] = 2 + int(6 * g[21])  # pattern length (brake ... brake, push)
+        cp["amp"] = f_b * (0.5 + g[19])
+    elif mode == MODE_TARGET:
+        cp["level"] = chi + 0.2 * g[22]  # a target beyond the rail
+        cp["amp"] = 50.0 + 5000.0 * g[19] ** 2
+        cp["kd"] = 100.0 * g[21]
+        cp["bias"] = 0.0
+    return over, cp
+
+
+def pack_attack(base, family: str, genes, t_final: float = 2.0):
+    """The :class:`antiswing.engine.PackedRun` of one attack on scenario ``base``."""
+    import dataclasses
+
+    import numpy as np
+
+    from .dispatch import KIND_ATTACK, N_CP
+
+    over, cpv = attack_overrides(family, genes, t_final)
+    pr = base.with_overrides(over).packed("pd")
+    cp = np.zeros(N_CP)
+    for name, value in cpv.items():
+        cp[globals()["A_" + name.upper()]] = value
+    return dataclasses.replace(pr, kind=KIND_ATTACK, cp=cp, z0=np.zeros(2))
