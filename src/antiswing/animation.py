@@ -21,7 +21,6 @@ from __future__ import annotations
 import math
 import shutil
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -269,7 +268,8 @@ def _horizon(result) -> float:
     return float(result.time[-1])
 
 
-def render_animation(results, path, fps: float = 25.0, title: str | None = None) -> dict:
+def render_animation(results, path, fps: float = 25.0, title: str | None = None,
+                     overwrite: bool = False) -> dict:
     """Render ``results`` (same scenario, one per controller) to a GIF or MP4 at ``path``.
 
     The static parts (rails, axes, the faint full trajectories) are drawn once; each frame
@@ -287,20 +287,34 @@ def render_animation(results, path, fps: float = 25.0, title: str | None = None)
         to the scenarios' horizon (a run that stopped early holds its last state).
     title : str, optional
         Heading beside the time stamp.
+    overwrite : bool
+        Replace an existing file at ``path`` (otherwise it is refused with an
+        :class:`InputError` before anything is drawn).
 
     Returns
     -------
     dict
         ``frames`` (count), ``width``, ``height`` [px], ``seconds`` (wall time to render).
     """
+    from .outdir import StagedFile, check_target
+
+    path = check_target(path, "path", kind="file", overwrite=overwrite)
+    check_output(path, "path")
+    with StagedFile(path, "path", overwrite=overwrite) as staged:
+        info = _render(results, staged.path, fps, title)
+        staged.commit()
+    return info
+
+
+def _render(results, path: Path, fps: float, title: str | None) -> dict:
+    """Draw and encode the frames into ``path`` (a fresh temporary file whose suffix,
+    .gif or .mp4, picks the encoder)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
     from PIL import Image
 
-    from .io import atomic_write_bytes
     from .plotting import run_colors
 
-    path = Path(path)
     suffix = path.suffix.lower()
     t0 = time.perf_counter()
     t_frames = frame_times(max(_horizon(r) for r in results), fps)
@@ -332,13 +346,10 @@ def render_animation(results, path, fps: float = 25.0, title: str | None = None)
         rgba = np.asarray(canvas.buffer_rgba())
         frames.append(Image.fromarray(rgba[..., :3].copy(), "RGB"))
     size = frames[0].size
-    with tempfile.TemporaryDirectory() as tmp:
-        tmp_out = Path(tmp) / f"animation{suffix}"
-        if suffix == ".gif":
-            _encode_gif(frames, tmp_out, fps)
-        else:
-            _encode_mp4(frames, tmp_out, fps, size)
-        atomic_write_bytes(path, tmp_out.read_bytes())
+    if suffix == ".gif":
+        _encode_gif(frames, path, fps)
+    else:
+        _encode_mp4(frames, path, fps, size)
     return {"frames": len(frames), "width": size[0], "height": size[1],
             "seconds": time.perf_counter() - t0}
 
@@ -358,13 +369,13 @@ def parse_controllers(text: str) -> list[str]:
     return kinds
 
 
-def check_output(path: Path) -> None:
+def check_output(path: Path, flag: str = "--out") -> None:
     """One-line :class:`InputError` unless ``path`` is a .gif, or an .mp4 with ffmpeg."""
     suffix = path.suffix.lower()
     if suffix not in (".gif", ".mp4"):
-        raise InputError(f"--out = '{path}': must end in .gif or .mp4")
+        raise InputError(f"{flag} = '{path}': must end in .gif or .mp4")
     if suffix == ".mp4" and find_ffmpeg() is None:
-        raise InputError(f"--out = '{path}': writing .mp4 needs ffmpeg, which is not on the "
+        raise InputError(f"{flag} = '{path}': writing .mp4 needs ffmpeg, which is not on the "
                          "PATH; install ffmpeg or write a .gif")
 
 
@@ -385,20 +396,26 @@ def animate_cli(args) -> int:
         (exit code 2 from the CLI).
     """
     from .cli import overrides_from_args
+    from .outdir import StagedFile, check_target
     from .scenario import load_scenario
 
-    out = Path(args.out)
+    overwrite = bool(getattr(args, "overwrite", False))
+    out = check_target(args.out, "--out", kind="file", overwrite=overwrite)
     check_output(out)
     fps = float(args.fps)
     if not (math.isfinite(fps) and 0 < fps <= MAX_FPS):
         raise InputError(f"--fps = {args.fps!r}: must be in (0, {MAX_FPS:g}]")
     kinds = parse_controllers(args.controllers)
     scen = load_scenario(args.scenario, overrides_from_args(args))
-    results = [scen.simulate(k) for k in kinds]
     fr = scen.friction
-    info = render_animation(results, out, fps=fps,
-                            title=f"{scen.name}, {scen.simulation.mode} mode, "
-                                  f"f_r0 = {fr.static:g} N, k_r = {fr.quadratic:g} N s²/m²")
+    # the temporary file beside --out is created before the runs: an unwritable place is
+    # refused before anything is computed
+    with StagedFile(out, "--out", overwrite=overwrite) as staged:
+        results = [scen.simulate(k) for k in kinds]
+        info = _render(results, staged.path, fps,
+                       f"{scen.name}, {scen.simulation.mode} mode, "
+                       f"f_r0 = {fr.static:g} N, k_r = {fr.quadratic:g} N s²/m²")
+        staged.commit()
     print(f"wrote {out} ({info['frames']} frames at {fps:g} fps, {info['width']}x"
           f"{info['height']} px, {info['seconds']:.1f} s)")
     bad = [f"{r.controller}: {r.message}" for r in results if r.status != "ok"]

@@ -42,8 +42,10 @@ import io
 import itertools
 import json
 import math
+import os
 import re
 import shlex
+import shutil
 import socket
 import sys
 import time
@@ -307,6 +309,12 @@ def build_spec(scenario, n: int, controllers="adaptive,active,smc", vary=(),
                              f"{', '.join(CONTROLLERS)})")
     if len(set(names)) != len(names):
         raise InputError(f"--controllers = {controllers!r}: a controller is listed twice")
+    if n * len(names) > MAX_RUNS:
+        raise InputError(f"--n = {n}: {n * len(names):,} runs ({n} samples x {len(names)} "
+                         f"controllers) exceed the limit of {MAX_RUNS:,} runs per campaign "
+                         "(its results table is assembled in memory); run several campaigns "
+                         f"of at most {MAX_RUNS // len(names):,} samples with different "
+                         "--seed, or fewer --controllers")
     if sampler not in ("lhs", "sobol"):
         raise InputError(f"--sampler = {sampler!r}: must be lhs or sobol")
     if seed is not None and not (isinstance(seed, (int, np.integer)) and 0 <= seed < 2**63):
@@ -585,12 +593,33 @@ def _connect(address: str):
     try:
         from distributed import Client
     except ImportError:  # pragma: no cover - optional extra
-        raise InputError("--dask needs dask.distributed (pip install 'antiswing[campaign]')"
-                         ) from None
+        raise InputError(f"--dask = {address[:80]!r}: needs dask.distributed, which is not "
+                         "installed (pip install 'antiswing[campaign]')") from None
+    import asyncio
+
+    from distributed.comm import connect
+
+    # a bare handshake first: a Client that fails to connect blocks for twice its timeout
+    # more when it is garbage-collected, and prints a traceback
+    async def probe():
+        comm = await connect(address, timeout=DASK_TIMEOUT)
+        await comm.close()
+
+    def fail(exc):
+        msg = (str(exc).splitlines() or [type(exc).__name__])[0][:120]
+        if isinstance(exc, (OSError, TimeoutError)):
+            return InputError(f"--dask = {address[:80]!r}: cannot connect to a dask "
+                              f"scheduler within {DASK_TIMEOUT:g} s ({msg})")
+        return InputError(f"--dask = {address[:80]!r}: not a usable scheduler address ({msg})")
+
     try:
-        return Client(address, timeout="20s", set_as_default=False)
-    except (OSError, TimeoutError, ValueError) as exc:
-        raise InputError(f"--dask {address}: cannot connect to a scheduler ({exc})") from None
+        asyncio.run(probe())
+    except Exception as exc:  # noqa: BLE001 - a bad scheme, a refused or a silent address
+        raise fail(exc) from None
+    try:
+        return Client(address, timeout=f"{DASK_TIMEOUT:g}s", set_as_default=False)
+    except Exception as exc:  # noqa: BLE001 - something answered that is not a scheduler
+        raise fail(exc) from None
 
 
 def _run_dask(client, tasks, on_result) -> None:
@@ -1180,29 +1209,49 @@ class CampaignResult:
     worst: list = field(default_factory=list)
 
 
-#: Files of a finished campaign (removed when a new campaign starts in the same folder).
-OUTPUT_FILES = ("results.parquet", "results.csv", "summary.json", "summary.md", "run.json",
-                "figures/ecdf.png", "figures/violation_map.png")
+#: Entries a campaign writes in its folder (name -> "file" | "dir"): an earlier campaign
+#: holding any of them is refused without --overwrite or --resume.
+OWNED = {"manifest.json": "file", "results.parquet": "file", "results.csv": "file",
+         "summary.json": "file", "summary.md": "file", "run.json": "file", "chunks": "dir",
+         "figures": "dir", "worst": "dir"}
+#: Seconds a --dask connection attempt may take.
+DASK_TIMEOUT = 5.0
+#: Largest campaign [runs = samples x controllers]: the results table (~0.3 kB a run) and
+#: its CSV are assembled in memory at the end.
+MAX_RUNS = 1_000_000
 
 
-def _clear_previous(out: Path) -> None:
-    """Remove the outputs, chunks and worst-run files of an earlier campaign in ``out``
-    (only the names a campaign writes), so that no stale file outlives a new start."""
-    for name in OUTPUT_FILES:
-        (out / name).unlink(missing_ok=True)
-    for d in (out / "chunks",):
-        if d.is_dir():
-            for p in d.iterdir():
-                if _CHUNK_RE.match(p.name) or (p.name.startswith(".chunk-")
-                                               and p.name.endswith(".tmp")):
-                    p.unlink()
-    worst = out / "worst"
-    if worst.is_dir():
-        for p in worst.glob("*/rank*-sample*.*"):
-            p.unlink()
-        for p in (worst / "index.json",):
-            if p.exists():
-                p.unlink()
+def partial_dir(out) -> Path:
+    """Where an unfinished campaign into ``out`` keeps its manifest and chunks: a hidden
+    folder beside ``out`` (``.NAME.antiswing-partial``), moved to ``out`` when the
+    campaign completes; ``--resume`` continues from it after an interruption."""
+    from .outdir import nearest_existing
+
+    p = Path(os.path.abspath(out))
+    return nearest_existing(p, "--out") / f".{p.name or 'out'}.antiswing-partial"
+
+
+def validate_samples(spec: CampaignSpec, design: Design) -> None:
+    """Build every sample's scenario and controllers (and guard) as the run will, so that
+    a bad sample -- anywhere in the varied box, not only at a corner -- is refused before
+    anything is written.  With nothing varied the samples differ only by their seeds and
+    sample 0 stands for all."""
+    scenario_of = _Overrider(spec.base)
+    for i in range(design.n if design.keys else min(design.n, 1)):
+        ov = design.overrides(i)
+        try:
+            scen = scenario_of(i, ov)
+            for kind in spec.controllers:
+                scen.make_controller(kind)
+            scen.packed_guard()
+        except ValueError as exc:  # InputError, a failed design (LinAlgError), a bad value
+            msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            if not msg.startswith(f"sample {i} "):
+                where = ", ".join(f"{k}={v:.6g}" for k, v in ov.items()
+                                  if k != "simulation.seed")
+                msg = f"sample {i} ({where}): {msg}"
+            raise InputError(f"--vary: {msg} (sample {i} of {design.n}; nothing was "
+                             "written)") from None
 
 
 def _check_manifest(out: Path, doc: dict, chunk: int | None) -> int:
@@ -1260,7 +1309,8 @@ def _progress(spec: CampaignSpec, enabled: bool):
 
 def run_campaign(spec: CampaignSpec, out, resume: bool = False, dask: str | None = None,
                  keep_worst: int = 0, chunk: int | None = None, progress: bool = True,
-                 figures: bool = True) -> CampaignResult:
+                 figures: bool = True, overwrite: bool = False,
+                 validate: bool = True) -> CampaignResult:
     """Run (or continue) a campaign and write its folder (see the module docstring).
 
     Parameters
@@ -1268,11 +1318,16 @@ def run_campaign(spec: CampaignSpec, out, resume: bool = False, dask: str | None
     spec : CampaignSpec
         From :func:`build_spec`.
     out : path-like
-        Output folder (created).
+        Output folder.  The campaign runs in a hidden folder beside it
+        (:func:`partial_dir`) and is moved to ``out`` when it completes; files in ``out``
+        that a campaign does not write are never touched.  An ``out`` that holds an
+        earlier campaign is refused (:class:`InputError`) unless ``overwrite`` or
+        ``resume``.
     resume : bool
-        Continue the campaign in ``out``: completed chunks are kept, the rest is run.  A
-        different design in ``out`` is refused (:class:`InputError`); without a manifest
-        the campaign starts from scratch.
+        Continue the campaign of ``out`` (an interrupted one beside it, or a finished one
+        in it): completed chunks are kept, the rest is run.  A different design is
+        refused (:class:`InputError`); with nothing to resume the campaign starts from
+        scratch.
     dask : str, optional
         Address of a dask.distributed scheduler; chunks run on its workers.
     keep_worst : int
@@ -1284,9 +1339,16 @@ def run_campaign(spec: CampaignSpec, out, resume: bool = False, dask: str | None
         Show a progress bar on stderr.
     figures : bool
         Draw the ECDF and violation-map figures.
+    overwrite : bool
+        Replace an earlier campaign in ``out`` (and an interrupted one beside it).
+    validate : bool
+        Check every sample's scenario before anything is written
+        (:func:`validate_samples`); a caller that did so already may skip it.
+
+    Everything is validated (arguments, every sample, the dask connection) before the
+    first file is written.
     """
-    import pyarrow as pa
-    import pyarrow.parquet as pq
+    from .outdir import StagedDir, check_target
 
     if keep_worst is None:
         keep_worst = 0
@@ -1296,39 +1358,87 @@ def run_campaign(spec: CampaignSpec, out, resume: bool = False, dask: str | None
         raise InputError(f"--chunk = {chunk}: must be >= 1")
     started = time.time()
     t_start = time.perf_counter()
-    out = Path(out)
+    target = check_target(out, "--out", owned=OWNED, overwrite=overwrite or resume)
     design = make_design(spec)
+    if validate:
+        validate_samples(spec, design)
     sha = design.sha256
     doc = spec.design_doc()
     nc = len(spec.controllers)
-    manifest = out / "manifest.json"
+    partial = partial_dir(target)
+    # where the campaign runs: an interrupted one beside the target (resume), a finished
+    # one in the target (resume, in place), or a fresh hidden folder beside it
+    work = None
     resumed_from = False
-    if resume and manifest.is_file():
-        chunk_size = _check_manifest(out, doc, chunk)
-        resumed_from = True
-    else:
-        if resume:
+    if resume:
+        for where in (partial, target):
+            if (where / "manifest.json").is_file():
+                chunk_size = _check_manifest(where, doc, chunk)
+                work, resumed_from = where, True
+                break
+        else:
             print(f"antiswing: note: {out} holds no campaign to resume; starting it",
                   file=sys.stderr)
+    if work is None:
+        check_target(target, "--out", owned=OWNED, overwrite=overwrite)
+        if partial.exists() and not overwrite:
+            raise InputError(f"--out = '{out}': an interrupted campaign is in '{partial}'; "
+                             "continue it with --resume, or pass --overwrite to start over")
         chunk_size = chunk or auto_chunk(spec.n, nc, spec.periods_per_run)
-        out.mkdir(parents=True, exist_ok=True)
-        _clear_previous(out)
-        atomic_write_text(manifest, json.dumps(
-            {"format": FORMAT, "design": doc, "design_sha256": sha, "chunk": chunk_size,
-             "chunks": math.ceil(spec.n / chunk_size)}, indent=2, allow_nan=False) + "\n")
-    (out / "chunks").mkdir(parents=True, exist_ok=True)
-    for p in (out / "chunks").glob(".chunk-*.tmp"):  # left by a killed writer
-        p.unlink()
     n_chunks = math.ceil(spec.n / chunk_size)
 
     def rows_of(c):
         return (min((c + 1) * chunk_size, spec.n) - c * chunk_size) * nc
 
     done = [c for c in range(n_chunks)
-            if resumed_from and _chunk_is_complete(_chunk_path(out, c), sha, c, rows_of(c))]
+            if resumed_from and _chunk_is_complete(_chunk_path(work, c), sha, c, rows_of(c))]
     todo = [c for c in range(n_chunks) if c not in set(done)]
     tasks = _tasks(spec, design, chunk_size, todo)
-    client = _connect(dask) if dask and tasks else None
+    client = _connect(dask) if dask and tasks else None  # before anything is written
+    stage = None
+    try:
+        if work is None:
+            if partial.exists():  # --overwrite: a stale interrupted campaign
+                shutil.rmtree(partial)
+            stage = StagedDir(target, "--out", owned=OWNED, overwrite=overwrite,
+                              name=partial.name)
+            work = stage.path
+            atomic_write_text(work / "manifest.json", json.dumps(
+                {"format": FORMAT, "design": doc, "design_sha256": sha, "chunk": chunk_size,
+                 "chunks": n_chunks}, indent=2, allow_nan=False) + "\n")
+        (work / "chunks").mkdir(parents=True, exist_ok=True)
+        for p in (work / "chunks").glob(".chunk-*.tmp"):  # left by a killed writer
+            p.unlink()
+        res = _execute(spec, design, work, tasks, done, n_chunks, chunk_size, client, dask,
+                       keep_worst, progress, figures, started, t_start)
+    except BaseException:
+        if client is not None:
+            client.close()
+        # a fresh campaign that finished no chunk leaves nothing behind; finished chunks
+        # stay beside the target for --resume
+        if stage is not None and not any((work / "chunks").glob("chunk-*.parquet")):
+            stage.discard()
+        raise
+    if work != target:
+        # the partial folder becomes the target (an earlier campaign there is replaced:
+        # allowed by --overwrite, or by --resume of a campaign started with it)
+        StagedDir.adopt(work, target, "--out", owned=OWNED).commit()
+        res.out = target
+    return res
+
+
+def _execute(spec, design, out, tasks, done, n_chunks, chunk_size, client, dask, keep_worst,
+             progress, figures, started, t_start) -> CampaignResult:
+    """Run the chunks of ``tasks`` and assemble the campaign's files in ``out``."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    sha = design.sha256
+    nc = len(spec.controllers)
+
+    def rows_of(c):
+        return (min((c + 1) * chunk_size, spec.n) - c * chunk_size) * nc
+
     timing = {"pack_s": 0.0, "run_s": 0.0, "write_s": 0.0, "periods": 0}
     hosts: dict[str, int] = {}
     bar = _progress(spec, progress)
@@ -1493,10 +1603,16 @@ def campaign_cli(args) -> int:
     try:
         res = run_campaign(spec, args.out, resume=args.resume, dask=args.dask,
                            keep_worst=args.keep_worst or 0, chunk=args.chunk,
-                           progress=True)
+                           progress=True, overwrite=getattr(args, "overwrite", False))
     except KeyboardInterrupt:
-        print(f"antiswing: interrupted; the finished chunks are in {args.out}/chunks; "
-              "continue with the same command and --resume", file=sys.stderr)
+        partial = partial_dir(args.out)
+        where = partial if (partial / "manifest.json").is_file() else Path(args.out)
+        if (where / "chunks").is_dir() and any((where / "chunks").glob("chunk-*.parquet")):
+            print(f"antiswing: interrupted; the finished chunks are in {where}/chunks; "
+                  "continue with the same command and --resume", file=sys.stderr)
+        else:
+            print("antiswing: interrupted before a chunk finished; nothing was written",
+                  file=sys.stderr)
         return 130
     s = res.summary
     print(f"{spec.n} samples x {len(spec.controllers)} controllers "

@@ -116,23 +116,42 @@ def cmd_simulate(args) -> int:
 
     scen = load_scenario(args.scenario, overrides_from_args(args))
     kind = args.controller or scen.controller.kind
-    result = scen.simulate(kind)
-    summary = {"scenario": scen.name, **result.summary()}
-    if args.out:
-        out = Path(args.out)
-        stem = f"{scen.name}_{kind}_{result.mode}"
-        result.to_csv(out / f"{stem}.csv")
-        result.plot(out / f"{stem}.png")
-        from .io import atomic_write_text
+    stage = None
+    if args.out is not None:
+        from .outdir import StagedDir, check_target
 
-        atomic_write_text(out / f"{stem}.json", json_dumps(summary) + "\n")
+        stem = f"{scen.name}_{kind}_{scen.simulation.mode}"
+        owned = {f"{stem}{s}": "file" for s in (".csv", ".png", ".json")}
+        out = check_target(args.out, "--out", owned=owned, overwrite=args.overwrite)
+        stage = StagedDir(out, "--out", owned=owned, overwrite=args.overwrite)
+    with stage or _nothing():
+        # trajectories are kept only when they are written (--json alone needs the metrics)
+        result = scen.simulate(kind, record=stage is not None)
+        summary = {"scenario": scen.name, **result.summary()}
+        if stage is not None:
+            from .io import atomic_write_text
+
+            result.to_csv(stage.path / f"{stem}.csv")
+            result.plot(stage.path / f"{stem}.png")
+            atomic_write_text(stage.path / f"{stem}.json", json_dumps(summary) + "\n")
+            stage.commit()
     if args.json:
         print(json_dumps(summary))
     else:
         print_metrics(summary, f"{scen.name} / {kind} / {result.mode}")
-        if args.out:
+        if stage is not None:
             print(f"wrote {Path(args.out) / stem}.png, .csv and .json")
     return EXIT_OK if result.status == "ok" else EXIT_FAILED
+
+
+class _nothing:
+    """A context manager that does nothing (``contextlib.nullcontext`` without the import)."""
+
+    def __enter__(self):
+        return None
+
+    def __exit__(self, *exc):
+        return False
 
 
 def cmd_scenarios(args) -> int:
@@ -189,8 +208,8 @@ def cmd_design_lqr(args) -> int:
 def cmd_reproduce(args) -> int:
     from .reproduce import run_reproduce
 
-    return run_reproduce(out=Path(args.out), mode=args.mode, t_final=args.t_final,
-                         guard=args.guard)
+    return run_reproduce(out=args.out, mode=args.mode, t_final=args.t_final,
+                         guard=args.guard, overwrite=args.overwrite)
 
 
 def cmd_animate(args) -> int:
@@ -202,6 +221,14 @@ def cmd_animate(args) -> int:
 def cmd_campaign(args) -> int:
     from .campaign import campaign_cli
 
+    if args.scenario is None:
+        # `--vary a=1:2 exp1`: --vary takes one or more values and swallowed the scenario;
+        # a value without '=' cannot be a range, so it is the scenario
+        if args.vary and "=" not in args.vary[-1]:
+            args.scenario = args.vary.pop()
+        else:
+            raise InputError("antiswing campaign: the following arguments are required: "
+                             "scenario (give it before --vary, or after the last range)")
     return campaign_cli(args)
 
 
@@ -225,6 +252,11 @@ def build_parser() -> argparse.ArgumentParser:
         if seed:
             sp.add_argument("--seed", type=_seed, metavar="N")
 
+    def overwrite(sp, what="the outputs of an earlier run in DIR"):
+        sp.add_argument("--overwrite", action="store_true",
+                        help=f"replace {what} (the files this command writes; other files "
+                        "are never touched); without it such a target is refused")
+
     s = sub.add_parser("simulate", help="run one scenario and print its metrics")
     s.add_argument("scenario", help="bundled scenario name (see `antiswing scenarios`) or path")
     s.add_argument("--controller", choices=["adaptive", "active", "smc", "pd"])
@@ -232,7 +264,9 @@ def build_parser() -> argparse.ArgumentParser:
     common(s)
     s.add_argument("--guard", action="store_true",
                    help="enable the rail guard ([guard] in the scenario; sampled mode)")
-    s.add_argument("--out", metavar="DIR", help="write a PNG, the CSV and a JSON summary")
+    s.add_argument("--out", metavar="DIR", help="write a PNG, the CSV and a JSON summary "
+                   "into DIR (created; default: write nothing)")
+    overwrite(s, "earlier SCENARIO_CONTROLLER_MODE.{png,csv,json} files in DIR")
     s.add_argument("--json", action="store_true", help="print one JSON object")
     s.set_defaults(func=cmd_simulate)
 
@@ -256,6 +290,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--t-final", type=_positive_float("--t-final"), metavar="S")
     r.add_argument("--guard", action="store_true",
                    help="sampled runs with the rail guard (50 N drive limit where unset)")
+    overwrite(r)
     r.set_defaults(func=cmd_reproduce)
 
     a = sub.add_parser("animate", help="animate trolley, rope and payload on the rail")
@@ -265,19 +300,23 @@ def build_parser() -> argparse.ArgumentParser:
     common(a)
     a.add_argument("--fps", type=_positive_float("--fps"), default=25.0)
     a.add_argument("--out", required=True, metavar="FILE.gif|FILE.mp4")
+    overwrite(a, "an existing FILE")
     a.set_defaults(func=cmd_animate)
 
     c = sub.add_parser("campaign", help="paired Monte-Carlo robustness campaign")
-    c.add_argument("scenario")
+    c.add_argument("scenario", nargs="?", help="bundled scenario name or TOML path")
     c.add_argument("--n", type=int, required=True, help="number of samples")
     c.add_argument("--controllers", default="adaptive,active,smc")
-    c.add_argument("--vary", nargs="+", default=[], metavar="SECTION.KEY=LO:HI",
-                   help="varied scenario keys and their ranges")
+    c.add_argument("--vary", nargs="+", action="extend", default=[],
+                   metavar="SECTION.KEY=LO:HI",
+                   help="varied scenario keys and their ranges (several after one --vary, "
+                   "or --vary repeated)")
     c.add_argument("--sampler", choices=["lhs", "sobol"], default="lhs")
     c.add_argument("--mode", choices=["sampled"], default=None)
     common(c)
     c.add_argument("--out", default="results/campaign", metavar="DIR")
     c.add_argument("--resume", action="store_true", help="continue a killed campaign")
+    overwrite(c, "an earlier campaign in DIR")
     c.add_argument("--dask", metavar="ADDRESS", help="dask.distributed scheduler address")
     c.add_argument("--keep-worst", type=int, default=0, metavar="K",
                    help="keep trajectories of the K runs with the worst rail margin")
@@ -295,6 +334,7 @@ def build_parser() -> argparse.ArgumentParser:
     dg.add_argument("--factors", help="comma-separated subset of: rate, force_limit, encoder, "
                     "delay, jitter, friction")
     dg.add_argument("--guard", action="store_true", help="run every level with the rail guard")
+    overwrite(dg, "an earlier study in DIR")
     common(dg)
     dg.set_defaults(func=cmd_study)
     return p

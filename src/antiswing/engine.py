@@ -493,6 +493,37 @@ def _status_message(status: int, reason: int, t: float) -> str:
     return f"{STATUS_NAMES[status]} at t = {t:.6g} s: {REASON_TEXT[reason]}"
 
 
+#: Most points a run may record (one per control period, plus the start) [-]: at ~170
+#: bytes a point (state, force, telemetry, digital channels) about 0.8 GiB before the
+#: copies a CSV or a plot makes.  Continuous mode also holds its output grid (8 bytes a
+#: point) when it records nothing.
+MAX_RECORD_POINTS = 5_000_000
+
+
+def check_record_size(settings: SimulationSettings, record: bool) -> None:
+    """Refuse (one-line InputError) a run whose recording could not fit in memory."""
+    points = int(settings.n_periods) + 1
+    continuous = settings.mode == "continuous"
+    if not (record or continuous):
+        return
+    limit = MAX_RECORD_POINTS * (1 if record else 20)  # the bare grid is 20x smaller
+    if points <= limit:
+        return
+    from .errors import InputError
+
+    if record:
+        gib = points * 8 * (1 + N_STATES + 1 + N_TELEMETRY_MAX + N_DIGITAL_CHANNELS) / 2**30
+        raise InputError(
+            f"simulation.t_final / simulation.control_period = {points - 1:,} periods: "
+            f"recording {points:,} points needs {gib:.3g} GiB (limit {limit:,} points); "
+            "shorten simulation.t_final, use a coarser simulation.control_period, or keep "
+            "the metrics only (--json without --out; record=False)")
+    raise InputError(
+        f"simulation.t_final / simulation.control_period = {points - 1:,} output points in "
+        f"continuous mode need {points * 8 / 2**30:.3g} GiB (limit {limit:,}); shorten "
+        "simulation.t_final or use a coarser simulation.control_period")
+
+
 def simulate(controller: Controller, plant: PlantParams | None = None,
              friction: FrictionParams | None = None, rail: RailParams | None = None,
              initial: InitialParams | None = None, settings: SimulationSettings | None = None,
@@ -529,6 +560,7 @@ def simulate(controller: Controller, plant: PlantParams | None = None,
     rail = rail or RailParams()
     initial = initial or InitialParams()
     settings = settings or SimulationSettings()
+    check_record_size(settings, record)
     digital = pack_digital(drive or DriveParams(), sensors or SensorParams(),
                            timing or TimingParams(), settings.control_period)
     if settings.mode == "sampled":

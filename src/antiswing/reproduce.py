@@ -381,8 +381,22 @@ def terminal_tables(rows: list[dict[str, Any]]) -> list:
     return tables
 
 
+def output_names(modes) -> dict[str, str]:
+    """Every file ``run_reproduce`` writes for ``modes`` (name -> "file")."""
+    names = ["table1.csv", "table1.md", "summary.json"]
+    for case in reproduction_cases(modes):
+        names.append(f"{case.stem}.png")
+        if case.controller == "adaptive":
+            names += [f"{case.stem}_omega_hat.png", f"{case.stem}_lyapunov.png"]
+    for m in modes:
+        for variant in VARIANTS:
+            scen = EXPERIMENT_1[0] if variant == "default" else f"{EXPERIMENT_1[0]}-{variant}"
+            names.append(f"{scen}_overlay_{m}.png")
+    return dict.fromkeys(names, "file")
+
+
 def run_reproduce(out, mode: str = "both", t_final: float | None = None,
-                  guard: bool = False) -> int:
+                  guard: bool = False, overwrite: bool = False) -> int:
     """Run the reproduction and write every file into ``out``.
 
     Parameters
@@ -395,6 +409,11 @@ def run_reproduce(out, mode: str = "both", t_final: float | None = None,
         Horizon [s] of every run (default: the scenarios' 15 s).
     guard : bool
         Run the sampled cases with the rail guard (:data:`GUARD_OVERRIDES`).
+    overwrite : bool
+        Replace the files of an earlier reproduction in ``out`` (otherwise such a folder
+        is refused before anything runs; other files in it are never touched).  The
+        files are written into a temporary folder beside ``out`` and moved into place at
+        the end (:mod:`antiswing.outdir`).
 
     Returns
     -------
@@ -402,6 +421,28 @@ def run_reproduce(out, mode: str = "both", t_final: float | None = None,
         Exit code: 0 when every run completed (leaving the rail is a result, not a
         failure), 3 when some run ended ``diverged`` or ``solver_failed``.
     """
+    from rich.console import Console
+
+    from .errors import InputError
+
+    if mode not in ("both", *MODES):
+        raise InputError(f"--mode = {mode!r}: must be one of both, sampled, continuous")
+    if t_final is not None and not (math.isfinite(t_final) and t_final > 0):
+        raise InputError(f"--t-final = {t_final!r}: must be finite and > 0")
+    from .outdir import StagedDir, check_target
+
+    modes = MODES if mode == "both" else (mode,)
+    owned = output_names(modes)
+    target = check_target(out, "--out", owned=owned, overwrite=overwrite)
+    with StagedDir(target, "--out", owned=owned, overwrite=overwrite) as stage:
+        code = _reproduce_into(stage.path, modes, t_final, guard)
+        stage.commit()
+    Console().print(f"wrote {len(owned)} files to {target}")
+    return code
+
+
+def _reproduce_into(out: Path, modes, t_final, guard) -> int:
+    """The body of :func:`run_reproduce`: run every case and write into ``out``."""
     from rich.console import Console
     from rich.progress import (
         BarColumn,
@@ -412,16 +453,8 @@ def run_reproduce(out, mode: str = "both", t_final: float | None = None,
         TimeElapsedColumn,
     )
 
-    from .errors import InputError
     from .io import atomic_write_text
 
-    if mode not in ("both", *MODES):
-        raise InputError(f"--mode = {mode!r}: must be one of both, sampled, continuous")
-    if t_final is not None and not (math.isfinite(t_final) and t_final > 0):
-        raise InputError(f"--t-final = {t_final!r}: must be finite and > 0")
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    modes = MODES if mode == "both" else (mode,)
     cases = reproduction_cases(modes)
     n_overlays = len(modes) * len(VARIANTS)
     results: dict[Case, Any] = {}
@@ -481,7 +514,6 @@ def run_reproduce(out, mode: str = "both", t_final: float | None = None,
         console = Console(width=120)
     for table in terminal_tables(rows):
         console.print(table)
-    console.print(f"wrote {len(files)} files to {out}")
     failed = [r["key"] for r in runs if r["status"] != "ok"]
     if failed:
         err.print(f"[red]runs that did not complete: {', '.join(failed)}[/]")

@@ -170,9 +170,32 @@ def guard_price(unguarded, guarded, seed: int) -> dict:
     return out
 
 
+#: What a study writes in its folder (an earlier study there is refused without overwrite).
+OWNED = {"study.json": "file", "study.md": "file", "figures": "dir", "campaigns": "dir"}
+
+
+def parse_factors(text) -> list[str]:
+    """``"rate,friction"`` -> the factor names (one-line errors for an empty, unknown or
+    repeated name); None -> every factor."""
+    if text is None:
+        return list(FACTORS)
+    items = [f.strip() for f in str(text).split(",")]
+    if not any(items):
+        raise InputError(f"--factors = {str(text)[:80]!r}: empty; give a comma-separated "
+                         f"subset of {', '.join(FACTORS)}, or omit it for all of them")
+    for f in items:
+        if f not in FACTORS:
+            raise InputError(f"--factors = {str(text)[:80]!r}: {f[:40]!r} is not a factor "
+                             f"(one of {', '.join(FACTORS)})")
+    if len(set(items)) != len(items):
+        raise InputError(f"--factors = {str(text)[:80]!r}: a factor is listed twice")
+    return items
+
+
 def run_study(scenario: str, out, n: int = 200, seed: int = 0, t_final: float | None = None,
               guard: bool = False, baseline_friction: float = 0.5, factors=None,
-              overrides: dict | None = None, progress: bool = True) -> dict:
+              overrides: dict | None = None, progress: bool = True,
+              overwrite: bool = False) -> dict:
     """Run the digital study and write ``study.json``, ``study.md`` and the figures.
 
     Parameters
@@ -191,19 +214,53 @@ def run_study(scenario: str, out, n: int = 200, seed: int = 0, t_final: float | 
         Run every level twice, without and with the rail guard (both arms with F_max =
         :data:`GUARD_DRIVE_LIMIT` where the level sets none), and report the guard's
         violations and its paired price.
+    overwrite : bool
+        Replace an earlier study in ``out`` (otherwise refused).
+
+    Every level's campaign (each of its samples) is validated before anything is
+    written; the study is written into a temporary folder beside ``out`` and moved into
+    place when it is complete (:mod:`antiswing.outdir`).
     """
-    from .campaign import build_spec, run_campaign
+    from .campaign import build_spec, make_design, validate_samples
+    from .outdir import StagedDir, check_target
     from .scenario import load_scenario
 
-    if n < 2:
-        raise InputError(f"--n = {n}: the study needs at least 2 samples per level")
-    out = Path(out)
-    factors = list(factors or FACTORS)
-    for f in factors:
-        if f not in FACTORS:
-            raise InputError(f"study factor {f!r}: must be one of {', '.join(FACTORS)}")
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 2:
+        raise InputError(f"--n = {n!r}: the study needs at least 2 samples per level")
+    factors = parse_factors(",".join(factors) if isinstance(factors, (list, tuple))
+                            else factors)
     base_over = {"friction.static": baseline_friction, **(overrides or {})}
     base = load_scenario(scenario, base_over)
+    # every level's campaign, validated (each sample) before anything is written
+    plans = {}
+    for factor in factors:
+        for lev_label, _value, over in FACTORS[factor][2]:
+            level_over = {**base_over, **over}
+            if guard:
+                level_over.setdefault("drive.force_limit", GUARD_DRIVE_LIMIT)
+            arms = [build_spec(scenario, n=n, controllers=CONTROLLERS, vary=VARY, seed=seed,
+                               overrides=level_over, t_final=t_final)]
+            if guard:
+                arms.append(build_spec(scenario, n=n, controllers=CONTROLLERS, vary=VARY,
+                                       seed=seed,
+                                       overrides={**level_over, "guard.enabled": True},
+                                       t_final=t_final))
+            for spec in arms:
+                validate_samples(spec, make_design(spec))
+            plans[factor, lev_label] = arms
+    target = check_target(out, "--out", owned=OWNED, overwrite=overwrite)
+    with StagedDir(target, "--out", owned=OWNED, overwrite=overwrite) as stage:
+        results = _study_into(stage.path, base, base_over, plans, factors, n, seed, t_final,
+                              guard, progress)
+        stage.commit()
+    return results
+
+
+def _study_into(out: Path, base, base_over, plans, factors, n, seed, t_final, guard,
+                progress) -> dict:
+    """The body of :func:`run_study`: run the planned campaigns and write into ``out``."""
+    from .campaign import run_campaign
+
     results: dict = {"scenario": base.name, "samples_per_level": n, "seed": seed,
                      "baseline": base_over, "guard": guard, "vary": list(VARY),
                      "t_final": t_final or base.simulation.t_final,
@@ -212,22 +269,16 @@ def run_study(scenario: str, out, n: int = 200, seed: int = 0, t_final: float | 
         label, unit, levels = FACTORS[factor]
         rows = []
         for lev_label, value, over in levels:
-            level_over = {**base_over, **over}
-            if guard:
-                level_over.setdefault("drive.force_limit", GUARD_DRIVE_LIMIT)
             folder = out / "campaigns" / factor / _slug(lev_label)
-            spec = build_spec(scenario, n=n, controllers=CONTROLLERS, vary=VARY, seed=seed,
-                              overrides=level_over, t_final=t_final)
+            spec = plans[factor, lev_label][0]
             res = run_campaign(spec, folder / "unguarded" if guard else folder,
-                               progress=progress, figures=False)
+                               progress=progress, figures=False, validate=False)
             row = {"level": lev_label, "value": value, "overrides": over,
                    "controllers": _level_summary(res.table, res.summary)}
             if guard:
-                gspec = build_spec(scenario, n=n, controllers=CONTROLLERS, vary=VARY,
-                                   seed=seed, overrides={**level_over, "guard.enabled": True},
-                                   t_final=t_final)
+                gspec = plans[factor, lev_label][1]
                 gres = run_campaign(gspec, folder / "guarded", progress=progress,
-                                    figures=False)
+                                    figures=False, validate=False)
                 row["guarded"] = _level_summary(gres.table, gres.summary)
                 row["price"] = guard_price(res.table, gres.table, seed)
             rows.append(row)
@@ -381,10 +432,10 @@ def study_cli(args) -> int:
     for item in args.set or ():
         k, v = parse_assignment(item)
         overrides[k] = v
-    factors = args.factors.split(",") if getattr(args, "factors", None) else None
     res = run_study(args.scenario, args.out, n=args.n, seed=args.seed or 0,
-                    t_final=args.t_final, guard=args.guard, factors=factors,
-                    overrides=overrides)
+                    t_final=args.t_final, guard=args.guard,
+                    factors=parse_factors(getattr(args, "factors", None)),
+                    overrides=overrides, overwrite=getattr(args, "overwrite", False))
     print(study_markdown(res))
     print(f"wrote {args.out}/study.json, study.md, figures/ and campaigns/")
     return 0
