@@ -25,6 +25,7 @@ from antiswing.campaign import (
     MARGIN,
     build_spec,
     make_design,
+    partial_dir,
     rerun_args,
     run_campaign,
     sample_scenario,
@@ -280,7 +281,8 @@ def test_resume_after_sigkill(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "antiswing", *args, "--out", str(killed)],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             env=dict(os.environ))
-    chunks = killed / "chunks"
+    # an unfinished campaign lives beside --out and is moved there when it completes
+    chunks = partial_dir(killed) / "chunks"
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and proc.poll() is None:
         if chunks.is_dir() and any(p.suffix == ".parquet" for p in chunks.iterdir()):
@@ -291,7 +293,7 @@ def test_resume_after_sigkill(tmp_path):
     assert proc.returncode == -signal.SIGKILL, "the campaign ended before it was killed"
     n_chunks = math.ceil(n / chunk)
     have = len(list(chunks.glob("chunk-*.parquet")))
-    assert 1 <= have < n_chunks and not (killed / "results.parquet").exists()
+    assert 1 <= have < n_chunks and not killed.exists()
 
     assert main([*args, "--out", str(killed), "--resume"]) == 0
     ref = tmp_path / "ref"
@@ -299,6 +301,7 @@ def test_resume_after_sigkill(tmp_path):
     run = json.loads((killed / "run.json").read_text())
     assert run["chunks"]["resumed"] >= have and run["chunks"]["total"] == n_chunks
     assert run["chunks"]["resumed"] + run["chunks"]["computed"] == n_chunks
+    assert not partial_dir(killed).exists()
     samples = pq.read_table(killed / "results.parquet").column("sample").to_numpy()
     assert np.array_equal(samples, np.repeat(np.arange(n), 3))  # none lost, none twice
     for name in ("results.parquet", "results.csv", "summary.json"):

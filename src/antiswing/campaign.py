@@ -1250,7 +1250,7 @@ def validate_samples(spec: CampaignSpec, design: Design) -> None:
                 where = ", ".join(f"{k}={v:.6g}" for k, v in ov.items()
                                   if k != "simulation.seed")
                 msg = f"sample {i} ({where}): {msg}"
-            raise InputError(f"--vary: {msg} (sample {i} of {design.n}; nothing was "
+            raise InputError(f"campaign {msg} (sample {i} of {design.n}; nothing was "
                              "written)") from None
 
 
@@ -1356,6 +1356,9 @@ def run_campaign(spec: CampaignSpec, out, resume: bool = False, dask: str | None
         raise InputError(f"--keep-worst = {keep_worst}: must be >= 0")
     if chunk is not None and chunk < 1:
         raise InputError(f"--chunk = {chunk}: must be >= 1")
+    if dask is not None and not str(dask).strip():
+        raise InputError("--dask = '': must be a scheduler address such as "
+                         "tcp://host:8786 (or omit --dask to run here)")
     started = time.time()
     t_start = time.perf_counter()
     target = check_target(out, "--out", owned=OWNED, overwrite=overwrite or resume)

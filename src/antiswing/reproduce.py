@@ -434,6 +434,12 @@ def run_reproduce(out, mode: str = "both", t_final: float | None = None,
     modes = MODES if mode == "both" else (mode,)
     owned = output_names(modes)
     target = check_target(out, "--out", owned=owned, overwrite=overwrite)
+    from .engine import check_record_size
+    from .scenario import load_scenario
+
+    for case in reproduction_cases(modes):  # every run fits in memory, before any runs
+        over = case.overrides(t_final)
+        check_record_size(load_scenario(case.scenario, over).simulation, True)
     with StagedDir(target, "--out", owned=owned, overwrite=overwrite) as stage:
         code = _reproduce_into(stage.path, modes, t_final, guard)
         stage.commit()

@@ -229,6 +229,7 @@ def run_study(scenario: str, out, n: int = 200, seed: int = 0, t_final: float | 
         raise InputError(f"--n = {n!r}: the study needs at least 2 samples per level")
     factors = parse_factors(",".join(factors) if isinstance(factors, (list, tuple))
                             else factors)
+    target = check_target(out, "--out", owned=OWNED, overwrite=overwrite)
     base_over = {"friction.static": baseline_friction, **(overrides or {})}
     base = load_scenario(scenario, base_over)
     # every level's campaign, validated (each sample) before anything is written
@@ -248,7 +249,6 @@ def run_study(scenario: str, out, n: int = 200, seed: int = 0, t_final: float | 
             for spec in arms:
                 validate_samples(spec, make_design(spec))
             plans[factor, lev_label] = arms
-    target = check_target(out, "--out", owned=OWNED, overwrite=overwrite)
     with StagedDir(target, "--out", owned=OWNED, overwrite=overwrite) as stage:
         results = _study_into(stage.path, base, base_over, plans, factors, n, seed, t_final,
                               guard, progress)
