@@ -191,7 +191,7 @@ def _campaign(out, *extra, n="3"):
 #: 11 varied keys: beyond MAX_CORNER_KEYS only the all-low and all-high corners are
 #: checked by build_spec, and both satisfy jitter < control_period; inside the box
 #: some samples do not.
-INTERIOR = ["timing.jitter=0:0.0015", "simulation.control_period=0.001:0.002",
+INTERIOR = ["timing.jitter=0:0.0009", "simulation.control_period=0.0005:0.001",
             "plant.payload_mass=0.9:1.1", "plant.rope_length=0.7:0.9",
             "plant.trolley_mass=6.5:7.5", "friction.static=4:5", "initial.swing_deg=0:1",
             "initial.swing_rate_deg_s=0:1", "sensors.angle_noise_deg=0:0.01",
@@ -201,7 +201,7 @@ INTERIOR = ["timing.jitter=0:0.0015", "simulation.control_period=0.001:0.002",
 def test_interior_of_the_box_is_checked_sample_by_sample():
     from antiswing.campaign import build_spec, make_design, validate_samples
 
-    spec = build_spec("exp1", n=8, controllers="smc", vary=INTERIOR, seed=1, t_final=0.2)
+    spec = build_spec("exp1", n=16, controllers="smc", vary=INTERIOR, seed=4, t_final=0.2)
     design = make_design(spec)
     j, t = design.keys.index("timing.jitter"), design.keys.index("simulation.control_period")
     bad = np.flatnonzero(design.values[:, j] >= design.values[:, t])
@@ -223,8 +223,9 @@ def test_an_earlier_campaign_survives_every_refused_run(tmp_path, capsys):
         (_campaign(prior, "--overwrite", "--dask", "tcp://127.0.0.1:9"),
          ["--dask", "'tcp://127.0.0.1:9'", "cannot connect"]),
         (_campaign(prior, "--overwrite", "--dask", "foo://x"), ["--dask", "'foo://x'"]),
-        ([*_campaign(prior, "--overwrite", n="8")[:-2], "--vary", *INTERIOR, "--out",
-          str(prior)], ["campaign sample", "timing.jitter"]),
+        (["campaign", "exp1", "--n", "16", "--t-final", "0.2", "--seed", "4", "--controllers",
+          "smc", "--vary", *INTERIOR, "--out", str(prior), "--overwrite"],
+         ["campaign sample", "timing.jitter"]),
         (_campaign(prior, "--overwrite", "--set", "controller.smc.alpha_21=0.9"),
          ["controller.smc.alpha_21 = 0.9"]),
         (_campaign(prior, "--overwrite", "--keep-worst", "-1"), ["--keep-worst"]),

@@ -1246,12 +1246,15 @@ def validate_samples(spec: CampaignSpec, design: Design) -> None:
             scen.packed_guard()
         except ValueError as exc:  # InputError, a failed design (LinAlgError), a bad value
             msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-            if not msg.startswith(f"sample {i} "):
-                where = ", ".join(f"{k}={v:.6g}" for k, v in ov.items()
-                                  if k != "simulation.seed")
-                msg = f"sample {i} ({where}): {msg}"
-            raise InputError(f"campaign {msg} (sample {i} of {design.n}; nothing was "
-                             "written)") from None
+            if msg.startswith(f"sample {i} (") and "): " in msg:  # from _Overrider
+                msg = msg.split("): ", 1)[1]
+            # the varied values the message is about (else the first few), shortly
+            keys = [k for k in design.keys if k in msg] or list(design.keys[:3])
+            where = ", ".join(f"{k}={ov[k]:.6g}" for k in keys)
+            if len(keys) < len(design.keys):
+                where += ", ..."
+            raise InputError(f"campaign sample {i} of {design.n} ({where}): {msg}; nothing "
+                             "was written") from None
 
 
 def _check_manifest(out: Path, doc: dict, chunk: int | None) -> int:
