@@ -136,6 +136,8 @@ CORPUS = [
     (["campaign", "exp1", "--n", "1000000000", "--out", "c"],
      ["--n", "1000000000", "1,000,000 runs", "333,333"]),
     (["campaign", "exp1", "--n", "0", "--out", "c"], ["--n", "0"]),
+    (["campaign", "exp1", "--n", "2", "--t-final", "1e5", "--keep-worst", "1", "--out", "c"],
+     ["campaign sample 0 of 2: simulation.t_final", "GiB"]),
     (["campaign", "exp1", "--n", "2", *T, "--chunk", "0", "--out", "c"], ["--chunk", "0"]),
     (["campaign", "exp1", "--n", "2", *T, "--dask", "foo://x", "--out", "c"],
      ["--dask", "'foo://x'", "unknown address scheme"]),
@@ -262,6 +264,23 @@ def test_vary_before_the_scenario_is_accepted(tmp_path, capsys):
     args = build_parser().parse_args(["campaign", "exp1", "--n", "2", "--vary", VARY,
                                       "--vary", "plant.rope_length=0.5:1"])
     assert args.vary == [VARY, "plant.rope_length=0.5:1"]
+
+
+def test_campaign_into_the_current_folder_keeps_its_files(tmp_path, monkeypatch, capsys):
+    """`--out .`: the campaign's files are added beside the user's, none of which change
+    (the old `--out ''` overwrote files in the current folder)."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "summary.txt").write_text("mine\n")
+    (tmp_path / "data").mkdir()
+    (tmp_path / "data" / "x.csv").write_text("1,2\n")
+    before = snapshot(tmp_path)
+    assert main(["campaign", "exp1", "--n", "2", "--t-final", "0.1", "--controllers", "pd",
+                 "--out", "."]) == 0
+    after = snapshot(tmp_path)
+    assert {k: v for k, v in after.items() if k in before} == before
+    assert {"results.csv", "manifest.json", "summary.json"} <= set(after)
+    assert not any("antiswing" in k for k in after)  # no temporary left
+    assert not any("antiswing" in p.name for p in tmp_path.parent.iterdir())
 
 
 def test_interrupted_campaign_before_any_chunk_leaves_nothing(tmp_path, capsys, monkeypatch):

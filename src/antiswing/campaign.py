@@ -1231,11 +1231,14 @@ def partial_dir(out) -> Path:
     return nearest_existing(p, "--out") / f".{p.name or 'out'}.antiswing-partial"
 
 
-def validate_samples(spec: CampaignSpec, design: Design) -> None:
+def validate_samples(spec: CampaignSpec, design: Design, record: bool = False) -> None:
     """Build every sample's scenario and controllers (and guard) as the run will, so that
     a bad sample -- anywhere in the varied box, not only at a corner -- is refused before
     anything is written.  With nothing varied the samples differ only by their seeds and
-    sample 0 stands for all."""
+    sample 0 stands for all.  With ``record`` (``--keep-worst``), each sample's recording
+    must fit too (:func:`antiswing.engine.check_record_size`)."""
+    from .engine import check_record_size
+
     scenario_of = _Overrider(spec.base)
     for i in range(design.n if design.keys else min(design.n, 1)):
         ov = design.overrides(i)
@@ -1244,6 +1247,8 @@ def validate_samples(spec: CampaignSpec, design: Design) -> None:
             for kind in spec.controllers:
                 scen.make_controller(kind)
             scen.packed_guard()
+            if record:
+                check_record_size(scen.simulation, True)
         except ValueError as exc:  # InputError, a failed design (LinAlgError), a bad value
             msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             if msg.startswith(f"sample {i} (") and "): " in msg:  # from _Overrider
@@ -1253,7 +1258,8 @@ def validate_samples(spec: CampaignSpec, design: Design) -> None:
             where = ", ".join(f"{k}={ov[k]:.6g}" for k in keys)
             if len(keys) < len(design.keys):
                 where += ", ..."
-            raise InputError(f"campaign sample {i} of {design.n} ({where}): {msg}; nothing "
+            where = f" ({where})" if where else ""
+            raise InputError(f"campaign sample {i} of {design.n}{where}: {msg}; nothing "
                              "was written") from None
 
 
@@ -1367,7 +1373,7 @@ def run_campaign(spec: CampaignSpec, out, resume: bool = False, dask: str | None
     target = check_target(out, "--out", owned=OWNED, overwrite=overwrite or resume)
     design = make_design(spec)
     if validate:
-        validate_samples(spec, design)
+        validate_samples(spec, design, record=keep_worst > 0)
     sha = design.sha256
     doc = spec.design_doc()
     nc = len(spec.controllers)

@@ -55,8 +55,10 @@ def target_path(text, flag: str) -> Path:
 
 
 def nearest_existing(path: Path, flag: str) -> Path:
-    """The nearest existing ancestor of ``path`` (a folder; a file there is refused)."""
-    anc = path.parent if str(path.parent) else Path(".")
+    """The nearest existing ancestor of ``path`` (a folder; a file there is refused).
+
+    Taken on the absolute path, so that the ancestor of ``.`` is the real parent."""
+    anc = Path(os.path.abspath(path)).parent
     while True:
         try:
             exists = anc.exists()
@@ -165,10 +167,20 @@ class StagedDir:
         self.owned = dict(owned or {})
         self.overwrite = overwrite
         self.anchor = nearest_existing(self.target, flag)
+        base = Path(os.path.abspath(self.target)).name or "out"
         try:
             if name is None:
-                self.path = Path(tempfile.mkdtemp(
-                    prefix=f".{self.target.name or 'out'}.{STAGE_TAG}-", dir=self.anchor))
+                try:
+                    self.path = Path(tempfile.mkdtemp(prefix=f".{base}.{STAGE_TAG}-",
+                                                      dir=self.anchor))
+                except OSError:
+                    if not self.target.is_dir():
+                        raise
+                    # a writable folder in a read-only parent (``--out .``): stage inside
+                    # it; commit moves the entries out of the stage
+                    self.anchor = self.target
+                    self.path = Path(tempfile.mkdtemp(prefix=f".{STAGE_TAG}-",
+                                                      dir=self.target))
             else:
                 self.path = self.anchor / name
                 self.path.mkdir()
