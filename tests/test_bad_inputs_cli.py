@@ -389,3 +389,19 @@ def test_empty_out_end_to_end(tmp_path):
         assert proc.returncode == 2 and "--out = ''" in proc.stderr
         assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr
     assert snapshot(tmp_path) == before
+
+
+def test_dask_not_installed_names_the_extra(tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "distributed", None)  # `import distributed` fails
+    code, out, err = run(_campaign(tmp_path / "c", "--dask", "tcp://127.0.0.1:8786"), capsys)
+    assert_refused(code, out, err, ["--dask", "antiswing[campaign]"])
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_pyarrow_is_a_base_dependency():
+    import tomllib
+
+    meta = tomllib.loads((Path(__file__).resolve().parents[1] / "pyproject.toml").read_text())
+    base = [d.split(">")[0].split("=")[0].strip() for d in meta["project"]["dependencies"]]
+    assert "pyarrow" in base
+    assert all("pyarrow" not in d for d in meta["project"]["optional-dependencies"]["campaign"])

@@ -71,7 +71,8 @@ def nearest_existing(path: Path, flag: str) -> Path:
             break
         anc = anc.parent
     if not anc.is_dir():
-        raise InputError(f"{flag} = '{_show(path)}': '{_show(anc)}' is a file, not a folder")
+        shown = anc if Path(path).is_absolute() else os.path.relpath(anc)
+        raise InputError(f"{flag} = '{_show(path)}': '{_show(shown)}' is a file, not a folder")
     return anc
 
 
