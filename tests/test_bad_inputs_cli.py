@@ -29,13 +29,17 @@ VARY = "plant.payload_mass=0.5:3"
 
 
 def snapshot(root: Path) -> dict:
-    """Every entry under ``root`` (hidden ones too): folders by name, files by digest."""
+    """Every entry under ``root`` (hidden ones too): folders by name, files by digest,
+    symbolic links by where they point."""
     out = {}
     for dirpath, dirnames, filenames in os.walk(root):
         for d in dirnames:
             out[os.path.relpath(os.path.join(dirpath, d), root)] = "dir"
         for f in filenames:
             p = os.path.join(dirpath, f)
+            if os.path.islink(p):
+                out[os.path.relpath(p, root)] = "link -> " + os.readlink(p)
+                continue
             with open(p, "rb") as fh:
                 out[os.path.relpath(p, root)] = hashlib.sha256(fh.read()).hexdigest()
     return out
@@ -77,6 +81,7 @@ def ws(tmp_path, monkeypatch):
     rep.mkdir()
     (rep / "table1.csv").write_text("earlier\n")
     (tmp_path / "earlier.gif").write_bytes(b"GIF89a earlier")
+    (tmp_path / "dangling").symlink_to(tmp_path / "no-such-target")
     study = tmp_path / "prior-study"
     study.mkdir()
     (study / "study.json").write_text("{}\n")
@@ -92,6 +97,9 @@ CORPUS = [
     (["simulate", "exp1", *T, "--out", "afile/sub"], ["--out", "'afile/sub'", "'afile' is a file"]),
     (["simulate", "exp1", *T, "--out", PROC], ["--out", PROC, "cannot write"]),
     (["simulate", "exp1", *T, "--out", ""], ["--out", "''", "empty"]),
+    (["simulate", "exp1", *T, "--out", "dangling"], ["--out", "'dangling'", "broken"]),
+    (["campaign", "exp1", "--n", "2", *T, "--out", "dangling"], ["--out", "broken"]),
+    (["animate", "exp1", *T, "--out", "dangling"], ["--out", "broken"]),
     (["simulate", "exp1", *T, "--out", "figdir"], ["--out", "exp1_adaptive_sampled.png",
                                                    "in the way"]),
     (["simulate", "exp1", *T, "--out", "prior-sim"], ["--out", "prior-sim", "earlier run",

@@ -104,6 +104,8 @@ def check_target(path, flag: str, kind: str = "dir", owned: dict | None = None,
     """
     p = target_path(path, flag)
     nearest_existing(p, flag)
+    if p.is_symlink() and not p.exists():
+        raise InputError(f"{flag} = '{_show(p)}': is a broken symbolic link")
     if kind == "file":
         if p.is_dir():
             raise InputError(f"{flag} = '{_show(p)}': is a folder; give a file name")
