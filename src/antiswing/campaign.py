@@ -1216,8 +1216,8 @@ OWNED = {"manifest.json": "file", "results.parquet": "file", "results.csv": "fil
          "figures": "dir", "worst": "dir"}
 #: Seconds a --dask connection attempt may take.
 DASK_TIMEOUT = 5.0
-#: Largest campaign [runs = samples x controllers]: the results table (~0.3 kB a run) and
-#: its CSV are assembled in memory at the end.
+#: Largest campaign [runs = samples x controllers]: the results table (~0.24 kB a run) and
+#: its CSV (~0.25 kB a run) are assembled in memory at the end (~0.5 GB at the limit).
 MAX_RUNS = 1_000_000
 
 
