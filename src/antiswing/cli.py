@@ -285,7 +285,8 @@ def build_parser() -> argparse.ArgumentParser:
     lq.set_defaults(func=cmd_design_lqr)
 
     r = sub.add_parser("reproduce", help="reproduce Table 1 and Figs. 2-7 of the paper")
-    r.add_argument("--out", default="results/reproduce", metavar="DIR")
+    r.add_argument("--out", default="results/reproduce", metavar="DIR",
+                   help="output folder (default results/reproduce)")
     r.add_argument("--mode", choices=["continuous", "sampled", "both"], default="both")
     r.add_argument("--t-final", type=_positive_float("--t-final"), metavar="S")
     r.add_argument("--guard", action="store_true",
@@ -305,19 +306,24 @@ def build_parser() -> argparse.ArgumentParser:
 
     c = sub.add_parser("campaign", help="paired Monte-Carlo robustness campaign")
     c.add_argument("scenario", nargs="?", help="bundled scenario name or TOML path")
-    c.add_argument("--n", type=int, required=True, help="number of samples")
+    c.add_argument("--n", type=int, required=True,
+                   help="number of samples (samples x controllers at most 1,000,000)")
     c.add_argument("--controllers", default="adaptive,active,smc")
     c.add_argument("--vary", nargs="+", action="extend", default=[],
                    metavar="SECTION.KEY=LO:HI",
                    help="varied scenario keys and their ranges (several after one --vary, "
-                   "or --vary repeated)")
+                   "or --vary repeated; the scenario may follow the last range)")
     c.add_argument("--sampler", choices=["lhs", "sobol"], default="lhs")
     c.add_argument("--mode", choices=["sampled"], default=None)
     common(c)
-    c.add_argument("--out", default="results/campaign", metavar="DIR")
+    c.add_argument("--out", default="results/campaign", metavar="DIR",
+                   help="output folder (default results/campaign); the campaign runs in "
+                   ".DIR.antiswing-partial beside it and is moved there when complete")
     c.add_argument("--resume", action="store_true", help="continue a killed campaign")
     overwrite(c, "an earlier campaign in DIR")
-    c.add_argument("--dask", metavar="ADDRESS", help="dask.distributed scheduler address")
+    c.add_argument("--dask", metavar="ADDRESS",
+                   help="dask.distributed scheduler address, e.g. tcp://host:8786 (the "
+                   "[campaign] extra; refused if it does not answer within 5 s)")
     c.add_argument("--keep-worst", type=int, default=0, metavar="K",
                    help="keep trajectories of the K runs with the worst rail margin")
     c.add_argument("--chunk", type=int, default=None, help="samples per checkpoint chunk")
@@ -329,7 +335,8 @@ def build_parser() -> argparse.ArgumentParser:
     stsub.required = True
     dg = stsub.add_parser("digital", help="where the rail guarantee breaks in a digital loop")
     dg.add_argument("scenario")
-    dg.add_argument("--out", default="results/study-digital", metavar="DIR")
+    dg.add_argument("--out", default="results/study-digital", metavar="DIR",
+                    help="output folder (default results/study-digital)")
     dg.add_argument("--n", type=int, default=200, help="samples per configuration")
     dg.add_argument("--factors", help="comma-separated subset of: rate, force_limit, encoder, "
                     "delay, jitter, friction")
