@@ -78,7 +78,6 @@ MAX_CORNER_KEYS = 10
 DESIGN_STREAM = 2**32 - 1
 BOOTSTRAP_STREAM = 2**32 - 2
 
-_CHUNK_RE = re.compile(r"^chunk-(\d{5,})\.parquet$")
 
 
 # ----------------------------------------------------------------------------- spec
@@ -1388,14 +1387,14 @@ def run_campaign(spec: CampaignSpec, out, resume: bool = False, dask: str | None
                 chunk_size = _check_manifest(where, doc, chunk)
                 work, resumed_from = where, True
                 break
-        else:
-            print(f"antiswing: note: {out} holds no campaign to resume; starting it",
-                  file=sys.stderr)
     if work is None:
         check_target(target, "--out", owned=OWNED, overwrite=overwrite)
         if partial.exists() and not overwrite:
             raise InputError(f"--out = '{out}': an interrupted campaign is in '{partial}'; "
                              "continue it with --resume, or pass --overwrite to start over")
+        if resume:
+            print(f"antiswing: note: {out} holds no campaign to resume; starting it",
+                  file=sys.stderr)
         chunk_size = chunk or auto_chunk(spec.n, nc, spec.periods_per_run)
     n_chunks = math.ceil(spec.n / chunk_size)
 
