@@ -79,7 +79,6 @@ DESIGN_STREAM = 2**32 - 1
 BOOTSTRAP_STREAM = 2**32 - 2
 
 
-
 # ----------------------------------------------------------------------------- spec
 
 @dataclass(frozen=True)
