@@ -413,3 +413,23 @@ def test_pyarrow_is_a_base_dependency():
     base = [d.split(">")[0].split("=")[0].strip() for d in meta["project"]["dependencies"]]
     assert "pyarrow" in base
     assert all("pyarrow" not in d for d in meta["project"]["optional-dependencies"]["campaign"])
+
+
+def test_sigterm_mid_run_leaves_nothing(tmp_path):
+    """A terminated run unwinds like Ctrl-C: its temporary folder beside --out goes."""
+    import signal
+    import time
+
+    proc = subprocess.Popen([sys.executable, "-m", "antiswing", "simulate", "exp1",
+                             "--t-final", "600", "--out", str(tmp_path / "res")],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None \
+            and not any(tmp_path.iterdir()):
+        time.sleep(0.005)
+    assert proc.poll() is None, "the run ended before it could be terminated"
+    assert [p.name.startswith(".res.antiswing-tmp-") for p in tmp_path.iterdir()] == [True]
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 128 + signal.SIGTERM, err
+    assert list(tmp_path.iterdir()) == []

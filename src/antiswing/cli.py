@@ -347,8 +347,20 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _on_sigterm(signum, frame):
+    # unwinds like Ctrl-C: the temporary output folders and files are removed on the way
+    raise SystemExit(128 + signum)
+
+
 def main(argv=None) -> int:
+    import signal
+    import threading
+
     parser = build_parser()
+    previous = None
+    if threading.current_thread() is threading.main_thread() \
+            and signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         args = parser.parse_args(argv)
         return args.func(args)
@@ -359,6 +371,9 @@ def main(argv=None) -> int:
         return EXIT_INPUT
     except BrokenPipeError:
         return EXIT_OK
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":  # pragma: no cover
