@@ -40,8 +40,8 @@ FLOAT_FIELDS = {
     FrictionParams: ["static", "quadratic", "smoothing"],
     ModelParams: ["trolley_mass", "payload_mass", "rope_length", "gravity", "pivot_damping",
                   "smoothing"],
-    RailParams: ["distance", "limit", "hard_stop"],
-    InitialParams: ["swing_deg", "swing_rate_deg_s"],
+    RailParams: ["distance", "limit", "hard_stop", "target_position"],
+    InitialParams: ["swing_deg", "swing_rate_deg_s", "position", "velocity"],
     SimulationSettings: ["t_final", "control_period", "rtol", "atol", "max_swing_deg"],
 }
 ALL_MODELS = [*FLOAT_FIELDS, Disturbance]
@@ -92,6 +92,10 @@ def test_strictly_positive_fields(cls, name):
     # where a model-level rule adds more (rail limit vs distance)
     if cls is RailParams:
         assert RailParams(distance=1e-3, limit=1e-3).limit == 1e-3
+    elif cls is SimulationSettings and name in ("t_final", "control_period"):
+        # control_period <= t_final and a bounded step count: both tiny is one period
+        s = SimulationSettings(t_final=1e-300, control_period=1e-300)
+        assert (getattr(s, name), s.n_periods) == (1e-300, 1)
     else:
         assert getattr(make(cls, **{name: 1e-300}), name) == 1e-300
 
@@ -167,8 +171,11 @@ def test_n_periods_rounds_instead_of_truncating():
     # 15 / 1e-3 = 14999.999999999998 in floating point: truncation would lose a period
     assert SimulationSettings(t_final=15.0, control_period=1e-3).n_periods == 15000
     assert SimulationSettings(t_final=0.3, control_period=0.1).n_periods == 3
-    # never zero periods
-    assert SimulationSettings(t_final=1e-4, control_period=1e-3).n_periods == 1
+    # never zero periods: a horizon shorter than one period is refused, one period is one
+    assert SimulationSettings(t_final=1e-3, control_period=1e-3).n_periods == 1
+    with pytest.raises(ValidationError, match="control_period = 0.001 s: must be <= "
+                                              "simulation.t_final = 0.0001 s"):
+        SimulationSettings(t_final=1e-4, control_period=1e-3)
 
 
 # ----------------------------------------------------------------------------------------
@@ -201,8 +208,10 @@ def test_rail_derived_properties():
     assert r2.stop == 2.0
     # the paper's rail: 0.302 - 0.3 in floating point is 2 mm to ~1e-17 m
     assert RailParams().clearance == pytest.approx(0.002, abs=1e-15)
-    # properties, not fields (never serialized, never settable from input)
-    assert set(RailParams.model_fields) == {"distance", "limit", "hard_stop"}
+    # properties, not fields (never serialized, never settable from input); the optional
+    # key `target` (field target_position) overrides the default x_f = +p_d/2
+    assert set(RailParams.model_fields) == {"distance", "limit", "hard_stop",
+                                            "target_position"}
 
 
 def test_initial_state_and_packing():

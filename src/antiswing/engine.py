@@ -31,7 +31,7 @@ import numpy as np
 from numba import prange
 
 from ._jit import kernel, parallel_kernel
-from .controllers.base import Controller
+from .controllers.base import BuiltinController, Controller
 from .controllers.dispatch import (
     N_INTERNAL_MAX,
     N_TELEMETRY_MAX,
@@ -59,12 +59,16 @@ from .digital import (
 from .dynamics import accelerations, plant_constants, rk4_step, rk4_step_c
 from .guard import GP_ON, N_GUARD_WORK, guard_check_truth, guard_filter, guard_off
 from .metrics import N_METRICS, metrics_init, metrics_update, summarize
+from .errors import InputError, short_repr
 from .params import (
+    Disturbance,
     FrictionParams,
     InitialParams,
+    ModelParams,
     PlantParams,
     RailParams,
     SimulationSettings,
+    build,
     initial_state,
     pack_plant,
 )
@@ -81,8 +85,10 @@ REASON_NONFINITE_STATE = 1
 REASON_HARD_STOP = 2
 REASON_SWING_LIMIT = 3
 REASON_NONFINITE_FORCE = 4
+REASON_NONFINITE_RATE = 5
 REASON_TEXT = ("", "non-finite state", "|x| reached the hard stop",
-               "|theta| reached max_swing_deg", "non-finite control force")
+               "|theta| reached max_swing_deg", "non-finite control force",
+               "non-finite internal rate dz/dt of the controller")
 
 
 @kernel
@@ -493,11 +499,14 @@ def _status_message(status: int, reason: int, t: float) -> str:
     return f"{STATUS_NAMES[status]} at t = {t:.6g} s: {REASON_TEXT[reason]}"
 
 
-def simulate(controller: Controller, plant: PlantParams | None = None,
-             friction: FrictionParams | None = None, rail: RailParams | None = None,
-             initial: InitialParams | None = None, settings: SimulationSettings | None = None,
+def simulate(controller: Controller, plant: PlantParams | dict | None = None,
+             friction: FrictionParams | dict | None = None,
+             rail: RailParams | dict | None = None,
+             initial: InitialParams | dict | None = None,
+             settings: SimulationSettings | dict | None = None,
              disturbances=(), record: bool = True, scenario=None, drive=None, sensors=None,
-             timing=None, guard=None) -> SimulationResult:
+             timing=None, guard=None, model: ModelParams | dict | None = None
+             ) -> SimulationResult:
     """Simulate the crane under ``controller``.
 
     The run starts from the controller's initial internal state (as after ``reset()``);
@@ -507,28 +516,45 @@ def simulate(controller: Controller, plant: PlantParams | None = None,
     ----------
     controller : Controller
         A built-in controller (compiled loop) or any :class:`Controller` subclass.
-    plant, friction : PlantParams, FrictionParams
+    plant, friction : PlantParams, FrictionParams or dict
         The true crane (defaults: the paper's testbed and the default friction).
-    rail : RailParams
-        Start -p_d/2, target +p_d/2, limit chi, hard stop.
-    initial : InitialParams
-        Initial swing.
-    settings : SimulationSettings
+    rail : RailParams or dict
+        Limit chi, target x_f (default +p_d/2), default start -p_d/2, hard stop.  It is
+        the one rail of the run: a built-in controller built without a rail is handed this
+        one; one built with a different rail is refused (:class:`InputError`).  Without
+        ``rail`` here, the controller's rail (or the default) is used by both.
+    initial : InitialParams or dict
+        Initial position, velocity and swing.
+    settings : SimulationSettings or dict
         Mode, horizon, control period, integrator settings.
-    disturbances : sequence of Disturbance
+    disturbances : sequence of Disturbance or dict
         Swing kicks.
     record : bool
         Keep trajectories (otherwise only metrics).
-    drive, sensors, timing : DriveParams, SensorParams, TimingParams, optional
+    drive, sensors, timing : DriveParams, SensorParams, TimingParams or dict, optional
         Digital-loop realism (sampled mode only; ideal when omitted).
     guard : optional
         Packed rail guard (sampled mode only).
+    model : ModelParams or dict, optional
+        The nominal model a built-in controller knows, handed over like ``rail``; default
+        the controller's own when it was built with one, else the true plant's values
+        (with the friction's ``smoothing``), as a scenario's ``[model]`` defaults.
+
+    Raises
+    ------
+    InputError
+        A bad argument (named), a rail or model that contradicts the controller's, or a
+        Python controller whose ``law`` returns something other than ``(force, rate)``.
     """
-    plant = plant or PlantParams()
-    friction = friction or FrictionParams()
-    rail = rail or RailParams()
-    initial = initial or InitialParams()
-    settings = settings or SimulationSettings()
+    plant = _arg(plant, PlantParams, "plant")
+    friction = _arg(friction, FrictionParams, "friction")
+    initial = _arg(initial, InitialParams, "initial")
+    settings = _arg(settings, SimulationSettings, "settings")
+    drive = None if drive is None else _arg(drive, DriveParams, "drive")
+    sensors = None if sensors is None else _arg(sensors, SensorParams, "sensors")
+    timing = None if timing is None else _arg(timing, TimingParams, "timing")
+    disturbances = _disturbances(disturbances)
+    controller, rail = bind_controller(controller, rail, model, plant, friction)
     digital = pack_digital(drive or DriveParams(), sensors or SensorParams(),
                            timing or TimingParams(), settings.control_period)
     if settings.mode == "sampled":
@@ -536,8 +562,6 @@ def simulate(controller: Controller, plant: PlantParams | None = None,
                                 disturbances, record, drive, sensors, timing, guard)
     else:
         if digital[DG_ON] != 0.0 or guard is not None:
-            from .errors import InputError
-
             raise InputError("simulation.mode = 'continuous': the drive, sensor, timing and "
                              "guard models exist only in sampled mode")
         res = _simulate_continuous(controller, pack_plant(plant, friction),
@@ -545,6 +569,83 @@ def simulate(controller: Controller, plant: PlantParams | None = None,
                                    disturbances, record)
     res.scenario = scenario
     return res
+
+
+def _arg(value, cls, name: str):
+    """An argument of :func:`simulate` as a ``cls``: None is the default, a dict is
+    validated (errors name ``name.key``), anything else is refused naming ``name``."""
+    if value is None:
+        return cls()
+    if isinstance(value, cls):
+        return value
+    if isinstance(value, dict):
+        return build(cls, value, name)
+    raise InputError(f"simulate({name}=...): must be a {cls.__name__} or a dict of its "
+                     f"fields, not {type(value).__name__} {short_repr(value)}")
+
+
+def _disturbances(items) -> tuple:
+    if items is None:
+        return ()
+    if isinstance(items, (Disturbance, dict)):
+        items = (items,)
+    if not isinstance(items, (list, tuple)):
+        raise InputError(f"simulate(disturbances=...): must be a list of Disturbance (or "
+                         f"dicts), not {type(items).__name__} {short_repr(items)}")
+    return tuple(_arg(d, Disturbance, f"disturbance[{i}]") for i, d in enumerate(items))
+
+
+def bind_controller(controller, rail, model, plant: PlantParams, friction: FrictionParams):
+    """The controller to run and the run's rail: one source of truth for both.
+
+    A built-in controller built without a rail (nominal model) is handed the simulation's
+    (a copy; ``controller`` is not modified).  One built with an explicit rail (model)
+    that differs from an explicit ``rail`` (``model``) here is an :class:`InputError`
+    naming both.  Without ``rail``, the controller's rail is the run's.
+    """
+    if isinstance(controller, type) and issubclass(controller, Controller):
+        raise InputError(f"simulate(controller={controller.__name__}): pass an instance, "
+                         f"e.g. {controller.__name__}()")
+    if not isinstance(controller, Controller):
+        raise InputError(f"simulate(controller=...): must be a Controller (a built-in one or "
+                         f"a subclass of antiswing.Controller), not {type(controller).__name__}"
+                         f" {short_repr(controller)}")
+    rail = None if rail is None else _arg(rail, RailParams, "rail")
+    model = None if model is None else _arg(model, ModelParams, "model")
+    if not isinstance(controller, BuiltinController):
+        return controller, rail if rail is not None else RailParams()
+    new_rail = new_model = None
+    if controller.rail_given:
+        if rail is not None and rail != controller.rail:
+            raise InputError(
+                f"the {controller.name} controller was built with rail = "
+                f"{_brief(controller.rail)} but the simulation has rail = {_brief(rail)}: "
+                "give the rail once (to simulate, or to the controller)")
+        rail = controller.rail
+    else:
+        rail = rail if rail is not None else RailParams()
+        if rail != controller.rail:
+            new_rail = rail
+    if controller.model_given:
+        if model is not None and model != controller.model:
+            raise InputError(
+                f"the {controller.name} controller was built with model = "
+                f"{_brief(controller.model)} but the simulation has model = {_brief(model)}: "
+                "give the nominal model once (to simulate, or to the controller)")
+    else:
+        if model is None:
+            model = ModelParams(**plant.model_dump(), smoothing=friction.smoothing)
+        if model != controller.model:
+            new_model = model
+    if new_rail is not None or new_model is not None:
+        controller = controller.with_context(rail=new_rail, model=new_model)
+    return controller, rail
+
+
+def _brief(obj) -> str:
+    """``RailParams(distance=0.4, limit=0.302)``: the fields that are set."""
+    fields = ", ".join(f"{k}={v!r}" for k, v in obj.model_dump(exclude_none=True).items())
+    return short_repr(f"{type(obj).__name__}({fields})", 160)[1:-1]
 
 
 def _internal0(controller: Controller) -> np.ndarray:
@@ -597,7 +698,9 @@ def pack_run(controller: Controller, plant: PlantParams, friction: FrictionParam
     PRNG state comes from ``settings.seed``; ``guard`` is a packed guard array or None.
     """
     if controller.kind_id is None:
-        raise ValueError("only built-in controllers run in the compiled loop")
+        raise InputError(f"controller '{controller.name}': only built-in controllers run in "
+                         "the compiled loop (batches, campaigns)")
+    controller, rail = bind_controller(controller, rail, None, plant, friction)
     T = settings.control_period
     _, kick_period, kick_rate = _kick_schedule(disturbances, plant, T)
     z0 = _internal0(controller)
@@ -690,8 +793,6 @@ def _simulate_sampled(controller, plant, friction, rail, initial, settings, dist
     else:
         if pack_digital(drive or DriveParams(), sensors or SensorParams(),
                         timing or TimingParams(), T)[DG_ON] != 0.0 or guard is not None:
-            from .errors import InputError
-
             raise InputError("drive, sensor, timing and guard models need a built-in "
                              "controller (they live in the compiled loop)")
         digital_on = False
@@ -719,6 +820,47 @@ def _simulate_sampled(controller, plant, friction, rail, initial, settings, dist
         info={"internal_final": z_final, "accumulator": acc, "periods": int(n)})
 
 
+class _LawDiverged(Exception):
+    """Raised inside the ODE right side when a Python law's force or rate is not finite."""
+
+    def __init__(self, t: float, reason: int):
+        super().__init__(t, reason)
+        self.t = t
+        self.reason = reason
+
+
+def call_law(controller: Controller, t: float, state: np.ndarray, z: np.ndarray):
+    """``controller.law(t, state, z)`` checked: returns ``(force, rate)`` as a float and a
+    float array of ``z``'s length, or raises :class:`InputError` naming the controller and
+    what it returned (a law returning None, a string, or a rate of the wrong length)."""
+    out = controller.law(t, state, z)
+    who = f"controller '{controller.name}' ({type(controller).__name__}).law"
+    if not (isinstance(out, (tuple, list)) and len(out) == 2):
+        raise InputError(f"{who} returned {short_repr(out)}: it must return (force [N], "
+                         f"internal rate dz/dt with {z.size} entries)")
+    F, rate = out
+    if isinstance(F, (str, bytes, bool, np.bool_)) or np.ndim(F) != 0:
+        raise InputError(f"{who} returned the force {short_repr(F)}: it must be a number [N]")
+    try:
+        F = float(F)
+    except (TypeError, ValueError):
+        raise InputError(f"{who} returned the force {short_repr(F)}: it must be a number "
+                         "[N]") from None
+    if z.size == 0 and (rate is None or np.size(rate) == 0):
+        return F, _NO_RATE
+    try:
+        r = np.asarray(rate, dtype=float)
+    except (TypeError, ValueError):
+        r = None
+    if r is None or r.size != z.size:
+        raise InputError(f"{who} returned the internal rate {short_repr(rate)}: it must be "
+                         f"{z.size} numbers, one per entry of initial_internal()")
+    return F, r.reshape(z.shape)
+
+
+_NO_RATE = np.zeros(0)
+
+
 def _python_sampled_loop(controller, p, s0, z0, T, substeps, n, stop, max_swing, kick_period,
                          kick_rate, record, acc):
     """The sampled loop for a Python controller: same semantics as :func:`run_sampled`."""
@@ -735,8 +877,7 @@ def _python_sampled_loop(controller, p, s0, z0, T, substeps, n, stop, max_swing,
             thd += kick_rate[j_kick]
             j_kick += 1
         state = np.array([x, xd, th, thd])
-        F, rate = controller.law(t, state, z)
-        F = float(F)
+        F, rate = call_law(controller, t, state, z)
         if not math.isfinite(F):
             status, reason = STATUS_DIVERGED, REASON_NONFINITE_FORCE
             break
@@ -750,7 +891,13 @@ def _python_sampled_loop(controller, p, s0, z0, T, substeps, n, stop, max_swing,
         if k == n:
             break
         if z.size:
-            z = z + T * np.asarray(rate, dtype=float)
+            with np.errstate(all="ignore"):
+                z = z + T * rate
+            if not np.all(np.isfinite(z)):
+                # the estimate left the reals: the run ends here (its row, whose force was
+                # finite, is kept), as a non-finite force would end it
+                status, reason = STATUS_DIVERGED, REASON_NONFINITE_RATE
+                break
         t_end = t
         for j in range(substeps):
             x, xd, th, thd = rk4_step(x, xd, th, thd, F, p, h)
@@ -785,8 +932,6 @@ def _solver_class(method: str):
 
 
 def _simulate_continuous(controller, p, s0, plant, rail, settings, disturbances, record):
-    from .errors import InputError
-
     if not controller.supports_continuous:
         raise InputError(
             f"controller '{controller.name}' is discontinuous (switching = 'sign') and "
@@ -806,10 +951,14 @@ def _simulate_continuous(controller, p, s0, plant, rail, settings, disturbances,
             if not math.isfinite(F):
                 bad_force.append(t)
         else:
-            F, rate = controller.law(t, y[:4], y[4:4 + nz])
+            F, rate = call_law(controller, t, y[:4], y[4:4 + nz])
+            # a non-finite force or rate ends the run now: the solver cannot shrink its way
+            # out of a NaN (at t = 0 its first step size itself is NaN and it never ends)
             if not math.isfinite(F):
-                bad_force.append(t)
-            xdd, thdd = accelerations(y[0], y[1], y[2], y[3], float(F), p)
+                raise _LawDiverged(t, REASON_NONFINITE_FORCE)
+            if not np.all(np.isfinite(rate)):
+                raise _LawDiverged(t, REASON_NONFINITE_RATE)
+            xdd, thdd = accelerations(y[0], y[1], y[2], y[3], F, p)
             out[0], out[1], out[2], out[3] = y[1], xdd, y[3], thdd
             out[4:4 + nz] = rate
             out[4 + nz] = 0.0
@@ -822,7 +971,7 @@ def _simulate_continuous(controller, p, s0, plant, rail, settings, disturbances,
         else:
             for i, yy in enumerate(Y):
                 with np.errstate(all="ignore"):
-                    F[i] = float(controller.law(float(ts[i]), yy[:4], yy[4:4 + nz])[0])
+                    F[i] = call_law(controller, float(ts[i]), yy[:4], yy[4:4 + nz])[0]
         return F
 
     names = list(controller.telemetry_names)
@@ -870,12 +1019,24 @@ def _simulate_continuous(controller, p, s0, plant, rail, settings, disturbances,
         if t_end > t:
             try:
                 solver = Solver(fun, t, y, t_end, rtol=settings.rtol, atol=settings.atol)
+            except _LawDiverged as exc:
+                status, reason = STATUS_DIVERGED, exc.reason
+                t_fail[0] = exc.t
+                break
+            except InputError:
+                raise
             except Exception as exc:  # noqa: BLE001 - the solver's own complaint is the message
                 status, message = STATUS_SOLVER_FAILED, f"solver_failed at t = {t:.6g} s: {exc}"
                 break
             while alive and solver.status == "running":
-                with np.errstate(all="ignore"):
-                    msg = solver.step()
+                try:
+                    with np.errstate(all="ignore"):
+                        msg = solver.step()
+                except _LawDiverged as exc:
+                    status, reason = STATUS_DIVERGED, exc.reason
+                    t_fail[0] = exc.t
+                    alive = False
+                    break
                 n_steps += 1
                 if solver.status == "failed":
                     if bad_force:

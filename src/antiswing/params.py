@@ -13,12 +13,16 @@ array and the ``P_*`` constants name its slots.
 from __future__ import annotations
 
 import math
+import numbers
+import types
+import typing
+from functools import cache
 from typing import Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-from .errors import InputError
+from .errors import InputError, short_repr
 
 # Slots of the packed plant array used by the kernels in dynamics.py.
 P_M = 0  # trolley mass M [kg]
@@ -35,11 +39,66 @@ N_PLANT = 8
 DEFAULT_GRAVITY = 9.8
 
 
+#: Longest horizon t_final [s] (and latest disturbance time).
+MAX_T_FINAL = 1e5
+#: Most RK4 steps of one run, ``t_final / control_period * substeps``: 1e9 steps is about a
+#: minute of compiled loop and already 1e9/substeps recorded rows; a longer run is refused
+#: at construction (use a longer control_period, fewer substeps or a shorter t_final).
+MAX_STEPS = 10**9
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+
+
+@cache
+def _scalar_kind(cls, name: str) -> str | None:
+    """``"number"``, ``"bool"``, ``"numbers"`` (a tuple of numbers) or None for field
+    ``name`` of ``cls``: the types whose lax pydantic coercions are refused."""
+    ann = cls.model_fields[name].annotation
+    args = typing.get_args(ann) if isinstance(ann, types.UnionType) or \
+        typing.get_origin(ann) is typing.Union else (ann,)
+    args = tuple(a for a in args if a is not type(None))
+    if len(args) != 1:
+        return None
+    a = args[0]
+    if a is bool:
+        return "bool"
+    if a in (float, int):
+        return "number"
+    if typing.get_origin(a) is tuple and typing.get_args(a)[:1] in ((float,), (int,)):
+        return "numbers"
+    return None
+
+
 class Frozen(BaseModel):
-    """Base of every parameter model: frozen, no unknown keys, no NaN/inf."""
+    """Base of every parameter model: frozen, no unknown keys, no NaN/inf.
+
+    Types are strict where a lax coercion would hide a mistake: a number field refuses a
+    boolean (``payload_mass = true`` is not 1 kg) and a string (``"2"``); a boolean field
+    refuses anything but ``true``/``false`` (``enabled = "yes"``, ``1``).  Integers are
+    accepted for float fields.
+    """
 
     model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False,
                               validate_default=True)
+
+    @field_validator("*", mode="before")
+    @classmethod
+    def _strict_scalars(cls, value, info):
+        kind = _scalar_kind(cls, info.field_name)
+        if kind == "bool":
+            if not isinstance(value, (bool, np.bool_)):
+                raise ValueError(f"must be true or false, not {type(value).__name__}")
+        elif kind == "number":
+            if value is not None and not _is_number(value):
+                raise ValueError(f"must be a number, not {type(value).__name__}")
+        elif kind == "numbers" and isinstance(value, (list, tuple)):
+            for v in value:
+                if not _is_number(v):
+                    raise ValueError(f"must be a list of numbers; {short_repr(v)} is a "
+                                     f"{type(v).__name__}")
+        return value
 
 
 class PlantParams(Frozen):
@@ -119,16 +178,25 @@ class RailParams(Frozen):
     Parameters
     ----------
     distance : float
-        p_d [m], > 0: distance from start to target.
+        p_d [m], > 0: distance from the default start ``-p_d/2`` to the default target
+        ``+p_d/2``.
     limit : float
         chi [m], > 0: the rail limit; feasibility (6) requires ``p_d < 2 chi``.
     hard_stop : float or None
         [m]: a run stops as ``diverged`` when ``|x| >= hard_stop``; default ``chi + 0.5``.
+    target : float or None
+        x_f [m] (key ``target``): where every controller drives the trolley and where the
+        metrics measure the final error; ``|x_f| < chi``; default ``+p_d/2``.
     """
+
+    model_config = ConfigDict(**Frozen.model_config, validate_by_name=True,
+                              validate_by_alias=True, serialize_by_alias=True)
 
     distance: float = Field(0.6, gt=0, description="p_d [m]")
     limit: float = Field(0.302, gt=0, description="chi [m]")
     hard_stop: float | None = Field(None, gt=0, description="[m], default limit + 0.5")
+    target_position: float | None = Field(None, alias="target",
+                                          description="x_f [m], default +distance/2")
 
     @model_validator(mode="after")
     def _feasible(self) -> RailParams:
@@ -141,17 +209,21 @@ class RailParams(Frozen):
             raise ValueError(
                 f"rail.hard_stop = {self.hard_stop:g} must be > rail.limit = {self.limit:g}"
             )
+        if self.target_position is not None and not abs(self.target_position) < self.limit:
+            raise ValueError(
+                f"rail.target = {self.target_position:g}: must satisfy |target| < rail.limit "
+                f"= {self.limit:g}")
         return self
 
     @property
     def start(self) -> float:
-        """x_i = -p_d/2 [m]."""
+        """Default start x_i = -p_d/2 [m] (``[initial] position`` overrides it)."""
         return -0.5 * self.distance
 
     @property
     def target(self) -> float:
-        """x_f = +p_d/2 [m]."""
-        return 0.5 * self.distance
+        """x_f [m]: ``target`` when set, else +p_d/2."""
+        return 0.5 * self.distance if self.target_position is None else self.target_position
 
     @property
     def stop(self) -> float:
@@ -165,10 +237,24 @@ class RailParams(Frozen):
 
 
 class InitialParams(Frozen):
-    """Initial swing (the trolley starts at rest at x_i)."""
+    """The state at t = 0.
+
+    Parameters
+    ----------
+    swing_deg : float
+        theta(0) [deg], in (-90, 90).
+    swing_rate_deg_s : float
+        thetadot(0) [deg/s].
+    position : float or None
+        x(0) [m], ``|x(0)| < rail.limit``; default the rail's start ``-distance/2``.
+    velocity : float
+        xdot(0) [m/s]; default 0 (at rest).
+    """
 
     swing_deg: float = Field(0.0, gt=-90, lt=90, description="theta(0) [deg]")
     swing_rate_deg_s: float = Field(0.0, description="thetadot(0) [deg/s]")
+    position: float | None = Field(None, description="x(0) [m], default -rail.distance/2")
+    velocity: float = Field(0.0, description="xdot(0) [m/s]")
 
 
 def pack_plant(plant: PlantParams, friction: FrictionParams) -> np.ndarray:
@@ -185,9 +271,19 @@ def pack_plant(plant: PlantParams, friction: FrictionParams) -> np.ndarray:
     return p
 
 
+def check_initial(rail: RailParams, initial: InitialParams) -> None:
+    """Refuse an initial position outside the rail (:class:`InputError`)."""
+    if initial.position is not None and not abs(initial.position) < rail.limit:
+        raise InputError(f"initial.position = {initial.position:g}: must satisfy "
+                         f"|position| < rail.limit = {rail.limit:g}")
+
+
 def initial_state(rail: RailParams, initial: InitialParams) -> np.ndarray:
-    """State at t = 0: at rest at x_i = -p_d/2 with the given swing."""
-    return np.array([rail.start, 0.0, math.radians(initial.swing_deg),
+    """State at t = 0: at ``initial.position`` (default x_i = -p_d/2) with
+    ``initial.velocity`` (default at rest) and the given swing."""
+    check_initial(rail, initial)
+    x0 = rail.start if initial.position is None else initial.position
+    return np.array([x0, float(initial.velocity), math.radians(initial.swing_deg),
                      math.radians(initial.swing_rate_deg_s)])
 
 
@@ -209,7 +305,7 @@ def _allowed_keys(model, loc: tuple) -> list[str] | None:
                        ann)
         cls = ann
     if isinstance(cls, type) and issubclass(cls, BaseModel):
-        return list(cls.model_fields)
+        return [f.alias or n for n, f in cls.model_fields.items()]
     return None
 
 
@@ -248,7 +344,9 @@ def format_validation_error(exc, prefix: str = "", model=None) -> str:
         return msg
     if isinstance(value, dict):
         return f"{name}: {msg}"
-    return f"{name} = {value!r}: {msg}"
+    if len(msg) > 300:  # a message can quote the input itself
+        msg = msg[:300] + "..."
+    return f"{name} = {short_repr(value)}: {msg}"
 
 
 def build(model_cls, data: dict, prefix: str):
@@ -272,9 +370,10 @@ class SimulationSettings(Frozen):
         ``continuous``: controller inside the ODE (the paper's analysis), ``method`` with
         ``rtol``/``atol``; the output grid has spacing ``control_period``.
     t_final : float
-        Horizon [s], > 0.
+        Horizon [s], in (0, 1e5].
     control_period : float
-        T [s], in (0, 1].
+        T [s], in (0, 1] and <= t_final.  ``t_final / control_period * substeps`` (the RK4
+        steps of the run) must be <= ``MAX_STEPS`` = 1e9.
     substeps : int
         RK4 steps per control period, 1..1000.
     method : str
@@ -288,7 +387,7 @@ class SimulationSettings(Frozen):
     """
 
     mode: Literal["sampled", "continuous"] = "sampled"
-    t_final: float = Field(15.0, gt=0, le=1e5)
+    t_final: float = Field(15.0, gt=0, le=MAX_T_FINAL)
     control_period: float = Field(1e-3, gt=0, le=1.0)
     substeps: int = Field(1, ge=1, le=1000)
     method: Literal["DOP853", "RK45", "RK23", "Radau", "BDF", "LSODA"] = "DOP853"
@@ -296,6 +395,20 @@ class SimulationSettings(Frozen):
     atol: float = Field(1e-12, gt=0, lt=1)
     seed: int = Field(0, ge=0, lt=2**63)
     max_swing_deg: float = Field(90.0, gt=0, le=180)
+
+    @model_validator(mode="after")
+    def _bounded(self) -> SimulationSettings:
+        if self.control_period > self.t_final:
+            raise ValueError(f"simulation.control_period = {self.control_period:g} s: must be "
+                             f"<= simulation.t_final = {self.t_final:g} s")
+        steps = self.t_final / self.control_period * self.substeps
+        if steps > MAX_STEPS:
+            raise ValueError(
+                f"simulation: t_final / control_period * substeps = {self.t_final:g} / "
+                f"{self.control_period:g} * {self.substeps} = {steps:.3g} RK4 steps, more than "
+                f"the limit of {MAX_STEPS:.0e}; use a shorter t_final, a longer "
+                "control_period or fewer substeps")
+        return self
 
     @property
     def n_periods(self) -> int:
@@ -305,9 +418,12 @@ class SimulationSettings(Frozen):
 
 class Disturbance(Frozen):
     """A swing kick (Experiment 2, case 3): at ``time`` thetadot jumps by
-    ``swing_deg * sqrt(g/l)`` (in rad/s), the swing amplitude it would give from rest."""
+    ``swing_deg * sqrt(g/l)`` (in rad/s), the swing amplitude it would give from rest.
 
-    time: float = Field(gt=0, description="[s]")
+    ``time`` is in (0, 1e5] s (the longest horizon); a kick after the run's t_final has no
+    effect."""
+
+    time: float = Field(gt=0, le=MAX_T_FINAL, description="[s]")
     swing_deg: float = Field(description="[deg], signed")
 
     def rate_jump(self, plant: PlantParams) -> float:

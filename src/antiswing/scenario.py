@@ -8,8 +8,9 @@ paper's Experiment 1)::
     [friction]    static (f_r0), quadratic (k_r <= 0), smoothing (eps)
     [model]       nominal values the controllers may know: the [plant] keys plus
                   smoothing; each defaults to the plant's (friction's) value
-    [rail]        distance (p_d), limit (chi), hard_stop
-    [initial]     swing_deg, swing_rate_deg_s
+    [rail]        distance (p_d), limit (chi), hard_stop, target (x_f, default +p_d/2)
+    [initial]     swing_deg, swing_rate_deg_s, position (x(0), default -p_d/2),
+                  velocity (xdot(0), default 0)
     [controller]  kind, and one subtable of gains per kind: [controller.pd],
                   [controller.adaptive], [controller.active], [controller.smc]
     [simulation]  mode, t_final, control_period, substeps, method, rtol, atol, seed,
@@ -35,7 +36,7 @@ from .controllers.adaptive import AdaptiveGains
 from .controllers.pd import PDGains
 from .controllers.smc import SMCGains
 from .digital import DriveParams, SensorParams, TimingParams
-from .errors import InputError
+from .errors import InputError, short_repr
 from .guard import GuardParams
 from .params import (
     Disturbance,
@@ -46,6 +47,7 @@ from .params import (
     PlantParams,
     RailParams,
     SimulationSettings,
+    check_initial,
     format_validation_error,
 )
 
@@ -98,6 +100,7 @@ class Scenario(Frozen):
 
     @model_validator(mode="after")
     def _consistent(self) -> Scenario:
+        check_initial(self.rail, self.initial)
         T = self.simulation.control_period
         if not self.timing.jitter < T:
             raise ValueError(f"timing.jitter = {self.timing.jitter!r}: must be < "
@@ -220,6 +223,15 @@ def _read_toml(text: str, source: str) -> dict[str, Any]:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"{source}: malformed TOML: {exc}") from None
+    except ValueError as exc:  # an integer over Python's 4300-digit conversion limit
+        raise InputError(f"{source}: {_too_long(exc)}") from None
+
+
+def _too_long(exc: ValueError) -> str:
+    text = str(exc)
+    if "digits" in text:
+        return "a number has too many digits to be read (at most 4300)"
+    return f"unreadable value ({text.split(';')[0]})"
 
 
 def load_scenario(name_or_path: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:
@@ -252,14 +264,25 @@ def load_scenario(name_or_path: str | Path, overrides: dict[str, Any] | None = N
 
 def parse_value(text: str) -> Any:
     """A ``--set`` value in TOML value syntax (``40``, ``[0.5, 0.5]``, ``"sign"``, ``true``);
-    a bare word that is not TOML is taken as a string (``controller.kind=smc``)."""
+    a bare word that is not TOML is taken as a string (``controller.kind=smc``).
+
+    Refused: a value over several lines (it could smuggle in more keys) and a table
+    (``{a = 1}``): ``--set`` sets one key to one value."""
+    if any(ch in text for ch in "\n\r\x0b\x0c\x85\u2028\u2029"):
+        raise InputError(f"--set value {short_repr(text)}: must be on one line")
     try:
-        return tomllib.loads(f"v = {text}")["v"]
-    except tomllib.TOMLDecodeError:
+        value = tomllib.loads(f"v = {text}")["v"]
+    except ValueError as exc:
+        if not isinstance(exc, tomllib.TOMLDecodeError):
+            raise InputError(f"--set value {short_repr(text)}: {_too_long(exc)}") from None
         if text and all(ch.isalnum() or ch in "_-." for ch in text) and not _is_number(text):
             return text
-        raise InputError(f"--set value {text!r} is not a TOML value (strings need quotes "
-                         "unless they are a single word; lists look like [1, 2])") from None
+        raise InputError(f"--set value {short_repr(text)} is not a TOML value (strings need "
+                         "quotes unless they are a single word; lists look like [1, 2])") from None
+    if isinstance(value, dict):
+        raise InputError(f"--set value {short_repr(text)}: a table is not a value; set each "
+                         "key on its own (--set section.key=value)")
+    return value
 
 
 def _is_number(text: str) -> bool:
@@ -275,11 +298,11 @@ def split_assignment(text: str, flag: str = "--set",
     """``section.key=<rest>`` -> (``"section.key"``, ``"<rest>"``), with one-line errors
     naming ``flag``."""
     if "=" not in text:
-        raise InputError(f"{flag} {text!r}: expected {form}")
+        raise InputError(f"{flag} {short_repr(text)}: expected {form}")
     key, _, rest = text.partition("=")
     key = key.strip()
     if not key or any(not part for part in key.split(".")):
-        raise InputError(f"{flag} {text!r}: the key must look like section.key")
+        raise InputError(f"{flag} {short_repr(text)}: the key must look like section.key")
     return key, rest.strip()
 
 

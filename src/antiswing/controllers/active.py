@@ -25,7 +25,7 @@ import numpy as np
 from pydantic import Field
 
 from .._jit import kernel
-from ..params import Frozen, ModelParams
+from ..params import Frozen, ModelParams, RailParams
 from .base import BuiltinController
 
 C_K1 = 0
@@ -78,13 +78,50 @@ class ActiveGains(Frozen):
 
 
 class ActiveController(BuiltinController):
-    """LQR "active control" of eq. (45) (stateless)."""
+    """LQR "active control" of eq. (45) (stateless).
+
+    ``F = -k1 e_x - k2 xdot - k3 theta - k4 thetadot - (x/chi)^(2N+1) e_x`` with
+    ``e_x = x - x_f`` (``form = "lqr"``; see the module docstring for ``"printed"``).
+
+    Parameters
+    ----------
+    k1 : float
+        e_x gain [N/m]; default the published 8.1650.
+    k2 : float
+        xdot gain [N s/m]; default 16.2601.
+    k3 : float
+        theta gain [N/rad]; default -19.8502.
+    k4 : float
+        thetadot gain [N s/rad]; default -4.2079.
+    N : int
+        Exponent of the rail term, phi(x) = (x/chi)^(2N+1), 0..500; default 40.
+    form : {"lqr", "printed"}
+        ``"lqr"``: F = -K X (stable, default); ``"printed"``: the signs of (45) as printed.
+    constraint : bool
+        Include the rail term -phi(x) e_x (default True).
+    model : ModelParams, optional
+        Nominal model; default the simulation's.
+    rail : RailParams, optional
+        chi and x_f; default the simulation's (a different explicit rail is an error).
+    gains : ActiveGains, optional
+        All gains at once; a keyword gain that differs from its default overrides it.
+    """
 
     name = "active"
     kind_id = 2
     gains_model = ActiveGains
     telemetry_names = ("constraint_term",)
     telemetry_units = ("N",)
+
+    def __init__(self, k1: float = PUBLISHED_GAINS[0], k2: float = PUBLISHED_GAINS[1],
+                 k3: float = PUBLISHED_GAINS[2], k4: float = PUBLISHED_GAINS[3],
+                 N: int = 40, form: Literal["lqr", "printed"] = "lqr",
+                 constraint: bool = True, *, model: ModelParams | None = None,
+                 rail: RailParams | None = None, gains: ActiveGains | None = None) -> None:
+        given = {"k1": k1, "k2": k2, "k3": k3, "k4": k4, "N": N, "form": form,
+                 "constraint": constraint}
+        super().__init__(model=model, rail=rail, gains=gains,
+                         **self._gain_overrides(given, gains))
 
     def _pack(self) -> np.ndarray:
         g = self.gains

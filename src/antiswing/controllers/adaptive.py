@@ -24,7 +24,7 @@ from pydantic import Field, field_validator
 
 from .._jit import kernel
 from .._math import tanh
-from ..params import P_FR0, P_KR, P_M, Frozen, P_d, P_g, P_l, P_m
+from ..params import P_FR0, P_KR, P_M, Frozen, ModelParams, P_d, P_g, P_l, P_m, RailParams
 from .base import BuiltinController
 
 # Slots of the packed parameter array.
@@ -173,7 +173,43 @@ class AdaptiveController(BuiltinController):
 
     Internal state: ``estimate`` = omega_hat [mg, ml, m, d/l, f_r0, k_r].  Nothing implies
     that it converges to the true values: (12) only guarantees boundedness (eq. 22).
+    Defaults are the paper's Experiment 1 gains.
+
+    Parameters
+    ----------
+    k_p : float
+        Position gain k_p [N/m], > 0; default 36.
+    k_d : float
+        Damping gain k_d [N s/m], > 0; default 14.
+    k_theta : float
+        Swing-dependent damping k_theta [-], >= 0; default 11.
+    kappa : float
+        Kinetic-energy shaping kappa [-], > 0; default 1.
+    k_e : float
+        Rail barrier gain k_e [N m], >= 0 (0 removes the rail term); default 5e-5.
+    gamma : tuple of 6 float
+        Update gains gamma_1..gamma_6 of (12), each > 0; default (0.5, 0.5, 0.5, 0.5,
+        0.2, 0.2).
+    omega_hat0 : tuple of 6 float
+        Initial estimate omega_hat(0) = [mg, ml, m, d/l, f_r0, k_r]; default zeros.
+    model : ModelParams, optional
+        Nominal model (only ``smoothing``, eps, is used); default the simulation's.
+    rail : RailParams, optional
+        chi and x_f; default the simulation's (a different explicit rail is an error).
+    gains : AdaptiveGains, optional
+        All gains at once; a keyword gain that differs from its default overrides it.
     """
+
+    def __init__(self, k_p: float = 36.0, k_d: float = 14.0, k_theta: float = 11.0,
+                 kappa: float = 1.0, k_e: float = 5e-5,
+                 gamma: tuple[float, ...] = (0.5, 0.5, 0.5, 0.5, 0.2, 0.2),
+                 omega_hat0: tuple[float, ...] = (0.0,) * 6, *,
+                 model: ModelParams | None = None, rail: RailParams | None = None,
+                 gains: AdaptiveGains | None = None) -> None:
+        given = {"k_p": k_p, "k_d": k_d, "k_theta": k_theta, "kappa": kappa, "k_e": k_e,
+                 "gamma": gamma, "omega_hat0": omega_hat0}
+        super().__init__(model=model, rail=rail, gains=gains,
+                         **self._gain_overrides(given, gains))
 
     name = "adaptive"
     kind_id = 1

@@ -18,11 +18,32 @@ compiled loop of the built-ins but with the same semantics.
 
 from __future__ import annotations
 
+import copy
+import inspect
 from typing import ClassVar
 
 import numpy as np
 
+from ..errors import InputError, short_repr
 from ..params import ModelParams, RailParams, build
+
+
+def _as_model(value, cls, name):
+    """``value`` as a ``cls`` (None: the default; a dict: validated)."""
+    if value is None:
+        return cls()
+    if isinstance(value, cls):
+        return value
+    if isinstance(value, dict):
+        return build(cls, value, name)
+    raise InputError(f"{name} = {short_repr(value)}: must be a {cls.__name__} or a dict of "
+                     "its fields")
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
+    return type(a) is type(b) and a == b
 
 
 class Controller:
@@ -69,25 +90,95 @@ class Controller:
 
 
 class BuiltinController(Controller):
-    """A built-in law: validated gains + nominal model + rail, packed for the kernels."""
+    """A built-in law: validated gains + nominal model + rail, packed for the kernels.
+
+    One source of truth for the rail (its limit chi and target x_f) and the nominal model:
+    a controller built without ``rail`` (``model``) takes the simulation's when it is
+    simulated (:func:`antiswing.simulate` hands them over); one built with an explicit
+    ``rail`` (``model``) that differs from the simulation's is refused
+    (:class:`~antiswing.errors.InputError` naming both).
+
+    Subclasses take their gains as keyword arguments (listed in their signature and
+    docstring); ``gains`` is a complete gains model instead, and a keyword gain that
+    differs from its default overrides the entry of ``gains``.
+    """
 
     gains_model: ClassVar[type] = None  # type: ignore[assignment]
     N_CP: ClassVar[int] = 24
 
+    def __new__(cls, *args, **kwargs):
+        # an unknown keyword is a bad gain name: one-line InputError naming it, as a
+        # scenario's unknown key is (Python's own TypeError would be the only exception
+        # of the package that is not an InputError)
+        allowed = inspect.signature(cls.__init__).parameters
+        if not any(p.kind is p.VAR_KEYWORD for p in allowed.values()):
+            for key in kwargs:
+                if key not in allowed:
+                    names = ", ".join(n for n in allowed if n != "self")
+                    raise InputError(f"unknown key 'controller.{cls.name}.{key}' "
+                                     f"(allowed: {names})")
+        return super().__new__(cls)
+
     def __init__(self, model: ModelParams | None = None, rail: RailParams | None = None,
                  gains=None, **overrides) -> None:
-        self.model = model if model is not None else ModelParams()
-        self.rail = rail if rail is not None else RailParams()
+        self._model_given = model is not None
+        self._rail_given = rail is not None
+        self.model = _as_model(model, ModelParams, "model")
+        self.rail = _as_model(rail, RailParams, "rail")
         if gains is None:
             gains = build(self.gains_model, overrides, f"controller.{self.name}")
-        elif overrides:
-            gains = build(self.gains_model, {**gains.model_dump(), **overrides},
-                          f"controller.{self.name}")
+        else:
+            if isinstance(gains, dict):
+                gains = build(self.gains_model, gains, f"controller.{self.name}")
+            elif not isinstance(gains, self.gains_model):
+                raise InputError(f"{type(self).__name__}(gains=...): must be a "
+                                 f"{self.gains_model.__name__} or a dict, not "
+                                 f"{type(gains).__name__}")
+            if overrides:
+                gains = build(self.gains_model, {**gains.model_dump(), **overrides},
+                              f"controller.{self.name}")
         self.gains = gains
         self._validate()
         self.packed = self._pack()
         self.packed.flags.writeable = False
         super().__init__()
+
+    @classmethod
+    def _gain_overrides(cls, given: dict, gains) -> dict:
+        """The keyword gains to apply: all of them without ``gains``, else those that differ
+        from their defaults."""
+        if gains is None:
+            return given
+        defaults = {n: f.default for n, f in cls.gains_model.model_fields.items()}
+        return {k: v for k, v in given.items()
+                if not _same(v, defaults.get(k))}
+
+    @property
+    def rail_given(self) -> bool:
+        """Whether the rail was given at construction (else the simulation's is used)."""
+        return self._rail_given
+
+    @property
+    def model_given(self) -> bool:
+        """Whether the nominal model was given at construction (else the simulation's)."""
+        return self._model_given
+
+    def with_context(self, rail: RailParams | None = None,
+                     model: ModelParams | None = None) -> BuiltinController:
+        """A copy with the same gains using ``rail`` and/or ``model`` (repacked, internal
+        state reset); ``self`` is not modified."""
+        new = copy.copy(self)
+        if rail is not None:
+            new.rail = rail
+            new._rail_given = True
+        if model is not None:
+            new.model = model
+            new._model_given = True
+        new._validate()
+        new.packed = new._pack()
+        new.packed.flags.writeable = False
+        new.reset()
+        return new
 
     def _validate(self) -> None:
         """Checks that need the model or the rail as well as the gains."""

@@ -10,7 +10,7 @@ import numpy as np
 from pydantic import Field
 
 from .._jit import kernel
-from ..params import Frozen
+from ..params import Frozen, ModelParams, RailParams
 from .base import BuiltinController
 
 D_KP = 0
@@ -32,11 +32,32 @@ class PDGains(Frozen):
 
 
 class PDController(BuiltinController):
-    """PD baseline (stateless)."""
+    """PD baseline (stateless): ``F = -k_p (x - x_f) - k_d xdot``.
+
+    Parameters
+    ----------
+    k_p : float
+        Position gain [N/m], > 0.
+    k_d : float
+        Velocity gain [N s/m], >= 0.
+    model : ModelParams, optional
+        Nominal model (unused by this law); default the simulation's.
+    rail : RailParams, optional
+        Rail whose target x_f the law drives to; default the simulation's (giving a
+        different rail to the controller and to :func:`antiswing.simulate` is an error).
+    gains : PDGains, optional
+        All gains at once; a keyword gain that differs from its default overrides it.
+    """
 
     name = "pd"
     kind_id = 0
     gains_model = PDGains
+
+    def __init__(self, k_p: float = 10.0, k_d: float = 20.0, *,
+                 model: ModelParams | None = None, rail: RailParams | None = None,
+                 gains: PDGains | None = None) -> None:
+        super().__init__(model=model, rail=rail, gains=gains,
+                         **self._gain_overrides({"k_p": k_p, "k_d": k_d}, gains))
 
     def _pack(self) -> np.ndarray:
         cp = np.zeros(self.N_CP)

@@ -24,7 +24,7 @@ from pydantic import Field
 from .._jit import kernel
 from .._math import tanh
 from ..errors import InputError
-from ..params import Frozen
+from ..params import Frozen, ModelParams, RailParams
 from .base import BuiltinController
 
 S_M = 0
@@ -85,13 +85,46 @@ class SMCGains(Frozen):
 
 
 class SMCController(BuiltinController):
-    """Sliding-mode controller of [36] (stateless; uses the nominal model)."""
+    """Sliding-mode controller of [36] (stateless; uses the nominal model).
+
+    Parameters
+    ----------
+    lambda_11 : float
+        lambda_11 [1/s]; default 0.9.
+    lambda_21 : float
+        lambda_21 [m/(s rad)]; default -2.0.
+    alpha_21 : float
+        alpha_21 [m/rad]; |alpha_21| < model rope length; default 0.2.
+    k_s : float
+        Switching gain [m/s^2], > 0; default 1.1.
+    beta : float
+        tanh(beta r) smoothing [s/m], > 0; default 5.0.
+    switching : {"tanh", "sign"}
+        tanh(beta r) (default) or the true sign (sampled mode only).
+    model : ModelParams, optional
+        Nominal M, m, l, g the law uses; default the simulation's (the true plant's values
+        unless the simulation is given another nominal model).
+    rail : RailParams, optional
+        x_f; default the simulation's (a different explicit rail is an error).
+    gains : SMCGains, optional
+        All gains at once; a keyword gain that differs from its default overrides it.
+    """
 
     name = "smc"
     kind_id = 3
     gains_model = SMCGains
     telemetry_names = ("sliding_variable",)
     telemetry_units = ("m/s",)
+
+    def __init__(self, lambda_11: float = 0.9, lambda_21: float = -2.0,
+                 alpha_21: float = 0.2, k_s: float = 1.1, beta: float = 5.0,
+                 switching: Literal["tanh", "sign"] = "tanh", *,
+                 model: ModelParams | None = None, rail: RailParams | None = None,
+                 gains: SMCGains | None = None) -> None:
+        given = {"lambda_11": lambda_11, "lambda_21": lambda_21, "alpha_21": alpha_21,
+                 "k_s": k_s, "beta": beta, "switching": switching}
+        super().__init__(model=model, rail=rail, gains=gains,
+                         **self._gain_overrides(given, gains))
 
     def _validate(self) -> None:
         if not abs(self.gains.alpha_21) < self.model.rope_length:
