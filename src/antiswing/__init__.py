@@ -31,17 +31,27 @@ from .params import (
 __version__ = "0.1.0"
 
 __all__ = [
-    "CONTROLLERS", "ActiveController", "AdaptiveController", "Controller", "Disturbance",
-    "FrictionParams", "InitialParams", "InputError", "ModelParams", "PDController",
-    "PlantParams", "RailParams", "SMCController", "SimulationResult", "SimulationSettings",
-    "closed_loop_eigenvalues", "lqr_gains", "simulate", "__version__",
+    "CONTROLLERS", "ActiveController", "AdaptiveController", "Campaign", "Controller",
+    "Disturbance", "FrictionParams", "InitialParams", "InputError", "ModelParams",
+    "PDController", "PlantParams", "RailParams", "SMCController", "Scenario",
+    "SimulationResult", "SimulationSettings", "bundled_scenarios", "campaign",
+    "closed_loop_eigenvalues", "load_scenario", "lqr_gains", "plot", "simulate",
+    "simulate_scenario", "__version__",
 ]
+
+#: Public names imported on first use (``import antiswing`` stays light): name -> module.
+_LAZY = {"load_scenario": "scenario", "Scenario": "scenario",
+         "simulate_scenario": "scenario", "bundled_scenarios": "scenario",
+         "plot": "plotting", "campaign": "api_campaign", "Campaign": "api_campaign"}
 
 
 def __getattr__(name):
-    # scenario helpers are imported lazily so `import antiswing` stays light
-    if name in ("load_scenario", "Scenario", "simulate_scenario", "bundled_scenarios"):
-        from . import scenario
+    if name in _LAZY:
+        import importlib
 
-        return getattr(scenario, name)
-    raise AttributeError(name)
+        return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+    raise AttributeError(f"module 'antiswing' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))

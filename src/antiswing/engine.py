@@ -57,9 +57,9 @@ from .digital import (
     pack_digital,
 )
 from .dynamics import accelerations, plant_constants, rk4_step, rk4_step_c
+from .errors import InputError, short_repr
 from .guard import GP_ON, N_GUARD_WORK, guard_check_truth, guard_filter, guard_off
 from .metrics import N_METRICS, metrics_init, metrics_update, summarize
-from .errors import InputError, short_repr
 from .params import (
     Disturbance,
     FrictionParams,
@@ -479,11 +479,62 @@ class SimulationResult:
         return {**self.metrics, "status": self.status, "message": self.message,
                 "controller": self.controller, "mode": self.mode}
 
+    def units(self) -> dict[str, str]:
+        """Unit of every channel of :meth:`columns` (``""`` where it has none)."""
+        from .state import STATE_NAMES, STATE_UNITS
+
+        units = {"time": "s", **dict(zip(STATE_NAMES, STATE_UNITS, strict=True)), "force": "N"}
+        tel_units = self.info.get("telemetry_units", {})
+        for name in self.telemetry:
+            units[name] = tel_units.get(name, _EXTRA_UNITS.get(name, ""))
+        return units
+
+    def to_pandas(self):
+        """The trajectories as a :class:`pandas.DataFrame`, one row per recorded instant.
+
+        Column names carry their unit (``"time [s]"``, ``"x [m]"``, ``"theta [rad]"``,
+        ``"force [N]"``, ``"omega_hat_mg [N]"``; a channel without a unit keeps its bare
+        name).  ``df.attrs`` holds ``controller``, ``mode``, ``status``, ``message``,
+        ``metrics`` (the summary dict), ``rail`` (its fields and the resolved ``target``)
+        and ``units`` (bare channel name -> unit).
+
+        Raises
+        ------
+        InputError
+            Nothing was recorded (``record=False``).
+        """
+        import pandas as pd
+
+        if not self.time.size:
+            raise InputError("to_pandas(): this result has no recorded trajectory (run with "
+                             "record=True); its metrics are in result.metrics")
+        units = self.units()
+        cols = self.columns()
+        df = pd.DataFrame({(f"{n} [{units[n]}]" if units.get(n) else n): np.asarray(v)
+                           for n, v in cols.items()})
+        df.attrs.update({
+            "controller": self.controller, "mode": self.mode, "status": self.status,
+            "message": self.message, "metrics": dict(self.metrics),
+            "rail": {**self.rail.model_dump(), "target": self.rail.target},
+            "units": units,
+        })
+        return df
+
     def plot(self, path=None, **kwargs):
         """Figure of x (with the +-chi lines), theta and F; see :func:`antiswing.plotting.plot_result`."""
         from .plotting import plot_result
 
         return plot_result(self, path=path, **kwargs)
+
+
+#: Units of the channels that are not the controller's own telemetry.
+_EXTRA_UNITS = {"command": "N", "x_measured": "m", "xdot_measured": "m/s",
+                "theta_measured": "rad", "thetadot_measured": "rad/s",
+                "guarded_command": "N", "certificate_integral": "J"}
+
+
+def _telemetry_units(controller) -> dict[str, str]:
+    return dict(zip(controller.telemetry_names, controller.telemetry_units, strict=False))
 
 
 def _kick_schedule(disturbances, plant: PlantParams, T: float):
@@ -817,7 +868,8 @@ def _simulate_sampled(controller, plant, friction, rail, initial, settings, dist
         time=t_out, state=s_out, force=f_out, telemetry=telemetry, metrics=summarize(acc),
         status=STATUS_NAMES[status], message=_status_message(status, reason, t_stop),
         mode="sampled", controller=controller.name, rail=rail,
-        info={"internal_final": z_final, "accumulator": acc, "periods": int(n)})
+        info={"internal_final": z_final, "accumulator": acc, "periods": int(n),
+              "telemetry_units": _telemetry_units(controller)})
 
 
 class _LawDiverged(Exception):
@@ -892,12 +944,14 @@ def _python_sampled_loop(controller, p, s0, z0, T, substeps, n, stop, max_swing,
             break
         if z.size:
             with np.errstate(all="ignore"):
-                z = z + T * rate
-            if not np.all(np.isfinite(z)):
-                # the estimate left the reals: the run ends here (its row, whose force was
-                # finite, is kept), as a non-finite force would end it
+                z_next = z + T * rate
+            if not np.all(np.isfinite(z_next)):
+                # the estimate would leave the reals: the run ends here (its row, whose force
+                # was finite, is kept; internal_final is the last finite estimate), as a
+                # non-finite force would end it
                 status, reason = STATUS_DIVERGED, REASON_NONFINITE_RATE
                 break
+            z = z_next
         t_end = t
         for j in range(substeps):
             x, xd, th, thd = rk4_step(x, xd, th, thd, F, p, h)
@@ -1092,4 +1146,5 @@ def _simulate_continuous(controller, p, s0, plant, rail, settings, disturbances,
         status=STATUS_NAMES[status], message=message, mode="continuous",
         controller=controller.name, rail=rail,
         info={"solver_steps": n_steps, "accumulator": acc, "grid_spacing": T_out,
-              "internal_final": y[4:4 + nz].copy()})
+              "internal_final": y[4:4 + nz].copy(),
+              "telemetry_units": _telemetry_units(controller)})

@@ -160,7 +160,7 @@ def scenario_caption(r) -> str:
 
 
 def plot_result(result, path=None, title: str | None = None, fig=None, label=None,
-                zoom: bool = True):
+                zoom: bool = True, labels=None):
     """x(t) with the +-chi lines (and a zoom near +chi), theta(t) [deg] and F(t) [N].
 
     The zoom is its own panel under x(t) (an inset would hide the curves of slow runs):
@@ -183,6 +183,8 @@ def plot_result(result, path=None, title: str | None = None, fig=None, label=Non
         Legend label of a single result (default: its controller and key metrics).
     zoom : bool
         Draw the zoom panel near +chi.
+    labels : sequence of str, optional
+        One legend label per result (default: controller and key metrics).
 
     Returns
     -------
@@ -190,8 +192,8 @@ def plot_result(result, path=None, title: str | None = None, fig=None, label=Non
     """
     from .metrics import ARRIVAL_TOLERANCE
 
-    plt = _plt()
     results = list(result) if isinstance(result, (list, tuple)) else [result]
+    plt = _plt()
     n_ax = 4 if zoom else 3
     if fig is None:
         ratios = [2.2, 1.4, 1.6, 1.6] if zoom else [2.2, 1.6, 1.6]
@@ -208,8 +210,11 @@ def plot_result(result, path=None, title: str | None = None, fig=None, label=Non
     r0 = results[0]
     chi = r0.rail.limit
     x_f = r0.rail.target
-    for r, c in zip(results, run_colors(results), strict=True):
-        lab = label if (label and len(results) == 1) else _label(r)
+    for i, (r, c) in enumerate(zip(results, run_colors(results), strict=True)):
+        if labels is not None:
+            lab = str(labels[i])
+        else:
+            lab = label if (label and len(results) == 1) else _label(r)
         ax_x.plot(r.time, r.x, lw=1.5, label=lab, color=c)
         ax_th.plot(r.time, r.theta_deg, lw=1.2, color=c)
         ax_f.plot(r.time, r.force, lw=1.0, color=c)
@@ -225,6 +230,8 @@ def plot_result(result, path=None, title: str | None = None, fig=None, label=Non
               ha="left", va="bottom", fontsize=8, color="crimson")
     ax_x.text(0.005, -chi, rf"$-\chi$ = {-chi:g} m", transform=ax_x.get_yaxis_transform(),
               ha="left", va="top", fontsize=8, color="crimson")
+    ax_x.text(0.995, x_f, rf"target $x_f$ = {x_f:g} m", transform=ax_x.get_yaxis_transform(),
+              ha="right", va="bottom", fontsize=8, color="0.3")
     ax_x.set_ylim(-chi - 0.06, chi + 0.1)
     ax_x.set_ylabel("trolley x [m]")
     # above the panel, so it never hides a curve
@@ -277,6 +284,64 @@ def plot_result(result, path=None, title: str | None = None, fig=None, label=Non
     if path is not None:
         save_figure(fig, path)
     return fig
+
+
+def _check_overlay(results, labels) -> None:
+    from .engine import SimulationResult
+    from .errors import InputError
+
+    if not results:
+        raise InputError("plot: no results to draw")
+    for i, r in enumerate(results):
+        if not isinstance(r, SimulationResult):
+            raise InputError(f"plot: results[{i}] is a {type(r).__name__}, not a "
+                             "SimulationResult")
+        if not r.time.size:
+            raise InputError(f"plot: results[{i}] has no recorded trajectory (run it with "
+                             "record=True)")
+    if labels is not None:
+        if isinstance(labels, str) or len(labels) != len(results):
+            raise InputError(f"plot: labels must be one string per result ({len(results)}), "
+                             f"got {labels!r:.80}")
+    r0 = results[0]
+    for i, r in enumerate(results[1:], 1):
+        if (r.rail.limit, r.rail.target) != (r0.rail.limit, r0.rail.target):
+            raise InputError(
+                f"plot: results[{i}] has rail limit {r.rail.limit:g} m and target "
+                f"{r.rail.target:g} m, results[0] {r0.rail.limit:g} m and {r0.rail.target:g} m;"
+                " the +-chi and x_f lines would be wrong for one of them: plot them apart")
+
+
+def plot(results, labels=None, path=None, title: str | None = None, zoom: bool = True):
+    """Overlay one or several runs: x(t) with the +-chi lines and the target x_f, a zoom
+    near +chi, theta(t) [deg] and F(t) [N].
+
+    Parameters
+    ----------
+    results : SimulationResult or sequence of SimulationResult
+        Runs on the same rail (same chi and x_f), recorded (``record=True``).
+    labels : sequence of str, optional
+        One legend label per run (default: controller and key metrics).
+    path : path-like, optional
+        Write the figure there as PNG (atomically).
+    title : str, optional
+        Figure title (default: the first run's scenario, mode and friction).
+    zoom : bool
+        Draw the zoom panel near +chi.
+
+    Returns
+    -------
+    matplotlib Figure
+
+    Examples
+    --------
+    >>> import antiswing as asw
+    >>> runs = [asw.simulate_scenario("exp1", k) for k in ("adaptive", "smc")]
+    >>> fig = asw.plot(runs, labels=["adaptive (11)", "SMC [36]"], path="exp1.png")
+    """
+    runs = list(results) if isinstance(results, (list, tuple)) else [results]
+    _check_overlay(runs, labels)
+    return plot_result(runs, path=path, title=title, zoom=zoom, labels=labels)
 
 
 def true_omega(result) -> np.ndarray | None:

@@ -151,7 +151,7 @@ class Scenario(Frozen):
         return simulate(ctrl, plant=self.plant, friction=self.friction, rail=self.rail,
                         initial=self.initial, settings=self.simulation,
                         disturbances=self.disturbance, record=record, scenario=self,
-                        **digital)
+                        model=self.model_params, **digital)
 
     def packed(self, kind: str | None = None):
         """This scenario as a :class:`antiswing.engine.PackedRun` for the batch path
@@ -335,8 +335,43 @@ def get_dotted(data: dict[str, Any], key: str) -> Any:
     return node
 
 
-def simulate_scenario(name_or_path, kind: str | None = None, overrides=None, record=True):
-    """Load and run a scenario: ``simulate_scenario("exp1", "smc")``."""
-    return load_scenario(name_or_path, overrides).simulate(kind, record=record)
+def simulate_scenario(name_or_path, kind: str | None = None, overrides=None, record=True,
+                      controller=None):
+    """Load a scenario, apply overrides, run it: ``antiswing simulate`` from Python.
+
+    Parameters
+    ----------
+    name_or_path : str or path
+        A bundled scenario (``"exp1"``, ``"exp2-case1"`` ... see
+        :func:`bundled_scenarios`) or a TOML file.
+    kind : {"adaptive", "active", "smc", "pd"}, optional
+        The built-in controller, with the scenario's gains (default: its
+        ``controller.kind``).
+    overrides : dict, optional
+        Dotted scenario keys to values, applied to the file's content *before* validation,
+        exactly as ``--set KEY=VALUE`` on the command line: ``{"plant.payload_mass": 2.0,
+        "simulation.t_final": 20, "controller.adaptive.k_p": 40, "initial.position": -0.1,
+        "rail.target": 0.25}``.  Values are TOML values (numbers, strings, booleans, lists);
+        an unknown key or a bad value is an :class:`InputError` naming it.
+    record : bool
+        Keep the trajectories (False: metrics only, faster).
+    controller : Controller, optional
+        Run this controller instead of a built-in ``kind``; it gets the scenario's rail and
+        nominal model (one built with a different rail is refused).
+
+    Returns
+    -------
+    SimulationResult
+        ``.metrics``, ``.status``, ``.to_pandas()``, ``.plot()``; ``.scenario`` is the
+        validated :class:`Scenario`.
+
+    Examples
+    --------
+    >>> import antiswing as asw
+    >>> r = asw.simulate_scenario("exp1", "smc", overrides={"plant.payload_mass": 2.0})
+    >>> r.metrics["final_error"]
+    """
+    return load_scenario(name_or_path, overrides).simulate(kind, record=record,
+                                                           controller=controller)
 
 
