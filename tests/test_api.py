@@ -403,7 +403,7 @@ def test_start_and_target_inside_the_rail(key, value, msg):
 
 def test_campaign_varies_the_start(tmp_path):
     pytest.importorskip("pyarrow")
-    c = asw.campaign("exp1", n=4, out=tmp_path / "c", controllers="pd",
+    c = asw.run_campaign("exp1", n=4, out=tmp_path / "c", controllers="pd",
                      vary={"initial.position": (-0.25, -0.05)}, overrides={
                          "simulation.t_final": 0.5}, figures=False)
     df = c.to_pandas()
@@ -432,7 +432,7 @@ def test_campaign_varies_the_start(tmp_path):
 def test_public_names_resolve_and_are_documented():
     for name in asw.__all__:
         assert getattr(asw, name) is not None, name
-    for name in ("simulate_scenario", "plot", "campaign", "load_scenario"):
+    for name in ("simulate_scenario", "plot", "run_campaign", "load_scenario"):
         assert name in asw.__all__
         doc = getattr(asw, name).__doc__
         assert "Parameters" in doc and "Examples" in doc or name == "load_scenario"

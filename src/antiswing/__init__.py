@@ -34,15 +34,15 @@ __all__ = [
     "CONTROLLERS", "ActiveController", "AdaptiveController", "Campaign", "Controller",
     "Disturbance", "FrictionParams", "InitialParams", "InputError", "ModelParams",
     "PDController", "PlantParams", "RailParams", "SMCController", "Scenario",
-    "SimulationResult", "SimulationSettings", "bundled_scenarios", "campaign",
-    "closed_loop_eigenvalues", "load_scenario", "lqr_gains", "plot", "simulate",
+    "SimulationResult", "SimulationSettings", "bundled_scenarios",
+    "closed_loop_eigenvalues", "load_scenario", "lqr_gains", "plot", "run_campaign", "simulate",
     "simulate_scenario", "__version__",
 ]
 
 #: Public names imported on first use (``import antiswing`` stays light): name -> module.
 _LAZY = {"load_scenario": "scenario", "Scenario": "scenario",
          "simulate_scenario": "scenario", "bundled_scenarios": "scenario",
-         "plot": "plotting", "campaign": "api_campaign", "Campaign": "api_campaign"}
+         "plot": "plotting", "run_campaign": "api_campaign", "Campaign": "api_campaign"}
 
 
 def __getattr__(name):

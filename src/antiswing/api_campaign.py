@@ -1,4 +1,7 @@
-"""The Python entry point of campaigns: :func:`campaign` (``asw.campaign(...)``).
+"""The Python entry point of campaigns: :func:`run_campaign` (``asw.run_campaign(...)``).
+
+(It is not called ``asw.campaign``: that name is the module :mod:`antiswing.campaign`,
+which Python binds on the package as soon as it is imported.)
 
 A thin layer over :mod:`antiswing.campaign` (:func:`~antiswing.campaign.build_spec` and
 :func:`~antiswing.campaign.run_campaign`, the functions ``antiswing campaign`` calls): the
@@ -18,7 +21,7 @@ from .errors import InputError, short_repr
 
 @dataclass
 class Campaign:
-    """A finished campaign (returned by :func:`campaign`).
+    """A finished campaign (returned by :func:`run_campaign`).
 
     Attributes
     ----------
@@ -85,13 +88,13 @@ def _vary_items(vary) -> list[str]:
         items = []
         for key, rng in vary.items():
             if not (isinstance(rng, (list, tuple)) and len(rng) == 2):
-                raise InputError(f"campaign(vary={{{key!r}: {short_repr(rng)}}}): each range "
+                raise InputError(f"run_campaign(vary={{{key!r}: {short_repr(rng)}}}): each range "
                                  "must be a pair (low, high)")
             lo, hi = rng
             for v in (lo, hi):
                 if isinstance(v, bool) or not isinstance(v, (int, float)) \
                         or not math.isfinite(v):
-                    raise InputError(f"campaign(vary={{{key!r}: {short_repr(rng)}}}): low "
+                    raise InputError(f"run_campaign(vary={{{key!r}: {short_repr(rng)}}}): low "
                                      "and high must be finite numbers")
             items.append(f"{key}={float(lo)!r}:{float(hi)!r}")
         return items
@@ -101,7 +104,7 @@ def _vary_items(vary) -> list[str]:
                      "list of 'section.key=LO:HI'")
 
 
-def campaign(scenario, n: int, out, *, controllers="adaptive,active,smc", vary=None,
+def run_campaign(scenario, n: int, out, *, controllers="adaptive,active,smc", vary=None,
              sampler: str = "lhs", seed: int | None = None, overrides=None,
              t_final: float | None = None, resume: bool = False, dask: str | None = None,
              keep_worst: int = 0, chunk: int | None = None, progress: bool = False,
@@ -150,19 +153,20 @@ def campaign(scenario, n: int, out, *, controllers="adaptive,active,smc", vary=N
     Examples
     --------
     >>> import antiswing as asw
-    >>> c = asw.campaign("exp1", n=50, out="camp", controllers="adaptive,smc",
+    >>> c = asw.run_campaign("exp1", n=50, out="camp", controllers="adaptive,smc",
     ...                  vary={"plant.payload_mass": (0.5, 3.0)})
     >>> df = c.to_pandas()
     >>> df.groupby("controller")["final_error"].describe()
     """
-    from .campaign import build_spec, run_campaign
+    from .campaign import build_spec
+    from .campaign import run_campaign as run_spec
 
     if overrides is not None and not isinstance(overrides, dict):
-        raise InputError(f"campaign(overrides={short_repr(overrides)}): a dict of dotted "
+        raise InputError(f"run_campaign(overrides={short_repr(overrides)}): a dict of dotted "
                          "keys")
     spec = build_spec(scenario, n=n, controllers=controllers, vary=_vary_items(vary),
                       sampler=sampler, seed=seed, overrides=overrides, t_final=t_final)
-    res = run_campaign(spec, out, resume=resume, dask=dask, keep_worst=keep_worst,
+    res = run_spec(spec, out, resume=resume, dask=dask, keep_worst=keep_worst,
                        chunk=chunk, progress=progress, figures=figures)
     return Campaign(out=Path(res.out), table=res.table, summary=res.summary, spec=spec,
                     run=res.run, worst=list(res.worst))

@@ -20,7 +20,8 @@ from functools import cache
 from typing import Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic_core import PydanticCustomError
 
 from .errors import InputError, short_repr
 
@@ -83,22 +84,57 @@ class Frozen(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False,
                               validate_default=True)
 
-    @field_validator("*", mode="before")
+    @model_validator(mode="before")
     @classmethod
-    def _strict_scalars(cls, value, info):
-        kind = _scalar_kind(cls, info.field_name)
-        if kind == "bool":
-            if not isinstance(value, (bool, np.bool_)):
-                raise ValueError(f"must be true or false, not {type(value).__name__}")
-        elif kind == "number":
-            if value is not None and not _is_number(value):
-                raise ValueError(f"must be a number, not {type(value).__name__}")
-        elif kind == "numbers" and isinstance(value, (list, tuple)):
-            for v in value:
-                if not _is_number(v):
-                    raise ValueError(f"must be a list of numbers; {short_repr(v)} is a "
-                                     f"{type(v).__name__}")
-        return value
+    def _strict_scalars(cls, data):
+        # one call per model, not per field: this runs for every table of every scenario a
+        # campaign builds (a per-field validator more than doubled the validation time)
+        if type(data) is not dict:
+            return data
+        kinds = _strict_kinds(cls)
+        for key, value in data.items():
+            kind = kinds.get(key)
+            if kind is None:
+                continue
+            t = type(value)
+            if kind == "number":
+                if t is float or t is int or value is None or _is_number(value):
+                    continue
+                why = f"must be a number, not {t.__name__}"
+            elif kind == "bool":
+                if t is bool or t is np.bool_:
+                    continue
+                why = f"must be true or false, not {t.__name__}"
+            else:  # a tuple of numbers
+                if not (t is list or t is tuple):
+                    continue
+                bad = next((v for v in value if not (type(v) in (float, int)
+                                                      or _is_number(v))), _NONE)
+                if bad is _NONE:
+                    continue
+                why = f"must be a list of numbers; {short_repr(bad)} is a {type(bad).__name__}"
+            raise PydanticCustomError(STRICT_TYPE, "{field} = {value}: {why}",
+                                      {"field": key, "value": short_repr(value), "why": why})
+        return data
+
+
+_NONE = object()
+#: pydantic error type of a refused lax coercion (a boolean for a number, ...).
+STRICT_TYPE = "strict_type"
+
+
+@cache
+def _strict_kinds(cls) -> dict[str, str]:
+    """Field name (and alias) -> kind, for the fields :meth:`Frozen._strict_scalars`
+    checks."""
+    out = {}
+    for name, f in cls.model_fields.items():
+        kind = _scalar_kind(cls, name)
+        if kind is not None:
+            out[name] = kind
+            if f.alias:
+                out[f.alias] = kind
+    return out
 
 
 class PlantParams(Frozen):
@@ -330,6 +366,9 @@ def format_validation_error(exc, prefix: str = "", model=None) -> str:
     loc = (*prefix.split("."), *inner) if prefix else inner
     name = _dotted(loc)
     kind = err.get("type", "")
+    if kind == STRICT_TYPE:
+        ctx = err.get("ctx", {})
+        return f"{_dotted((*loc, ctx['field']))} = {ctx['value']}: {ctx['why']}"
     if kind == "extra_forbidden":
         allowed = _allowed_keys(model, inner) if model is not None else None
         tail = f" (allowed: {', '.join(allowed)})" if allowed else ""
