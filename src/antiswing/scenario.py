@@ -133,7 +133,7 @@ class Scenario(Frozen):
         scenario's gains, nominal model and rail."""
         kind = kind or self.controller.kind
         if kind not in CONTROLLERS:
-            raise InputError(f"controller kind = {kind!r}: must be one of "
+            raise InputError(f"controller kind = {short_repr(kind)}: must be one of "
                              f"{', '.join(CONTROLLERS)}")
         return CONTROLLERS[kind](model=self.model_params, rail=self.rail,
                                  gains=getattr(self.controller, kind))

@@ -104,7 +104,7 @@ class ActiveController(BuiltinController):
     rail : RailParams, optional
         chi and x_f; default the simulation's (a different explicit rail is an error).
     gains : ActiveGains, optional
-        All gains at once; a keyword gain that differs from its default overrides it.
+        All gains at once; a keyword gain given explicitly overrides its entry.
     """
 
     name = "active"

@@ -197,7 +197,7 @@ class AdaptiveController(BuiltinController):
     rail : RailParams, optional
         chi and x_f; default the simulation's (a different explicit rail is an error).
     gains : AdaptiveGains, optional
-        All gains at once; a keyword gain that differs from its default overrides it.
+        All gains at once; a keyword gain given explicitly overrides its entry.
     """
 
     def __init__(self, k_p: float = 36.0, k_d: float = 14.0, k_theta: float = 11.0,

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import copy
 import inspect
+from functools import cache
 from typing import ClassVar
 
 import numpy as np
@@ -40,10 +41,19 @@ def _as_model(value, cls, name):
                      "its fields")
 
 
-def _same(a, b) -> bool:
-    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
-        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
-    return type(a) is type(b) and a == b
+@cache
+def _keywords(cls) -> tuple[str, ...] | None:
+    """Keyword names of ``cls.__init__`` (None when it takes ``**kwargs``)."""
+    params = inspect.signature(cls.__init__).parameters
+    if any(p.kind is p.VAR_KEYWORD for p in params.values()):
+        return None
+    return tuple(n for n in params if n != "self")
+
+
+@cache
+def _signature_defaults(cls) -> dict:
+    """Default objects of the keywords of ``cls.__init__``."""
+    return {n: p.default for n, p in inspect.signature(cls.__init__).parameters.items()}
 
 
 class Controller:
@@ -100,7 +110,7 @@ class BuiltinController(Controller):
 
     Subclasses take their gains as keyword arguments (listed in their signature and
     docstring); ``gains`` is a complete gains model instead, and a keyword gain that
-    differs from its default overrides the entry of ``gains``.
+    given explicitly overrides the entry of ``gains``.
     """
 
     gains_model: ClassVar[type] = None  # type: ignore[assignment]
@@ -110,13 +120,12 @@ class BuiltinController(Controller):
         # an unknown keyword is a bad gain name: one-line InputError naming it, as a
         # scenario's unknown key is (Python's own TypeError would be the only exception
         # of the package that is not an InputError)
-        allowed = inspect.signature(cls.__init__).parameters
-        if not any(p.kind is p.VAR_KEYWORD for p in allowed.values()):
+        allowed = _keywords(cls)
+        if allowed is not None:
             for key in kwargs:
                 if key not in allowed:
-                    names = ", ".join(n for n in allowed if n != "self")
                     raise InputError(f"unknown key 'controller.{cls.name}.{key}' "
-                                     f"(allowed: {names})")
+                                     f"(allowed: {', '.join(allowed)})")
         return super().__new__(cls)
 
     def __init__(self, model: ModelParams | None = None, rail: RailParams | None = None,
@@ -145,13 +154,13 @@ class BuiltinController(Controller):
 
     @classmethod
     def _gain_overrides(cls, given: dict, gains) -> dict:
-        """The keyword gains to apply: all of them without ``gains``, else those that differ
-        from their defaults."""
+        """The keyword gains to apply: all of them without ``gains``; with ``gains``, those
+        passed explicitly (a keyword still holding its signature default object was not
+        passed)."""
         if gains is None:
             return given
-        defaults = {n: f.default for n, f in cls.gains_model.model_fields.items()}
-        return {k: v for k, v in given.items()
-                if not _same(v, defaults.get(k))}
+        defaults = _signature_defaults(cls)
+        return {k: v for k, v in given.items() if v is not defaults.get(k)}
 
     @property
     def rail_given(self) -> bool:

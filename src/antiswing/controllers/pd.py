@@ -46,7 +46,7 @@ class PDController(BuiltinController):
         Rail whose target x_f the law drives to; default the simulation's (giving a
         different rail to the controller and to :func:`antiswing.simulate` is an error).
     gains : PDGains, optional
-        All gains at once; a keyword gain that differs from its default overrides it.
+        All gains at once; a keyword gain given explicitly overrides its entry.
     """
 
     name = "pd"

@@ -107,7 +107,7 @@ class SMCController(BuiltinController):
     rail : RailParams, optional
         x_f; default the simulation's (a different explicit rail is an error).
     gains : SMCGains, optional
-        All gains at once; a keyword gain that differs from its default overrides it.
+        All gains at once; a keyword gain given explicitly overrides its entry.
     """
 
     name = "smc"
