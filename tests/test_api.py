@@ -296,6 +296,41 @@ def test_nan_internal_rate_ends_diverged(mode):
         assert r.time[-1] < 0.25 <= t_stop < 0.5
 
 
+class _BadInternal(Controller):
+    def initial_internal(self):
+        return [[1.0, 2.0]]
+
+    def __init__(self):  # skip the base constructor, which would reject it itself
+        self.internal = np.zeros(0)
+
+    def law(self, t, state, internal):
+        return 0.0, np.zeros(2)
+
+
+class _ShortTelemetry(Controller):
+    telemetry_names = ("a", "b")
+
+    def law(self, t, state, internal):
+        return 0.0, ()
+
+    def telemetry(self, t, state, internal, plant):
+        return np.zeros(1)
+
+
+@pytest.mark.parametrize("mode", ["sampled", "continuous"])
+def test_python_controller_internal_and_telemetry_are_checked(mode):
+    with pytest.raises(InputError) as ei:
+        simulate(_BadInternal(), settings={"t_final": 0.5, "mode": mode})
+    assert one_line(ei) == ("controller 'custom' (_BadInternal).initial_internal() returned "
+                            "[[1.0, 2.0]]: it must be a 1-d array of numbers (empty for a "
+                            "static law)")
+    with pytest.raises(InputError) as ei:
+        simulate(_ShortTelemetry(), settings={"t_final": 0.5, "mode": mode})
+    assert one_line(ei) == ("controller 'custom' (_ShortTelemetry).telemetry returned "
+                            "array([0.]): it must be 2 numbers, one per entry of "
+                            "telemetry_names")
+
+
 # ----------------------------------------------------------------------------------------
 # One source of truth: rail, target, nominal model
 # ----------------------------------------------------------------------------------------
@@ -382,7 +417,13 @@ def test_initial_position_velocity_and_target():
     d = load_scenario("exp1")
     assert d.rail.target == 0.5 * d.rail.distance
     assert initial_state(d.rail, d.initial)[0] == -0.5 * d.rail.distance
-    assert "position" not in d.to_dict()["initial"] and "target" not in d.to_dict()["rail"]
+    # ... and a scenario that sets none of the new keys dumps exactly as before (campaign
+    # manifests and --resume compare these dicts)
+    assert set(d.to_dict()["initial"]) == {"swing_deg", "swing_rate_deg_s"}
+    assert set(d.to_dict()["rail"]) == {"distance", "limit", "hard_stop"}
+    # the new keys survive a dump and reload, and the target does not follow the distance
+    s2 = sc.with_overrides({"rail.distance": 0.5})
+    assert (s2.rail.target, s2.initial.position, s2.initial.velocity) == (0.125, -0.1, 0.05)
 
 
 @pytest.mark.parametrize("key,value,msg", [
@@ -414,6 +455,9 @@ def test_campaign_varies_the_start(tmp_path):
     assert np.all(df["lower_margin"].to_numpy() <= 0.302 + x0 + 1e-12)
     assert len(set(df["lower_margin"])) == 4
     assert df.attrs["units"]["initial.position"] == "m"
+    from antiswing.api_campaign import _key_unit
+
+    assert (_key_unit("rail.target"), _key_unit("initial.velocity")) == ("m", "m/s")
     assert df.attrs["units"]["final_error"] == "m"
     # a row is the run `simulate` gives for its scenario (same numbers, bit for bit)
     row = df.iloc[2]

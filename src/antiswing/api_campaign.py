@@ -54,13 +54,13 @@ class Campaign:
         """The results table as a :class:`pandas.DataFrame` (``df.attrs["units"]`` maps
         every metric and varied key to its unit, ``df.attrs["summary"]`` is
         :attr:`summary`)."""
-        from .campaign import _units, key_unit
+        from .campaign import _units
 
         df = self.table.to_pandas()
         metric_units = _units()  # the campaign's own table of units (summary.md uses it)
         units = {}
         for name in df.columns:
-            u = key_unit(name) if "." in name else metric_units.get(name, "")
+            u = _key_unit(name) if "." in name else metric_units.get(name, "")
             if u:
                 units[name] = u
         df.attrs.update({"units": units, "summary": self.summary,
@@ -75,6 +75,25 @@ class Campaign:
         except KeyError:
             raise InputError(f"controller {controller!r} is not in this campaign (ran: "
                              f"{', '.join(self.spec.controllers)})") from None
+
+
+def _key_unit(key: str) -> str:
+    """Unit of a dotted scenario key, the TOML key of a field with an alias (``rail.target``)
+    included."""
+    from pydantic import BaseModel
+
+    from .campaign import key_unit
+    from .scenario import Scenario
+
+    cls, parts = Scenario, []
+    for part in key.split("."):
+        if not (isinstance(cls, type) and issubclass(cls, BaseModel)):
+            return key_unit(key)
+        name = next((n for n, f in cls.model_fields.items() if part in (n, f.alias)), part)
+        parts.append(name)
+        f = cls.model_fields.get(name)
+        cls = f.annotation if f is not None else None
+    return key_unit(".".join(parts))
 
 
 def _vary_items(vary) -> list[str]:

@@ -700,9 +700,20 @@ def _brief(obj) -> str:
 
 
 def _internal0(controller: Controller) -> np.ndarray:
-    z = np.array(controller.initial_internal(), dtype=float)
+    raw = controller.initial_internal()
+    try:
+        z = np.array(raw, dtype=float).reshape(-1) if raw is not None else np.zeros(0)
+    except (TypeError, ValueError):
+        z = None
+    if z is None or (raw is not None and np.ndim(raw) > 1):
+        raise InputError(f"controller '{controller.name}' ({type(controller).__name__})."
+                         f"initial_internal() returned {short_repr(raw)}: it must be a 1-d "
+                         "array of numbers (empty for a static law)")
+    if not np.all(np.isfinite(z)):
+        raise InputError(f"controller '{controller.name}' ({type(controller).__name__})."
+                         f"initial_internal() = {short_repr(z)}: must be finite")
     if controller.kind_id is not None and z.size > N_INTERNAL_MAX:
-        raise ValueError("internal state too large for the compiled loop")
+        raise InputError("internal state too large for the compiled loop")
     return z
 
 
@@ -913,6 +924,21 @@ def call_law(controller: Controller, t: float, state: np.ndarray, z: np.ndarray)
 _NO_RATE = np.zeros(0)
 
 
+def _telemetry_row(controller, t, state, z, p) -> np.ndarray:
+    """``controller.telemetry(...)`` checked against ``telemetry_names``."""
+    raw = controller.telemetry(t, state, z, p)
+    n = len(controller.telemetry_names)
+    try:
+        row = np.asarray(raw, dtype=float)
+    except (TypeError, ValueError):
+        row = None
+    if row is None or row.shape != (n,):
+        raise InputError(f"controller '{controller.name}' ({type(controller).__name__})."
+                         f"telemetry returned {short_repr(raw)}: it must be {n} numbers, one "
+                         f"per entry of telemetry_names")
+    return row
+
+
 def _python_sampled_loop(controller, p, s0, z0, T, substeps, n, stop, max_swing, kick_period,
                          kick_rate, record, acc):
     """The sampled loop for a Python controller: same semantics as :func:`run_sampled`."""
@@ -938,7 +964,7 @@ def _python_sampled_loop(controller, p, s0, z0, T, substeps, n, stop, max_swing,
             t_l.append(t)
             s_l.append(state)
             f_l.append(F)
-            tel_l.append(controller.telemetry(t, state, z, p) if names else ())
+            tel_l.append(_telemetry_row(controller, t, state, z, p) if names else ())
         rows = k + 1
         if k == n:
             break
@@ -970,7 +996,8 @@ def _python_sampled_loop(controller, p, s0, z0, T, substeps, n, stop, max_swing,
                     t_l.append(t_end)
                     s_l.append(st)
                     f_l.append(F)
-                    tel_l.append(controller.telemetry(t_end, st, z, p) if names else ())
+                    tel_l.append(_telemetry_row(controller, t_end, st, z, p) if names
+                                 else ())
                 rows = k + 2
             break
     tel = np.array(tel_l, dtype=float).reshape(len(tel_l), len(names)) if record else None
@@ -1132,8 +1159,8 @@ def _simulate_continuous(controller, p, s0, plant, rail, settings, disturbances,
             tel = tel[:, :n_tel]
         else:
             z_empty = np.zeros(0)
-            tel = np.array([controller.telemetry(tt, yy[:4], yy[4:4 + nz] if nz else z_empty,
-                                                 p) for tt, yy in zip(time, Y, strict=True)],
+            tel = np.array([_telemetry_row(controller, tt, yy[:4], yy[4:4 + nz] if nz else
+                                           z_empty, p) for tt, yy in zip(time, Y, strict=True)],
                            dtype=float).reshape(len(time), n_tel)
         if has_cert:
             tel = np.column_stack([tel, Y[:, 4 + nz]])

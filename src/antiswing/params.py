@@ -283,14 +283,15 @@ class InitialParams(Frozen):
         thetadot(0) [deg/s].
     position : float or None
         x(0) [m], ``|x(0)| < rail.limit``; default the rail's start ``-distance/2``.
-    velocity : float
-        xdot(0) [m/s]; default 0 (at rest).
+    velocity : float or None
+        xdot(0) [m/s]; default (None) at rest, 0.
     """
 
     swing_deg: float = Field(0.0, gt=-90, lt=90, description="theta(0) [deg]")
     swing_rate_deg_s: float = Field(0.0, description="thetadot(0) [deg/s]")
     position: float | None = Field(None, description="x(0) [m], default -rail.distance/2")
-    velocity: float = Field(0.0, description="xdot(0) [m/s]")
+    # None, not 0.0, by default: a scenario that does not set it dumps exactly as before
+    velocity: float | None = Field(None, description="xdot(0) [m/s], default 0")
 
 
 def pack_plant(plant: PlantParams, friction: FrictionParams) -> np.ndarray:
@@ -319,7 +320,8 @@ def initial_state(rail: RailParams, initial: InitialParams) -> np.ndarray:
     ``initial.velocity`` (default at rest) and the given swing."""
     check_initial(rail, initial)
     x0 = rail.start if initial.position is None else initial.position
-    return np.array([x0, float(initial.velocity), math.radians(initial.swing_deg),
+    v0 = 0.0 if initial.velocity is None else float(initial.velocity)
+    return np.array([x0, v0, math.radians(initial.swing_deg),
                      math.radians(initial.swing_rate_deg_s)])
 
 
