@@ -31,21 +31,29 @@ from .params import (
 __version__ = "0.1.0"
 
 __all__ = [
-    "CONTROLLERS", "ActiveController", "AdaptiveController", "Controller", "Disturbance",
-    "FrictionParams", "InitialParams", "InputError", "ModelParams", "PDController",
-    "PlantParams", "RailParams", "SMCController", "SimulationResult", "SimulationSettings",
-    "closed_loop_eigenvalues", "lqr_gains", "simulate", "__version__",
+    "CONTROLLERS", "ActiveController", "AdaptiveController", "Campaign", "Controller",
+    "Disturbance", "FrictionParams", "InitialParams", "InputError", "ModelParams",
+    "PDController", "PlantParams", "RailParams", "SMCController", "Scenario",
+    "SimulationResult", "SimulationSettings", "bundled_scenarios",
+    "as_nlsys", "closed_loop_eigenvalues", "linearize", "load_scenario", "lqr_gains", "plot",
+    "run_campaign", "simulate",
+    "simulate_scenario", "__version__",
 ]
+
+#: Public names imported on first use (``import antiswing`` stays light): name -> module.
+_LAZY = {"load_scenario": "scenario", "Scenario": "scenario",
+         "simulate_scenario": "scenario", "bundled_scenarios": "scenario",
+         "plot": "plotting", "run_campaign": "api_campaign", "Campaign": "api_campaign",
+         "linearize": "interop", "as_nlsys": "interop"}
 
 
 def __getattr__(name):
-    # scenario helpers are imported lazily so `import antiswing` stays light
-    if name in ("linearize", "as_nlsys"):
-        from . import interop
+    if name in _LAZY:
+        import importlib
 
-        return getattr(interop, name)
-    if name in ("load_scenario", "Scenario", "simulate_scenario", "bundled_scenarios"):
-        from . import scenario
+        return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+    raise AttributeError(f"module 'antiswing' has no attribute {name!r}")
 
-        return getattr(scenario, name)
-    raise AttributeError(name)
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))

@@ -31,7 +31,7 @@ import numpy as np
 from numba import prange
 
 from ._jit import kernel, parallel_kernel
-from .controllers.base import Controller
+from .controllers.base import BuiltinController, Controller
 from .controllers.dispatch import (
     N_INTERNAL_MAX,
     N_TELEMETRY_MAX,
@@ -63,6 +63,7 @@ from .dynamics import (
     rk4_step_c,
     stable_substeps,
 )
+from .errors import InputError, short_repr
 from .guard import (
     GP_ON,
     N_GUARD_WORK,
@@ -74,11 +75,14 @@ from .guard import (
 )
 from .metrics import N_METRICS, metrics_init, metrics_update, summarize
 from .params import (
+    Disturbance,
     FrictionParams,
     InitialParams,
+    ModelParams,
     PlantParams,
     RailParams,
     SimulationSettings,
+    build,
     initial_state,
     pack_plant,
 )
@@ -95,8 +99,10 @@ REASON_NONFINITE_STATE = 1
 REASON_HARD_STOP = 2
 REASON_SWING_LIMIT = 3
 REASON_NONFINITE_FORCE = 4
+REASON_NONFINITE_RATE = 5
 REASON_TEXT = ("", "non-finite state", "|x| reached the hard stop",
-               "|theta| reached max_swing_deg", "non-finite control force")
+               "|theta| reached max_swing_deg", "non-finite control force",
+               "non-finite internal rate dz/dt of the controller")
 
 
 @kernel
@@ -493,11 +499,62 @@ class SimulationResult:
         return {**self.metrics, "status": self.status, "message": self.message,
                 "controller": self.controller, "mode": self.mode}
 
+    def units(self) -> dict[str, str]:
+        """Unit of every channel of :meth:`columns` (``""`` where it has none)."""
+        from .state import STATE_NAMES, STATE_UNITS
+
+        units = {"time": "s", **dict(zip(STATE_NAMES, STATE_UNITS, strict=True)), "force": "N"}
+        tel_units = self.info.get("telemetry_units", {})
+        for name in self.telemetry:
+            units[name] = tel_units.get(name, _EXTRA_UNITS.get(name, ""))
+        return units
+
+    def to_pandas(self):
+        """The trajectories as a :class:`pandas.DataFrame`, one row per recorded instant.
+
+        Column names carry their unit (``"time [s]"``, ``"x [m]"``, ``"theta [rad]"``,
+        ``"force [N]"``, ``"omega_hat_mg [N]"``; a channel without a unit keeps its bare
+        name).  ``df.attrs`` holds ``controller``, ``mode``, ``status``, ``message``,
+        ``metrics`` (the summary dict), ``rail`` (its fields and the resolved ``target``)
+        and ``units`` (bare channel name -> unit).
+
+        Raises
+        ------
+        InputError
+            Nothing was recorded (``record=False``).
+        """
+        import pandas as pd
+
+        if not self.time.size:
+            raise InputError("to_pandas(): this result has no recorded trajectory (run with "
+                             "record=True); its metrics are in result.metrics")
+        units = self.units()
+        cols = self.columns()
+        df = pd.DataFrame({(f"{n} [{units[n]}]" if units.get(n) else n): np.asarray(v)
+                           for n, v in cols.items()})
+        df.attrs.update({
+            "controller": self.controller, "mode": self.mode, "status": self.status,
+            "message": self.message, "metrics": dict(self.metrics),
+            "rail": {**self.rail.model_dump(), "target": self.rail.target},
+            "units": units,
+        })
+        return df
+
     def plot(self, path=None, **kwargs):
         """Figure of x (with the +-chi lines), theta and F; see :func:`antiswing.plotting.plot_result`."""
         from .plotting import plot_result
 
         return plot_result(self, path=path, **kwargs)
+
+
+#: Units of the channels that are not the controller's own telemetry.
+_EXTRA_UNITS = {"command": "N", "x_measured": "m", "xdot_measured": "m/s",
+                "theta_measured": "rad", "thetadot_measured": "rad/s",
+                "guarded_command": "N", "certificate_integral": "J"}
+
+
+def _telemetry_units(controller) -> dict[str, str]:
+    return dict(zip(controller.telemetry_names, controller.telemetry_units, strict=False))
 
 
 def _kick_schedule(disturbances, plant: PlantParams, T: float):
@@ -544,11 +601,14 @@ def check_record_size(settings: SimulationSettings, record: bool) -> None:
         "simulation.t_final or use a coarser simulation.control_period")
 
 
-def simulate(controller: Controller, plant: PlantParams | None = None,
-             friction: FrictionParams | None = None, rail: RailParams | None = None,
-             initial: InitialParams | None = None, settings: SimulationSettings | None = None,
+def simulate(controller: Controller, plant: PlantParams | dict | None = None,
+             friction: FrictionParams | dict | None = None,
+             rail: RailParams | dict | None = None,
+             initial: InitialParams | dict | None = None,
+             settings: SimulationSettings | dict | None = None,
              disturbances=(), record: bool = True, scenario=None, drive=None, sensors=None,
-             timing=None, guard=None) -> SimulationResult:
+             timing=None, guard=None, model: ModelParams | dict | None = None
+             ) -> SimulationResult:
     """Simulate the crane under ``controller``.
 
     The run starts from the controller's initial internal state (as after ``reset()``);
@@ -558,28 +618,45 @@ def simulate(controller: Controller, plant: PlantParams | None = None,
     ----------
     controller : Controller
         A built-in controller (compiled loop) or any :class:`Controller` subclass.
-    plant, friction : PlantParams, FrictionParams
+    plant, friction : PlantParams, FrictionParams or dict
         The true crane (defaults: the paper's testbed and the default friction).
-    rail : RailParams
-        Start -p_d/2, target +p_d/2, limit chi, hard stop.
-    initial : InitialParams
-        Initial swing.
-    settings : SimulationSettings
+    rail : RailParams or dict
+        Limit chi, target x_f (default +p_d/2), default start -p_d/2, hard stop.  It is
+        the one rail of the run: a built-in controller built without a rail is handed this
+        one; one built with a different rail is refused (:class:`InputError`).  Without
+        ``rail`` here, the controller's rail (or the default) is used by both.
+    initial : InitialParams or dict
+        Initial position, velocity and swing.
+    settings : SimulationSettings or dict
         Mode, horizon, control period, integrator settings.
-    disturbances : sequence of Disturbance
+    disturbances : sequence of Disturbance or dict
         Swing kicks.
     record : bool
         Keep trajectories (otherwise only metrics).
-    drive, sensors, timing : DriveParams, SensorParams, TimingParams, optional
+    drive, sensors, timing : DriveParams, SensorParams, TimingParams or dict, optional
         Digital-loop realism (sampled mode only; ideal when omitted).
     guard : optional
         Packed rail guard (sampled mode only).
+    model : ModelParams or dict, optional
+        The nominal model a built-in controller knows, handed over like ``rail``; default
+        the controller's own when it was built with one, else the true plant's values
+        (with the friction's ``smoothing``), as a scenario's ``[model]`` defaults.
+
+    Raises
+    ------
+    InputError
+        A bad argument (named), a rail or model that contradicts the controller's, or a
+        Python controller whose ``law`` returns something other than ``(force, rate)``.
     """
-    plant = plant or PlantParams()
-    friction = friction or FrictionParams()
-    rail = rail or RailParams()
-    initial = initial or InitialParams()
-    settings = settings or SimulationSettings()
+    plant = _arg(plant, PlantParams, "plant")
+    friction = _arg(friction, FrictionParams, "friction")
+    initial = _arg(initial, InitialParams, "initial")
+    settings = _arg(settings, SimulationSettings, "settings")
+    drive = None if drive is None else _arg(drive, DriveParams, "drive")
+    sensors = None if sensors is None else _arg(sensors, SensorParams, "sensors")
+    timing = None if timing is None else _arg(timing, TimingParams, "timing")
+    disturbances = _disturbances(disturbances)
+    controller, rail = bind_controller(controller, rail, model, plant, friction)
     check_record_size(settings, record)
     digital = pack_digital(drive or DriveParams(), sensors or SensorParams(),
                            timing or TimingParams(), settings.control_period)
@@ -588,8 +665,6 @@ def simulate(controller: Controller, plant: PlantParams | None = None,
                                 disturbances, record, drive, sensors, timing, guard)
     else:
         if digital[DG_ON] != 0.0 or guard is not None:
-            from .errors import InputError
-
             raise InputError("simulation.mode = 'continuous': the drive, sensor, timing and "
                              "guard models exist only in sampled mode")
         res = _simulate_continuous(controller, pack_plant(plant, friction),
@@ -599,10 +674,98 @@ def simulate(controller: Controller, plant: PlantParams | None = None,
     return res
 
 
+def _arg(value, cls, name: str):
+    """An argument of :func:`simulate` as a ``cls``: None is the default, a dict is
+    validated (errors name ``name.key``), anything else is refused naming ``name``."""
+    if value is None:
+        return cls()
+    if isinstance(value, cls):
+        return value
+    if isinstance(value, dict):
+        return build(cls, value, name)
+    raise InputError(f"simulate({name}=...): must be a {cls.__name__} or a dict of its "
+                     f"fields, not {type(value).__name__} {short_repr(value)}")
+
+
+def _disturbances(items) -> tuple:
+    if items is None:
+        return ()
+    if isinstance(items, (Disturbance, dict)):
+        items = (items,)
+    if not isinstance(items, (list, tuple)):
+        raise InputError(f"simulate(disturbances=...): must be a list of Disturbance (or "
+                         f"dicts), not {type(items).__name__} {short_repr(items)}")
+    return tuple(_arg(d, Disturbance, f"disturbance[{i}]") for i, d in enumerate(items))
+
+
+def bind_controller(controller, rail, model, plant: PlantParams, friction: FrictionParams):
+    """The controller to run and the run's rail: one source of truth for both.
+
+    A built-in controller built without a rail (nominal model) is handed the simulation's
+    (a copy; ``controller`` is not modified).  One built with an explicit rail (model)
+    that differs from an explicit ``rail`` (``model``) here is an :class:`InputError`
+    naming both.  Without ``rail``, the controller's rail is the run's.
+    """
+    if isinstance(controller, type) and issubclass(controller, Controller):
+        raise InputError(f"simulate(controller={controller.__name__}): pass an instance, "
+                         f"e.g. {controller.__name__}()")
+    if not isinstance(controller, Controller):
+        raise InputError(f"simulate(controller=...): must be a Controller (a built-in one or "
+                         f"a subclass of antiswing.Controller), not {type(controller).__name__}"
+                         f" {short_repr(controller)}")
+    rail = None if rail is None else _arg(rail, RailParams, "rail")
+    model = None if model is None else _arg(model, ModelParams, "model")
+    if not isinstance(controller, BuiltinController):
+        return controller, rail if rail is not None else RailParams()
+    new_rail = new_model = None
+    if controller.rail_given:
+        if rail is not None and rail != controller.rail:
+            raise InputError(
+                f"the {controller.name} controller was built with rail = "
+                f"{_brief(controller.rail)} but the simulation has rail = {_brief(rail)}: "
+                "give the rail once (to simulate, or to the controller)")
+        rail = controller.rail
+    else:
+        rail = rail if rail is not None else RailParams()
+        if rail != controller.rail:
+            new_rail = rail
+    if controller.model_given:
+        if model is not None and model != controller.model:
+            raise InputError(
+                f"the {controller.name} controller was built with model = "
+                f"{_brief(controller.model)} but the simulation has model = {_brief(model)}: "
+                "give the nominal model once (to simulate, or to the controller)")
+    else:
+        if model is None:
+            model = ModelParams(**plant.model_dump(), smoothing=friction.smoothing)
+        if model != controller.model:
+            new_model = model
+    if new_rail is not None or new_model is not None:
+        controller = controller.with_context(rail=new_rail, model=new_model)
+    return controller, rail
+
+
+def _brief(obj) -> str:
+    """``RailParams(distance=0.4, limit=0.302)``: the fields that are set."""
+    fields = ", ".join(f"{k}={v!r}" for k, v in obj.model_dump(exclude_none=True).items())
+    return short_repr(f"{type(obj).__name__}({fields})", 160)[1:-1]
+
+
 def _internal0(controller: Controller) -> np.ndarray:
-    z = np.array(controller.initial_internal(), dtype=float)
+    raw = controller.initial_internal()
+    try:
+        z = np.array(raw, dtype=float).reshape(-1) if raw is not None else np.zeros(0)
+    except (TypeError, ValueError):
+        z = None
+    if z is None or (raw is not None and np.ndim(raw) > 1):
+        raise InputError(f"controller '{controller.name}' ({type(controller).__name__})."
+                         f"initial_internal() returned {short_repr(raw)}: it must be a 1-d "
+                         "array of numbers (empty for a static law)")
+    if not np.all(np.isfinite(z)):
+        raise InputError(f"controller '{controller.name}' ({type(controller).__name__})."
+                         f"initial_internal() = {short_repr(z)}: must be finite")
     if controller.kind_id is not None and z.size > N_INTERNAL_MAX:
-        raise ValueError("internal state too large for the compiled loop")
+        raise InputError("internal state too large for the compiled loop")
     return z
 
 
@@ -649,7 +812,9 @@ def pack_run(controller: Controller, plant: PlantParams, friction: FrictionParam
     PRNG state comes from ``settings.seed``; ``guard`` is a packed guard array or None.
     """
     if controller.kind_id is None:
-        raise ValueError("only built-in controllers run in the compiled loop")
+        raise InputError(f"controller '{controller.name}': only built-in controllers run in "
+                         "the compiled loop (batches, campaigns)")
+    controller, rail = bind_controller(controller, rail, None, plant, friction)
     T = settings.control_period
     _, kick_period, kick_rate = _kick_schedule(disturbances, plant, T)
     z0 = _internal0(controller)
@@ -778,7 +943,64 @@ def _simulate_sampled(controller, plant, friction, rail, initial, settings, dist
         time=t_out, state=s_out, force=f_out, telemetry=telemetry, metrics=summarize(acc),
         status=STATUS_NAMES[status], message=_status_message(status, reason, t_stop),
         mode="sampled", controller=controller.name, rail=rail,
-        info={"internal_final": z_final, "accumulator": acc, "periods": int(n)})
+        info={"internal_final": z_final, "accumulator": acc, "periods": int(n),
+              "telemetry_units": _telemetry_units(controller)})
+
+
+class _LawDiverged(Exception):
+    """Raised inside the ODE right side when a Python law's force or rate is not finite."""
+
+    def __init__(self, t: float, reason: int):
+        super().__init__(t, reason)
+        self.t = t
+        self.reason = reason
+
+
+def call_law(controller: Controller, t: float, state: np.ndarray, z: np.ndarray):
+    """``controller.law(t, state, z)`` checked: returns ``(force, rate)`` as a float and a
+    float array of ``z``'s length, or raises :class:`InputError` naming the controller and
+    what it returned (a law returning None, a string, or a rate of the wrong length)."""
+    out = controller.law(t, state, z)
+    who = f"controller '{controller.name}' ({type(controller).__name__}).law"
+    if not (isinstance(out, (tuple, list)) and len(out) == 2):
+        raise InputError(f"{who} returned {short_repr(out)}: it must return (force [N], "
+                         f"internal rate dz/dt with {z.size} entries)")
+    F, rate = out
+    if isinstance(F, (str, bytes, bool, np.bool_)) or np.ndim(F) != 0:
+        raise InputError(f"{who} returned the force {short_repr(F)}: it must be a number [N]")
+    try:
+        F = float(F)
+    except (TypeError, ValueError):
+        raise InputError(f"{who} returned the force {short_repr(F)}: it must be a number "
+                         "[N]") from None
+    if z.size == 0 and (rate is None or np.size(rate) == 0):
+        return F, _NO_RATE
+    try:
+        r = np.asarray(rate, dtype=float)
+    except (TypeError, ValueError):
+        r = None
+    if r is None or r.size != z.size:
+        raise InputError(f"{who} returned the internal rate {short_repr(rate)}: it must be "
+                         f"{z.size} numbers, one per entry of initial_internal()")
+    return F, r.reshape(z.shape)
+
+
+_NO_RATE = np.zeros(0)
+
+
+def _telemetry_row(controller, t, state, z, p) -> np.ndarray:
+    """``controller.telemetry(...)`` checked against ``telemetry_names``."""
+    raw = controller.telemetry(t, state, z, p)
+    n = len(controller.telemetry_names)
+    try:
+        row = np.asarray(raw, dtype=float)
+    except (TypeError, ValueError):
+        row = None
+    if row is None or row.shape != (n,):
+        raise InputError(f"controller '{controller.name}' ({type(controller).__name__})."
+                         f"telemetry returned {short_repr(raw)}: it must be {n} numbers, one "
+                         f"per entry of telemetry_names")
+    return row
 
 
 def _python_sampled_loop(controller, p, s0, z0, T, substeps, n, stop, max_swing, kick_period,
@@ -797,8 +1019,7 @@ def _python_sampled_loop(controller, p, s0, z0, T, substeps, n, stop, max_swing,
             thd += kick_rate[j_kick]
             j_kick += 1
         state = np.array([x, xd, th, thd])
-        F, rate = controller.law(t, state, z)
-        F = float(F)
+        F, rate = call_law(controller, t, state, z)
         if not math.isfinite(F):
             status, reason = STATUS_DIVERGED, REASON_NONFINITE_FORCE
             break
@@ -807,12 +1028,20 @@ def _python_sampled_loop(controller, p, s0, z0, T, substeps, n, stop, max_swing,
             t_l.append(t)
             s_l.append(state)
             f_l.append(F)
-            tel_l.append(controller.telemetry(t, state, z, p) if names else ())
+            tel_l.append(_telemetry_row(controller, t, state, z, p) if names else ())
         rows = k + 1
         if k == n:
             break
         if z.size:
-            z = z + T * np.asarray(rate, dtype=float)
+            with np.errstate(all="ignore"):
+                z_next = z + T * rate
+            if not np.all(np.isfinite(z_next)):
+                # the estimate would leave the reals: the run ends here (its row, whose force
+                # was finite, is kept; internal_final is the last finite estimate), as a
+                # non-finite force would end it
+                status, reason = STATUS_DIVERGED, REASON_NONFINITE_RATE
+                break
+            z = z_next
         t_end = t
         for j in range(substeps):
             x, xd, th, thd = rk4_step(x, xd, th, thd, F, p, h)
@@ -831,7 +1060,8 @@ def _python_sampled_loop(controller, p, s0, z0, T, substeps, n, stop, max_swing,
                     t_l.append(t_end)
                     s_l.append(st)
                     f_l.append(F)
-                    tel_l.append(controller.telemetry(t_end, st, z, p) if names else ())
+                    tel_l.append(_telemetry_row(controller, t_end, st, z, p) if names
+                                 else ())
                 rows = k + 2
             break
     tel = np.array(tel_l, dtype=float).reshape(len(tel_l), len(names)) if record else None
@@ -990,8 +1220,6 @@ def _solver_class(method: str):
 
 
 def _simulate_continuous(controller, p, s0, plant, rail, settings, disturbances, record):
-    from .errors import InputError
-
     if not controller.supports_continuous:
         raise InputError(
             f"controller '{controller.name}' is discontinuous (switching = 'sign') and "
@@ -1011,10 +1239,14 @@ def _simulate_continuous(controller, p, s0, plant, rail, settings, disturbances,
             if not math.isfinite(F):
                 bad_force.append(t)
         else:
-            F, rate = controller.law(t, y[:4], y[4:4 + nz])
+            F, rate = call_law(controller, t, y[:4], y[4:4 + nz])
+            # a non-finite force or rate ends the run now: the solver cannot shrink its way
+            # out of a NaN (at t = 0 its first step size itself is NaN and it never ends)
             if not math.isfinite(F):
-                bad_force.append(t)
-            xdd, thdd = accelerations(y[0], y[1], y[2], y[3], float(F), p)
+                raise _LawDiverged(t, REASON_NONFINITE_FORCE)
+            if not np.all(np.isfinite(rate)):
+                raise _LawDiverged(t, REASON_NONFINITE_RATE)
+            xdd, thdd = accelerations(y[0], y[1], y[2], y[3], F, p)
             out[0], out[1], out[2], out[3] = y[1], xdd, y[3], thdd
             out[4:4 + nz] = rate
             out[4 + nz] = 0.0
@@ -1027,7 +1259,7 @@ def _simulate_continuous(controller, p, s0, plant, rail, settings, disturbances,
         else:
             for i, yy in enumerate(Y):
                 with np.errstate(all="ignore"):
-                    F[i] = float(controller.law(float(ts[i]), yy[:4], yy[4:4 + nz])[0])
+                    F[i] = call_law(controller, float(ts[i]), yy[:4], yy[4:4 + nz])[0]
         return F
 
     names = list(controller.telemetry_names)
@@ -1075,12 +1307,24 @@ def _simulate_continuous(controller, p, s0, plant, rail, settings, disturbances,
         if t_end > t:
             try:
                 solver = Solver(fun, t, y, t_end, rtol=settings.rtol, atol=settings.atol)
+            except _LawDiverged as exc:
+                status, reason = STATUS_DIVERGED, exc.reason
+                t_fail[0] = exc.t
+                break
+            except InputError:
+                raise
             except Exception as exc:  # noqa: BLE001 - the solver's own complaint is the message
                 status, message = STATUS_SOLVER_FAILED, f"solver_failed at t = {t:.6g} s: {exc}"
                 break
             while alive and solver.status == "running":
-                with np.errstate(all="ignore"):
-                    msg = solver.step()
+                try:
+                    with np.errstate(all="ignore"):
+                        msg = solver.step()
+                except _LawDiverged as exc:
+                    status, reason = STATUS_DIVERGED, exc.reason
+                    t_fail[0] = exc.t
+                    alive = False
+                    break
                 n_steps += 1
                 if solver.status == "failed":
                     if bad_force:
@@ -1122,8 +1366,8 @@ def _simulate_continuous(controller, p, s0, plant, rail, settings, disturbances,
             tel = tel[:, :n_tel]
         else:
             z_empty = np.zeros(0)
-            tel = np.array([controller.telemetry(tt, yy[:4], yy[4:4 + nz] if nz else z_empty,
-                                                 p) for tt, yy in zip(time, Y, strict=True)],
+            tel = np.array([_telemetry_row(controller, tt, yy[:4], yy[4:4 + nz] if nz else
+                                           z_empty, p) for tt, yy in zip(time, Y, strict=True)],
                            dtype=float).reshape(len(time), n_tel)
         if has_cert:
             tel = np.column_stack([tel, Y[:, 4 + nz]])
@@ -1136,4 +1380,5 @@ def _simulate_continuous(controller, p, s0, plant, rail, settings, disturbances,
         status=STATUS_NAMES[status], message=message, mode="continuous",
         controller=controller.name, rail=rail,
         info={"solver_steps": n_steps, "accumulator": acc, "grid_spacing": T_out,
-              "internal_final": y[4:4 + nz].copy()})
+              "internal_final": y[4:4 + nz].copy(),
+              "telemetry_units": _telemetry_units(controller)})
