@@ -297,7 +297,7 @@ def test_adaptive_law_matches_independent_implementation():
         terms, rate_ref = my_adaptive_terms(state, omega_hat, gains, rail.limit, rail.target,
                                             eps)
         # relative to the sum of |terms| (the scale at which rounding happens)
-        assert abs(F - terms.sum()) <= 1e-12 * np.abs(terms).sum()
+        assert abs(F - terms.sum()) <= 1e-12 * np.abs(terms).sum() + 1e-300
         # eq. (12): d(omega_hat)/dt = Gamma phi xdot, entry by entry
         np.testing.assert_allclose(rate, rate_ref, rtol=1e-12, atol=1e-300)
         # the law reads omega_hat from its argument, not from the controller's state
@@ -328,8 +328,8 @@ def test_adaptive_telemetry_rail_term_and_lyapunov_follow_the_paper():
         err = omega - omega_hat
         V = (E_s + gains.k_e * (1 + gains.kappa) * e ** 2 / w
              + 0.5 * (1 + gains.kappa) * np.sum(err ** 2 / np.asarray(gains.gamma)))
-        assert tel["shaped_energy"] == pytest.approx(E_s, rel=1e-12)
-        assert tel["lyapunov"] == pytest.approx(V, rel=1e-12)
+        assert tel["shaped_energy"] == pytest.approx(E_s, rel=1e-12, abs=1e-300)
+        assert tel["lyapunov"] == pytest.approx(V, rel=1e-12, abs=1e-300)
         np.testing.assert_array_equal([tel[f"omega_hat_{n}"] for n in
                                        ("mg", "ml", "m", "d_over_l", "f_r0", "k_r")],
                                       omega_hat)
@@ -427,7 +427,7 @@ def test_smc_matches_the_printed_law():
             F_ref, r_ref, scale = my_smc(state, model, lam11, lam21, a21, k_s, 0.4, sw)
             F, rate = ctl.law(0.0, state, np.zeros(0))
             assert rate.size == 0
-            assert abs(F - F_ref) <= 1e-12 * scale
+            assert abs(F - F_ref) <= 1e-12 * scale + 1e-300
             r_lib = ctl.telemetry(0.0, state, np.zeros(0), np.zeros(8))[0]
             assert r_lib == pytest.approx(r_ref, rel=1e-12, abs=1e-15)
 
@@ -472,7 +472,7 @@ def test_smc_sign_switching_sampled_ok_continuous_rejected():
     # every held force is the printed law with the true sign at the sampled state
     for k in range(0, len(res.time), 97):
         F_ref, _, scale = my_smc(res.state[k], ModelParams(), 0.9, -2.0, 0.2, 1.1, 0.3, np.sign)
-        assert abs(res.force[k] - F_ref) <= 1e-12 * scale
+        assert abs(res.force[k] - F_ref) <= 1e-12 * scale + 1e-300
     # plant = model: r rises at exactly k_s from r0 = lambda_11 e_x(0) until it hits 0 ...
     rr = res.telemetry["sliding_variable"]
     k_hit = int(np.argmax(rr >= 0))

@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
@@ -36,8 +36,27 @@ from antiswing.params import (
 from antiswing.rng import rng_state
 
 # No deadline: the first example of a session may include numba's compile/cache load.
+# Only the keys set here override the active profile (tests/conftest.py): the CI
+# profile's derandomize/database settings still apply.
 HYP = settings(max_examples=300, deadline=None,
                suppress_health_check=[HealthCheck.too_slow])
+
+# Absolute floor of every relative tolerance below.  Inputs may be subnormal (hypothesis
+# draws theta = 2.2e-313): then the error scale itself is subnormal, ``1e-12 * scale``
+# underflows to a few 1e-324 or to zero, and single roundings in the subnormal range
+# (absolute size ~5e-324 each, amplified by the O(1..1e4) coefficients of (27)-(28)) no
+# longer fit under it.  1e-300 is ~1e20 such roundings and ~1e-290 of any physical
+# acceleration, so it hides no real error.
+TINY = 1e-300
+
+# the case a fresh clone failed on: a subnormal theta makes every term of the error scale
+# subnormal, and only the absolute floor keeps the comparison meaningful
+# (these values differ from the mass-matrix solve by a subnormal ulp, 1e-323, while
+# 1e-12 times the scale underflows to zero)
+SUBNORMAL_CASE = dict(pl={"M": 32.02960352241199, "m": 5.4322449395892125,
+                          "l": 0.300770267287354, "g": 1.3140250750420528, "d": 0.0,
+                          "f_r0": 0.0, "k_r": 0.0, "eps": 0.01},
+                      s=(0.0, 0.0, 8.1345696896e-313, 0.0), F=0.0)
 
 
 def frictionless(d: float = 0.0, **plant) -> np.ndarray:
@@ -208,7 +227,8 @@ def test_rk4_single_step_local_error_is_fifth_order():
 # --------------------------------------------------------------------------------------
 
 @HYP
-@given(plants, states, forces)
+@example(**SUBNORMAL_CASE)
+@given(pl=plants, s=states, F=forces)
 def test_power_balance_pointwise(pl, s, F):
     p = packed(pl)
     x, xd, th, thd = s
@@ -224,11 +244,11 @@ def test_power_balance_pointwise(pl, s, F):
     # that scale is ~50x the worst accumulation of ~20 roundings.
     sx, sth = acceleration_scales(xd, th, thd, F, M, m, l, g, d, pl["f_r0"], pl["k_r"])
     scale = (abs(grad[1]) * sx + abs(grad[2] * thd) + abs(grad[3]) * sth
-             + abs(F * xd) + abs(fr * xd) + d * thd * thd + 1e-300)
-    assert abs(dEdt - formula) <= 1e-11 * scale
+             + abs(F * xd) + abs(fr * xd) + d * thd * thd)
+    assert abs(dEdt - formula) <= 1e-11 * scale + TINY
     pb = dy.power_balance(x, xd, th, thd, F, p)
-    assert abs(pb - formula) <= 1e-13 * scale  # same three-term formula: a few ulp
-    assert abs(pb - dEdt) <= 1e-11 * scale
+    assert abs(pb - formula) <= 1e-13 * scale + TINY  # same three-term formula: a few ulp
+    assert abs(pb - dEdt) <= 1e-11 * scale + TINY
 
 
 @HYP
@@ -248,7 +268,7 @@ def test_energy_gradient_matches_central_differences(pl, s):
         fd = (dy.energy(*sp, p) - dy.energy(*sm, p)) / (2 * h)
         # central difference: truncation ~ h^2 |E'''| <~ 1e-10 E_scale, round-off
         # ~ eps E_scale / h ~ 2e-11 E_scale
-        assert abs(fd - grad[i]) <= 1e-8 * E_scale
+        assert abs(fd - grad[i]) <= 1e-8 * E_scale + TINY  # E_scale >= 2 m g l > 0
 
 
 # --------------------------------------------------------------------------------------
@@ -256,7 +276,8 @@ def test_energy_gradient_matches_central_differences(pl, s):
 # --------------------------------------------------------------------------------------
 
 @HYP
-@given(plants, states, forces)
+@example(**SUBNORMAL_CASE)
+@given(pl=plants, s=states, F=forces)
 def test_closed_form_matches_mass_matrix_solve(pl, s, F):
     p = packed(pl)
     x, xd, th, thd = s
@@ -267,8 +288,8 @@ def test_closed_form_matches_mass_matrix_solve(pl, s, F):
     # Relative 1e-12 of the natural size of each acceleration (its summed terms): both
     # computations are backward stable and the l-scaled system has condition number
     # <~ 4 (M+m)/M <~ 200 here, so the difference is <~ 1e-13 of that size.
-    assert abs(xdd - ref[0]) <= 1e-12 * sx
-    assert abs(thdd - ref[1]) <= 1e-12 * sth
+    assert abs(xdd - ref[0]) <= 1e-12 * sx + TINY
+    assert abs(thdd - ref[1]) <= 1e-12 * sth + TINY
 
 
 # --------------------------------------------------------------------------------------

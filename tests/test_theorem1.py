@@ -182,7 +182,7 @@ def check_theorem(res, case: Case, expected_kicks: int = 0):
     q = res.telemetry["certificate_integral"]
     V_mine, scale = my_lyapunov(res, case)
     # the library's V is (16): same formula, so agreement to rounding of its terms
-    assert np.all(np.abs(V - V_mine) <= 1e-12 * scale), where
+    assert np.all(np.abs(V - V_mine) <= 1e-12 * scale + 1e-300), where
 
     kicks = kick_indices(res)
     assert len(kicks) == expected_kicks, where
@@ -355,7 +355,7 @@ def test_exp2_case3_kicks_add_exactly_their_energy():
         _, xd, th, thd = before
         expected = m * l * xd * math.cos(th) * delta + m * l * l * (thd * delta + 0.5 * delta ** 2)
         # V ~ 300 J is rounded to ~1e-13 J; the difference of two V's to a few 1e-13
-        assert V[i + 1] - V[i] == pytest.approx(expected, rel=0, abs=1e-12 * abs(V[i]))
+        assert V[i + 1] - V[i] == pytest.approx(expected, rel=0, abs=1e-12 * abs(V[i]) + 1e-300)
         assert V[i + 1] > V[i]  # here both kicks add energy
 
 
