@@ -4,31 +4,32 @@ Implements Sun, Fang & Chen, *Adaptive antiswing control for cranes in the prese
 rail length constraints and uncertainties*: the crane of eqs. (1)-(3), the adaptive
 controller (11)-(12), the comparators (45) and SMC of [36], a sampled (digital) and a
 continuous simulation mode, scenarios, metrics and a CLI.
+
+Every public name is imported on first use (PEP 562), so ``import antiswing`` and the
+command line's ``--help`` or input errors do not pay for numba, pydantic or scipy.
 """
 
-from .controllers import (
-    CONTROLLERS,
-    ActiveController,
-    AdaptiveController,
-    Controller,
-    PDController,
-    SMCController,
-    closed_loop_eigenvalues,
-    lqr_gains,
-)
-from .engine import SimulationResult, simulate
-from .errors import InputError
-from .params import (
-    Disturbance,
-    FrictionParams,
-    InitialParams,
-    ModelParams,
-    PlantParams,
-    RailParams,
-    SimulationSettings,
-)
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING
 
 __version__ = "0.1.0"
+
+#: public name -> the submodule that defines it
+_LAZY = {
+    "CONTROLLERS": ".controllers", "ActiveController": ".controllers",
+    "AdaptiveController": ".controllers", "Controller": ".controllers",
+    "PDController": ".controllers", "SMCController": ".controllers",
+    "closed_loop_eigenvalues": ".controllers", "lqr_gains": ".controllers",
+    "SimulationResult": ".engine", "simulate": ".engine",
+    "InputError": ".errors",
+    "Disturbance": ".params", "FrictionParams": ".params", "InitialParams": ".params",
+    "ModelParams": ".params", "PlantParams": ".params", "RailParams": ".params",
+    "SimulationSettings": ".params",
+    "load_scenario": ".scenario", "Scenario": ".scenario",
+    "simulate_scenario": ".scenario", "bundled_scenarios": ".scenario",
+}
 
 __all__ = [
     "CONTROLLERS", "ActiveController", "AdaptiveController", "Controller", "Disturbance",
@@ -37,11 +38,46 @@ __all__ = [
     "closed_loop_eigenvalues", "lqr_gains", "simulate", "__version__",
 ]
 
+if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names load on first use
+    from .controllers import (  # noqa: F401
+        CONTROLLERS,
+        ActiveController,
+        AdaptiveController,
+        Controller,
+        PDController,
+        SMCController,
+        closed_loop_eigenvalues,
+        lqr_gains,
+    )
+    from .engine import SimulationResult, simulate  # noqa: F401
+    from .errors import InputError  # noqa: F401
+    from .params import (  # noqa: F401
+        Disturbance,
+        FrictionParams,
+        InitialParams,
+        ModelParams,
+        PlantParams,
+        RailParams,
+        SimulationSettings,
+    )
 
-def __getattr__(name):
-    # scenario helpers are imported lazily so `import antiswing` stays light
-    if name in ("load_scenario", "Scenario", "simulate_scenario", "bundled_scenarios"):
-        from . import scenario
 
-        return getattr(scenario, name)
-    raise AttributeError(name)
+#: submodules that ``import antiswing`` used to load as a side effect; still reachable as
+#: attributes (``antiswing.dynamics``) without an explicit import
+_SUBMODULES = {"controllers", "digital", "dynamics", "engine", "errors", "guard", "metrics",
+               "params", "rng", "scenario", "state"}
+
+
+def __getattr__(name: str):
+    if name in _SUBMODULES:
+        return importlib.import_module(f".{name}", __name__)
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'antiswing' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module, __name__), name)
+    globals()[name] = value  # later lookups are plain attribute reads
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))

@@ -106,6 +106,29 @@ def print_metrics(summary: dict, title: str) -> None:
         console.print(summary["message"])
 
 
+def arrival_line(metrics: dict, x_start: float, x_f: float) -> str:
+    """One line on whether the run arrived at the target x_f [m] and where it ended.
+
+    Arrival is ``|x - x_f| <= 4 mm`` (``metrics.ARRIVAL_TOLERANCE``); "short of" and "past"
+    are relative to the direction of travel from ``x_start``.
+    """
+    err = metrics.get("final_error")
+    arrival = metrics.get("arrival_time")
+    if err is None:
+        return "did not arrive: the run ended before its final state was recorded"
+    direction = 1.0 if x_f >= x_start else -1.0
+    mm = abs(err) * 1e3
+    where = ("short of" if err * direction < 0 else "past") + f" x_f = {x_f:g} m"
+    if arrival is None:
+        return f"did not arrive: ends {mm:.0f} mm {where} (arrival: within 4 mm of x_f)"
+    if abs(err) > 4e-3:
+        return (f"arrived at t = {arrival:.3g} s but did not stay: ends {mm:.0f} mm "
+                f"{where}")
+    settled = metrics.get("settling_time")
+    tail = f", settled at t = {settled:.3g} s" if settled is not None else ""
+    return f"arrived at x_f = {x_f:g} m at t = {arrival:.3g} s{tail}; ends {mm:.1f} mm {where}"
+
+
 def json_dumps(obj) -> str:
     """JSON with no NaN/Infinity (a missing quantity is null)."""
     return json.dumps(obj, allow_nan=False, indent=2)
@@ -130,12 +153,24 @@ def cmd_simulate(args) -> int:
         print(json_dumps(summary))
     else:
         print_metrics(summary, f"{scen.name} / {kind} / {result.mode}")
+        x_start = float(result.state[0, 0]) if len(result.time) else float("nan")
+        print(arrival_line(result.metrics, x_start, result.rail.target))
         if args.out:
             print(f"wrote {Path(args.out) / stem}.png, .csv and .json")
     return EXIT_OK if result.status == "ok" else EXIT_FAILED
 
 
 def cmd_scenarios(args) -> int:
+    if getattr(args, "scenarios_command", None) == "show":
+        from importlib import resources
+
+        folder = resources.files("antiswing.scenarios")
+        names = sorted(e.name[:-5] for e in folder.iterdir() if e.name.endswith(".toml"))
+        if args.name not in names:
+            raise InputError(f"scenarios show: NAME = {args.name[:80]!r}: not a bundled "
+                             f"scenario (bundled: {', '.join(names)})")
+        sys.stdout.write((folder / f"{args.name}.toml").read_text(encoding="utf-8"))
+        return EXIT_OK
     from .scenario import bundled_scenarios
 
     for name, desc in bundled_scenarios().items():
@@ -218,84 +253,145 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", parser_class=_Parser, metavar="COMMAND")
     sub.required = True
 
-    def common(sp, seed=True):
+    def common(sp, seed=True, seed_help="seed of the run's random draws (sensor noise, "
+               "jitter), integer >= 0; default: the scenario's simulation.seed"):
         sp.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
-                        help="override a scenario value (TOML syntax; repeatable)")
-        sp.add_argument("--t-final", type=_positive_float("--t-final"), metavar="S")
+                        help="override a scenario value, in the key's unit (TOML syntax, "
+                        "e.g. plant.payload_mass=2.0 [kg]; repeatable); default: none")
+        sp.add_argument("--t-final", type=_positive_float("--t-final"), metavar="S",
+                        help="simulated horizon [s]; default: the scenario's "
+                        "simulation.t_final (15 s in exp1)")
         if seed:
-            sp.add_argument("--seed", type=_seed, metavar="N")
+            sp.add_argument("--seed", type=_seed, metavar="N", help=seed_help)
 
     s = sub.add_parser("simulate", help="run one scenario and print its metrics")
-    s.add_argument("scenario", help="bundled scenario name (see `antiswing scenarios`) or path")
-    s.add_argument("--controller", choices=["adaptive", "active", "smc", "pd"])
-    s.add_argument("--mode", choices=["sampled", "continuous"])
+    s.add_argument("scenario", help="bundled scenario name (see `antiswing scenarios`) or path "
+                   "to a TOML file")
+    s.add_argument("--controller", choices=["adaptive", "active", "smc", "pd"],
+                   help="control law: adaptive (11)-(12), active (45), smc [36] or pd; "
+                   "default: the scenario's controller.kind (adaptive in exp1)")
+    s.add_argument("--mode", choices=["sampled", "continuous"],
+                   help="sampled: digital loop, force held over each control period; "
+                   "continuous: controller inside the ODE; default: the scenario's "
+                   "simulation.mode (sampled)")
     common(s)
     s.add_argument("--guard", action="store_true",
-                   help="enable the rail guard ([guard] in the scenario; sampled mode)")
-    s.add_argument("--out", metavar="DIR", help="write a PNG, the CSV and a JSON summary")
-    s.add_argument("--json", action="store_true", help="print one JSON object")
+                   help="enable the rail guard ([guard] in the scenario; sampled mode); "
+                   "default: off")
+    s.add_argument("--out", metavar="DIR", help="also write a PNG, the CSV and a JSON "
+                   "summary into DIR; default: write nothing")
+    s.add_argument("--json", action="store_true", help="print one JSON object instead of "
+                   "the table; default: the table")
     s.set_defaults(func=cmd_simulate)
 
-    s = sub.add_parser("scenarios", help="list the bundled scenarios")
+    s = sub.add_parser("scenarios", help="list the bundled scenarios, or print one as TOML")
+    ssub = s.add_subparsers(dest="scenarios_command", parser_class=_Parser, metavar="ACTION")
+    ssub.add_parser("list", help="list the bundled scenarios (the default action)")
+    sh = ssub.add_parser("show", help="print a bundled scenario's TOML (copy and edit it, then "
+                         "pass the file's path as SCENARIO)")
+    sh.add_argument("name", metavar="NAME", help="bundled scenario name (see `antiswing "
+                    "scenarios`)")
     s.set_defaults(func=cmd_scenarios)
 
     d = sub.add_parser("design", help="controller design tools")
     dsub = d.add_subparsers(dest="design", parser_class=_Parser, metavar="TOOL")
     dsub.required = True
     lq = dsub.add_parser("lqr", help="LQR gains for the active controller (45)")
-    lq.add_argument("scenario")
-    lq.add_argument("--q", default="10,20,150,0", help="diagonal of Q (4 weights)")
-    lq.add_argument("--r", default="0.15", help="R")
-    lq.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE")
-    lq.add_argument("--json", action="store_true")
+    lq.add_argument("scenario", help="bundled scenario name or path; its [model] is "
+                    "linearised")
+    lq.add_argument("--q", default="10,20,150,0", metavar="Q1,Q2,Q3,Q4",
+                    help="diagonal of Q: weights of e_x, xdot, theta, thetadot in the cost "
+                    "int(X'QX + R F^2) dt, SI units (N^2/m^2, N^2 s^2/m^2, N^2/rad^2, "
+                    "N^2 s^2/rad^2 when R is 1); default: %(default)s (the paper's gains)")
+    lq.add_argument("--r", default="0.15", metavar="R",
+                    help="weight R of F^2 in the same cost (relative to Q); default: "
+                    "%(default)s")
+    lq.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
+                    help="override a scenario value (TOML syntax; repeatable); default: none")
+    lq.add_argument("--json", action="store_true", help="print one JSON object; default: "
+                    "text")
     lq.set_defaults(func=cmd_design_lqr)
 
     r = sub.add_parser("reproduce", help="reproduce Table 1 and Figs. 2-7 of the paper")
-    r.add_argument("--out", default="results/reproduce", metavar="DIR")
-    r.add_argument("--mode", choices=["continuous", "sampled", "both"], default="both")
-    r.add_argument("--t-final", type=_positive_float("--t-final"), metavar="S")
+    r.add_argument("--out", default="results/reproduce", metavar="DIR",
+                   help="output folder (table, figures, index, trajectories); default: "
+                   "%(default)s")
+    r.add_argument("--mode", choices=["continuous", "sampled", "both"], default="both",
+                   help="simulation mode of the runs; default: %(default)s")
+    r.add_argument("--t-final", type=_positive_float("--t-final"), metavar="S",
+                   help="simulated horizon [s]; default: each scenario's (15 s)")
     r.add_argument("--guard", action="store_true",
-                   help="sampled runs with the rail guard (50 N drive limit where unset)")
+                   help="sampled runs with the rail guard (50 N drive limit where unset); "
+                   "default: off")
     r.set_defaults(func=cmd_reproduce)
 
     a = sub.add_parser("animate", help="animate trolley, rope and payload on the rail")
-    a.add_argument("scenario")
-    a.add_argument("--controllers", default="adaptive,active,smc")
-    a.add_argument("--mode", choices=["sampled", "continuous"])
+    a.add_argument("scenario", help="bundled scenario name or path to a TOML file")
+    a.add_argument("--controllers", default="adaptive,active,smc", metavar="LIST",
+                   help="comma-separated controllers, one crane each (adaptive, active, smc, "
+                   "pd); default: %(default)s")
+    a.add_argument("--mode", choices=["sampled", "continuous"],
+                   help="simulation mode; default: the scenario's simulation.mode")
     common(a)
-    a.add_argument("--fps", type=_positive_float("--fps"), default=25.0)
-    a.add_argument("--out", required=True, metavar="FILE.gif|FILE.mp4")
+    a.add_argument("--fps", type=_positive_float("--fps"), default=25.0, metavar="FPS",
+                   help="frames per second of the animation [1/s] (simulated time runs in "
+                   "real time); default: %(default)g")
+    a.add_argument("--out", required=True, metavar="FILE.gif|FILE.mp4",
+                   help="animation file (.mp4 needs ffmpeg: the [video] extra); required")
     a.set_defaults(func=cmd_animate)
 
     c = sub.add_parser("campaign", help="paired Monte-Carlo robustness campaign")
-    c.add_argument("scenario")
-    c.add_argument("--n", type=int, required=True, help="number of samples")
-    c.add_argument("--controllers", default="adaptive,active,smc")
+    c.add_argument("scenario", help="bundled scenario name or path to a TOML file")
+    c.add_argument("--n", type=int, required=True, metavar="N",
+                   help="number of samples (plants), each run under every controller; "
+                   "required")
+    c.add_argument("--controllers", default="adaptive,active,smc", metavar="LIST",
+                   help="comma-separated controllers (adaptive, active, smc, pd); default: "
+                   "%(default)s")
     c.add_argument("--vary", nargs="+", default=[], metavar="SECTION.KEY=LO:HI",
-                   help="varied scenario keys and their ranges")
-    c.add_argument("--sampler", choices=["lhs", "sobol"], default="lhs")
-    c.add_argument("--mode", choices=["sampled"], default=None)
-    common(c)
-    c.add_argument("--out", default="results/campaign", metavar="DIR")
-    c.add_argument("--resume", action="store_true", help="continue a killed campaign")
-    c.add_argument("--dask", metavar="ADDRESS", help="dask.distributed scheduler address")
+                   help="varied scenario keys and their ranges, in the key's unit (e.g. "
+                   "plant.payload_mass=0.5:3 [kg]); default: none (every sample the same "
+                   "plant)")
+    c.add_argument("--sampler", choices=["lhs", "sobol"], default="lhs",
+                   help="design of the samples in the --vary box: Latin hypercube or "
+                   "scrambled Sobol; default: %(default)s")
+    c.add_argument("--mode", choices=["sampled"], default=None,
+                   help="simulation mode (only sampled runs in the batch kernel); default: "
+                   "sampled")
+    common(c, seed_help="campaign seed (the design and every sample's seed derive from it), "
+           "integer >= 0; default: the scenario's simulation.seed")
+    c.add_argument("--out", default="results/campaign", metavar="DIR",
+                   help="output folder; default: %(default)s")
+    c.add_argument("--resume", action="store_true", help="continue a killed campaign in "
+                   "--out; default: off")
+    c.add_argument("--dask", metavar="ADDRESS", help="dask.distributed scheduler address "
+                   "(e.g. tcp://host:8786); default: run in this process")
     c.add_argument("--keep-worst", type=int, default=0, metavar="K",
-                   help="keep trajectories of the K runs with the worst rail margin")
-    c.add_argument("--chunk", type=int, default=None, help="samples per checkpoint chunk")
-    c.add_argument("--guard", action="store_true", help="run every sample with the rail guard")
+                   help="keep trajectories of the K runs with the worst rail margin; "
+                   "default: %(default)s")
+    c.add_argument("--chunk", type=int, default=None, metavar="SAMPLES",
+                   help="samples per checkpoint chunk; default: automatic (about 2.5e7 "
+                   "controller periods per chunk, at most 5000 samples)")
+    c.add_argument("--guard", action="store_true", help="run every sample with the rail "
+                   "guard; default: off")
     c.set_defaults(func=cmd_campaign)
 
     st = sub.add_parser("study", help="studies built on paired campaigns")
     stsub = st.add_subparsers(dest="study", parser_class=_Parser, metavar="STUDY")
     stsub.required = True
     dg = stsub.add_parser("digital", help="where the rail guarantee breaks in a digital loop")
-    dg.add_argument("scenario")
-    dg.add_argument("--out", default="results/study-digital", metavar="DIR")
-    dg.add_argument("--n", type=int, default=200, help="samples per configuration")
-    dg.add_argument("--factors", help="comma-separated subset of: rate, force_limit, encoder, "
-                    "delay, jitter, friction")
-    dg.add_argument("--guard", action="store_true", help="run every level with the rail guard")
-    common(dg)
+    dg.add_argument("scenario", help="bundled scenario name or path to a TOML file")
+    dg.add_argument("--out", default="results/study-digital", metavar="DIR",
+                    help="output folder; default: %(default)s")
+    dg.add_argument("--n", type=int, default=200, metavar="N",
+                    help="samples per configuration (level); default: %(default)s")
+    dg.add_argument("--factors", metavar="LIST",
+                    help="comma-separated subset of: rate, force_limit, encoder, delay, "
+                    "jitter, friction; default: all of them")
+    dg.add_argument("--guard", action="store_true", help="also run every level with the "
+                    "rail guard; default: off")
+    common(dg, seed_help="campaign seed, the same for every level (paired levels), "
+           "integer >= 0; default: 0")
     dg.set_defaults(func=cmd_study)
     return p
 

@@ -123,6 +123,11 @@ def run_sampled(p, kind, cp, z, s0, T, substeps, n_periods, stop, max_swing,
     dg : float64[N_DIGITAL]
         Drive, sensor and timing effects (:mod:`antiswing.digital`); ``rng`` uint64[4] the
         run's PRNG state (advanced in place); ``gp`` the rail guard's parameters.
+        ``rng=None`` declares an ideal loop (``dg[DG_ON] == 0``) and ``gp=None`` a loop
+        without the guard: numba prunes the branches on ``is not None`` at compile time,
+        so a plain run neither compiles nor loads the sensor, drive, jitter and guard
+        kernels (most of a first run's compile time).  The numbers are the same as with
+        the arrays, whose flags would switch those branches off at run time.
     record : bool
         Write one row per sampling instant into ``t_out``, ``s_out`` (true state),
         ``f_out`` (applied force), ``tel_out`` (telemetry at the true state) and
@@ -183,9 +188,10 @@ def run_sampled(p, kind, cp, z, s0, T, substeps, n_periods, stop, max_swing,
         last = k == n_periods
         s_k = t0
         jit = 0.0
-        if jitter > 0.0 and not last:
-            jit = jitter * uniform(rng)
-            s_k = t0 + jit
+        if rng is not None:  # (compile-time branch: see the docstring)
+            if jitter > 0.0 and not last:
+                jit = jitter * uniform(rng)
+                s_k = t0 + jit
         t_end = (k + 1) * T
         t = t0
         j = 0  # index of the substep-grid point at or before t
@@ -194,11 +200,11 @@ def run_sampled(p, kind, cp, z, s0, T, substeps, n_periods, stop, max_swing,
         row_pending = False
         while True:
             if not sampled and s_k <= t:
-                if digital:
-                    xm, xdm, thm, thdm, xd_seen = measure(x, xd, th, thd, T, dg, rng, hist,
-                                                          sw)
-                else:
-                    xm, xdm, thm, thdm, xd_seen = x, xd, th, thd, xd
+                xm, xdm, thm, thdm, xd_seen = x, xd, th, thd, xd
+                if rng is not None:
+                    if digital:
+                        xm, xdm, thm, thdm, xd_seen = measure(x, xd, th, thd, T, dg, rng,
+                                                              hist, sw)
                 F_cmd = control_law(kind, xm, xdm, thm, thdm, cp, z, zdot)
                 if not math.isfinite(F_cmd):
                     # never clip a NaN into a full-scale force: the run ends here
@@ -207,9 +213,10 @@ def run_sampled(p, kind, cp, z, s0, T, substeps, n_periods, stop, max_swing,
                     done = True
                     break
                 F_ctrl = F_cmd
-                if gp[GP_ON] != 0.0:
-                    guard_check_truth(x, xd, th, thd, xd_seen, xdm, gp, acc)
-                    F_cmd = guard_filter(F_cmd, s_k, xm, xdm, thm, gp, gw, acc)
+                if gp is not None:
+                    if gp[GP_ON] != 0.0:
+                        guard_check_truth(x, xd, th, thd, xd_seen, xdm, gp, acc)
+                        F_cmd = guard_filter(F_cmd, s_k, xm, xdm, thm, gp, gw, acc)
                 if immediate:
                     # no delay, no jitter: the command acts now (the common case skips the
                     # queue, which would otherwise sit on the loop's critical path)
@@ -245,7 +252,10 @@ def run_sampled(p, kind, cp, z, s0, T, substeps, n_periods, stop, max_swing,
                 q_head = (q_head + 1) % n_q
                 q_len -= 1
             if last:
-                f_app = drive_step(f_drive, u, 0.0, dg) if digital else u
+                f_app = u
+                if rng is not None:
+                    if digital:
+                        f_app = drive_step(f_drive, u, 0.0, dg)
                 metrics_update(acc, t, x, xd, th, f_app)
                 if row_pending:
                     f_out[k] = f_app
@@ -262,7 +272,10 @@ def run_sampled(p, kind, cp, z, s0, T, substeps, n_periods, stop, max_swing,
                 t_next = q_t[q_head]
                 next_on_grid = False
             dt = h if (on_grid and next_on_grid) else t_next - t
-            f_app = drive_step(f_drive, u, dt, dg) if digital else u
+            f_app = u
+            if rng is not None:
+                if digital:
+                    f_app = drive_step(f_drive, u, dt, dg)
             f_drive = f_app
             metrics_update(acc, t, x, xd, th, f_app)
             if row_pending:
@@ -683,8 +696,9 @@ def _simulate_sampled(controller, plant, friction, rail, initial, settings, dist
         dig = np.zeros((rows, N_DIGITAL_CHANNELS))
         status, reason, done = run_sampled(
             pr.p, pr.kind, pr.cp, z, pr.s0, T, pr.substeps, n, pr.stop, pr.max_swing,
-            pr.kick_period, pr.kick_rate, pr.dg, pr.rng.copy(), pr.gp, record, t_out, s_out,
-            f_out, tel, dig, acc)
+            pr.kick_period, pr.kick_rate, pr.dg,
+            pr.rng.copy() if pr.dg[DG_ON] != 0.0 else None,  # None: ideal loop (see kernel)
+            pr.gp if pr.gp[GP_ON] != 0.0 else None, record, t_out, s_out, f_out, tel, dig, acc)
         digital_on = pr.dg[DG_ON] != 0.0 or pr.gp[GP_ON] != 0.0
         z_final = z[: len(controller.initial_internal())]
     else:

@@ -1,0 +1,141 @@
+"""Start-up cost of the command line: ``antiswing simulate exp1 --json`` as a whole process.
+
+(cold)   a first call on an empty numba cache (``NUMBA_CACHE_DIR`` a fresh empty folder):
+         every kernel the run needs is compiled and written to the cache;
+(warm)   the next calls with that cache: imports plus loading the compiled run;
+(import) ``python -c "import antiswing.cli"``; (python) the bare interpreter.
+
+With ``--baseline SRC`` (a second source tree, e.g. a checkout of main before a change:
+``--baseline /work/main/src``) both trees are measured round-robin (every repeat runs each
+contestant once, in alternating order), so a noisy spell on this shared machine hits both
+and the ratios stay side by side.  Wall time and CPU time (user + sys of the child, from
+``getrusage``) are both reported: on a loaded machine CPU time is the steadier of the two.
+
+The cold run also lists what it compiled: one numba index file (``*.nbi``) per compiled
+function, named after the module and the function.
+
+Run from the repository root: ``python bench/bench_startup.py [--repeats 5]
+[--baseline /path/to/other/src] [--json startup.json]``.  Targets (issue 10): cold <= 4 s,
+warm <= 0.7 s on this machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parents[1]
+CMD = [sys.executable, "-m", "antiswing", "simulate", "exp1", "--json"]
+
+
+def timed(cmd, env) -> tuple[float, float, str]:
+    """(wall [s], child CPU user+sys [s], stdout) of one subprocess."""
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    p = subprocess.run(cmd, env=env, capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if p.returncode not in (0, 3):
+        raise SystemExit(f"{' '.join(cmd)} failed ({p.returncode}): {p.stderr[-2000:]}")
+    cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+    return wall, cpu, p.stdout
+
+
+def env_for(src: Path, cache: Path | None) -> dict:
+    env = dict(os.environ, PYTHONPATH=str(src), MPLBACKEND="Agg")
+    if cache is not None:
+        env["NUMBA_CACHE_DIR"] = str(cache)
+    return env
+
+
+def one_round(src: Path, warm_calls: int, record: dict) -> None:
+    with tempfile.TemporaryDirectory(prefix="bench-startup-") as tmp:
+        cache = Path(tmp) / "numba-cache"
+        env = env_for(src, cache)
+        w, c, out = timed(CMD, env)
+        record["cold_wall"].append(w)
+        record["cold_cpu"].append(c)
+        record["compiled"] = sorted(p.name.split("-")[0] for p in cache.rglob("*.nbi"))
+        record.setdefault("summary", json.loads(out))
+        for _ in range(warm_calls):
+            w, c, _ = timed(CMD, env)
+            record["warm_wall"].append(w)
+            record["warm_cpu"].append(c)
+        w, c, _ = timed([sys.executable, "-c", "import antiswing.cli"], env)
+        record["import_wall"].append(w)
+        record["import_cpu"].append(c)
+        w, c, _ = timed([sys.executable, "-c", "pass"], env)
+        record["python_wall"].append(w)
+        record["python_cpu"].append(c)
+
+
+def med(xs):
+    return statistics.median(xs) if xs else float("nan")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=5, help="cold runs per tree (default 5)")
+    ap.add_argument("--warm", type=int, default=3,
+                    help="warm calls after each cold run (default 3)")
+    ap.add_argument("--baseline", type=Path, default=None,
+                    help="a second source tree (its src/ folder) measured side by side")
+    ap.add_argument("--json", type=Path, default=None, help="write every number here")
+    args = ap.parse_args(argv)
+
+    trees = {"this": HERE / "src"}
+    if args.baseline is not None:
+        trees = {"baseline": args.baseline.resolve(), **trees}
+    keys = ("cold_wall", "cold_cpu", "warm_wall", "warm_cpu", "import_wall", "import_cpu",
+            "python_wall", "python_cpu")
+    rec = {name: {k: [] for k in keys} for name in trees}
+    load0 = os.getloadavg()
+    for i in range(args.repeats):
+        order = list(trees) if i % 2 == 0 else list(reversed(trees))
+        for name in order:
+            one_round(trees[name], args.warm, rec[name])
+        print(f"round {i + 1}/{args.repeats} done, load {os.getloadavg()[0]:.2f}",
+              file=sys.stderr)
+    load1 = os.getloadavg()
+
+    print(f"antiswing simulate exp1 --json; medians of {args.repeats} cold and "
+          f"{args.repeats * args.warm} warm calls; load average {load0[0]:.2f} -> "
+          f"{load1[0]:.2f}")
+    print(f"{'tree':10s} {'':6s} {'cold':>8s} {'warm':>8s} {'import cli':>11s} "
+          f"{'python':>8s}   [s]")
+    for name in trees:
+        r = rec[name]
+        for kind in ("wall", "cpu"):
+            print(f"{name:10s} {kind:6s} {med(r['cold_' + kind]):8.2f} "
+                  f"{med(r['warm_' + kind]):8.2f} {med(r['import_' + kind]):11.2f} "
+                  f"{med(r['python_' + kind]):8.2f}")
+    if args.baseline is not None:
+        b, t = rec["baseline"], rec["this"]
+        for kind in ("wall", "cpu"):
+            print(f"ratio this/baseline ({kind}): cold "
+                  f"{med(t['cold_' + kind]) / med(b['cold_' + kind]):.2f}, warm "
+                  f"{med(t['warm_' + kind]) / med(b['warm_' + kind]):.2f}, import "
+                  f"{med(t['import_' + kind]) / med(b['import_' + kind]):.2f}")
+        same = b.get("summary") == t.get("summary")
+        print(f"same JSON summary from both trees: {same}")
+    for name in trees:
+        print(f"{name}: the cold run compiled {len(rec[name]['compiled'])} functions: "
+              + ", ".join(rec[name]["compiled"]))
+    if args.json:
+        out = {"load_start": load0, "load_end": load1, "repeats": args.repeats,
+               "warm": args.warm, "trees": {n: str(p) for n, p in trees.items()},
+               "results": rec}
+        args.json.write_text(json.dumps(out, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
