@@ -3,7 +3,11 @@
 (cold)   a first call on an empty numba cache (``NUMBA_CACHE_DIR`` a fresh empty folder):
          every kernel the run needs is compiled and written to the cache;
 (warm)   the next calls with that cache: imports plus loading the compiled run;
-(import) ``python -c "import antiswing.cli"``; (python) the bare interpreter.
+(import) ``python -c "import antiswing.cli"``; (python) the bare interpreter;
+(numba floor) a process that imports numba and loads one trivial ``cache=True`` kernel
+         from a warm cache: what any warm call that runs a numba kernel pays at least
+         (numba's import, and its target context, whose registries import scipy.linalg
+         to probe for BLAS), whatever the package does.
 
 With ``--baseline SRC`` (a second source tree, e.g. a checkout of main before a change:
 ``--baseline /work/main/src``) both trees are measured round-robin (every repeat runs each
@@ -56,6 +60,29 @@ def env_for(src: Path, cache: Path | None) -> dict:
     return env
 
 
+FLOOR = """from numba import njit
+
+
+@njit(cache=True)
+def f(x):
+    return x + 1.0
+
+
+f(1.0)
+"""
+
+
+def numba_floor(record: dict) -> None:
+    with tempfile.TemporaryDirectory(prefix="bench-floor-") as tmp:
+        script = Path(tmp) / "floor.py"
+        script.write_text(FLOOR)
+        env = dict(os.environ, NUMBA_CACHE_DIR=str(Path(tmp) / "cache"))
+        timed([sys.executable, str(script)], env)  # compiles and writes the cache
+        w, c, _ = timed([sys.executable, str(script)], env)
+        record["floor_wall"].append(w)
+        record["floor_cpu"].append(c)
+
+
 def one_round(src: Path, warm_calls: int, record: dict) -> None:
     with tempfile.TemporaryDirectory(prefix="bench-startup-") as tmp:
         cache = Path(tmp) / "numba-cache"
@@ -97,11 +124,13 @@ def main(argv=None) -> int:
     keys = ("cold_wall", "cold_cpu", "warm_wall", "warm_cpu", "import_wall", "import_cpu",
             "python_wall", "python_cpu")
     rec = {name: {k: [] for k in keys} for name in trees}
+    floor = {"floor_wall": [], "floor_cpu": []}
     load0 = os.getloadavg()
     for i in range(args.repeats):
         order = list(trees) if i % 2 == 0 else list(reversed(trees))
         for name in order:
             one_round(trees[name], args.warm, rec[name])
+        numba_floor(floor)
         print(f"round {i + 1}/{args.repeats} done, load {os.getloadavg()[0]:.2f}",
               file=sys.stderr)
     load1 = os.getloadavg()
@@ -117,6 +146,8 @@ def main(argv=None) -> int:
             print(f"{name:10s} {kind:6s} {med(r['cold_' + kind]):8.2f} "
                   f"{med(r['warm_' + kind]):8.2f} {med(r['import_' + kind]):11.2f} "
                   f"{med(r['python_' + kind]):8.2f}")
+    print(f"{'numba floor':17s} {'':8s} {med(floor['floor_wall']):8.2f} (wall), "
+          f"{med(floor['floor_cpu']):.2f} (cpu)")
     if args.baseline is not None:
         b, t = rec["baseline"], rec["this"]
         for kind in ("wall", "cpu"):
@@ -132,7 +163,7 @@ def main(argv=None) -> int:
     if args.json:
         out = {"load_start": load0, "load_end": load1, "repeats": args.repeats,
                "warm": args.warm, "trees": {n: str(p) for n, p in trees.items()},
-               "results": rec}
+               "results": rec, "numba_floor": floor}
         args.json.write_text(json.dumps(out, indent=2) + "\n")
     return 0
 

@@ -25,6 +25,7 @@ from antiswing.campaign import (
     MARGIN,
     build_spec,
     make_design,
+    repeats_note,
     rerun_args,
     run_campaign,
     sample_scenario,
@@ -352,3 +353,20 @@ def test_bad_arguments_exit_2(tmp_path, capsys):
         assert main([*base, *extra]) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and needle in err
+
+
+def test_a_campaign_with_nothing_varied_says_its_runs_are_repeats(tmp_path):
+    spec = build_spec("exp1", n=3, controllers="pd", t_final=0.5)
+    note = repeats_note(spec)
+    assert note is not None and "3 runs per controller are repeats" in note
+    res = run_campaign(spec, tmp_path / "c", progress=False, figures=False)
+    # the claim behind the note: every sample is the same run, bit for bit
+    for col in ("max_abs_x", "final_error", "force_energy"):
+        values = res.table.column(col).to_pylist()
+        assert len(values) == 3 and len(set(values)) == 1, (col, values)
+    assert json.loads((tmp_path / "c" / "summary.json").read_text())["campaign"]["note"] == note
+    assert "Note: nothing is varied" in (tmp_path / "c" / "summary.md").read_text()
+    # varied plants, or random draws, are not repeats
+    assert repeats_note(build_spec("exp1", n=3, vary=["plant.payload_mass=0.5:3"])) is None
+    noisy = build_spec("exp1", n=3, overrides={"sensors.angle_noise_deg": 0.1})
+    assert "random sensor noise" in repeats_note(noisy)

@@ -795,6 +795,25 @@ def _as_grid(table, name: str, n: int, nc: int) -> np.ndarray:
     return np.asarray(col, dtype=float).reshape(n, nc)
 
 
+def repeats_note(spec: CampaignSpec) -> str | None:
+    """One line when the samples are not different plants: nothing is varied.
+
+    The only random draws of a run are the angle-sensor noise and the sampling jitter;
+    without them and without ``--vary`` every sample is the same deterministic run, so
+    the N rows per controller are repeats and the violation rate is 0 or 1 (its Wilson
+    interval counts repeats, not independent plants).
+    """
+    if spec.vary:
+        return None
+    noisy = (spec.base.sensors.angle_noise_deg > 0) or (spec.base.timing.jitter > 0)
+    if noisy:
+        return (f"note: nothing is varied (no --vary): the {spec.n} samples are one plant "
+                "that differs only in its random sensor noise and jitter draws")
+    return (f"note: nothing is varied (no --vary) and the plant has no random draws: the "
+            f"{spec.n} runs per controller are repeats of one deterministic run, and the "
+            "Wilson interval counts repeats, not independent plants")
+
+
 def summarize_campaign(spec: CampaignSpec, design: Design, table) -> dict:
     """Statistics of a finished campaign (the content of ``summary.json``).
 
@@ -874,6 +893,7 @@ def summarize_campaign(spec: CampaignSpec, design: Design, table) -> dict:
             "control_period": spec.base.simulation.control_period,
             "periods_per_run": spec.periods_per_run,
             "design_sha256": design.sha256,
+            "note": repeats_note(spec),
         },
         "controllers": per,
         "paired": pairs,
@@ -946,6 +966,8 @@ def summary_markdown(summary: dict) -> str:
               f"{len(c['controllers'])} controllers, paired (same plant and seed per "
               f"sample); varied: {vary}; horizon {c['t_final']:g} s at T = "
               f"{c['control_period']:g} s.", ""]
+    if c.get("note"):
+        lines += [c["note"][0].upper() + c["note"][1:], ""]
     lines += ["## Rail violations (|x| >= chi at some point)", "",
               "| controller | violated | rate | 95% CI (Wilson) | ok | diverged | "
               "solver_failed |", "|---|---:|---:|---|---:|---:|---:|"]
@@ -1499,6 +1521,8 @@ def campaign_cli(args) -> int:
               "continue with the same command and --resume", file=sys.stderr)
         return 130
     s = res.summary
+    if s["campaign"].get("note"):
+        print(f"antiswing: {s['campaign']['note']}")
     print(f"{spec.n} samples x {len(spec.controllers)} controllers "
           f"({res.run['wall_s']:.1f} s, {res.run['chunks']['resumed']} chunks resumed)")
     for name, d in s["controllers"].items():

@@ -139,7 +139,9 @@ def cmd_simulate(args) -> int:
 
     scen = load_scenario(args.scenario, overrides_from_args(args))
     kind = args.controller or scen.controller.kind
-    result = scen.simulate(kind)
+    # without --out only the metrics are printed: no trajectory or telemetry is recorded
+    # (and none of the telemetry kernels is compiled or loaded)
+    result = scen.simulate(kind, record=bool(args.out))
     summary = {"scenario": scen.name, **result.summary()}
     if args.out:
         out = Path(args.out)
@@ -153,7 +155,9 @@ def cmd_simulate(args) -> int:
         print(json_dumps(summary))
     else:
         print_metrics(summary, f"{scen.name} / {kind} / {result.mode}")
-        x_start = float(result.state[0, 0]) if len(result.time) else float("nan")
+        from .params import initial_state
+
+        x_start = float(initial_state(scen.rail, scen.initial)[0])
         print(arrival_line(result.metrics, x_start, result.rail.target))
         if args.out:
             print(f"wrote {Path(args.out) / stem}.png, .csv and .json")

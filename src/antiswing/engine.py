@@ -58,7 +58,7 @@ from .digital import (
 )
 from .dynamics import accelerations, plant_constants, rk4_step, rk4_step_c
 from .guard import GP_ON, N_GUARD_WORK, guard_check_truth, guard_filter, guard_off
-from .metrics import N_METRICS, metrics_init, metrics_update, summarize
+from .metrics import M_T_PREV, N_METRICS, metrics_init, metrics_update, summarize
 from .params import (
     FrictionParams,
     InitialParams,
@@ -128,6 +128,8 @@ def run_sampled(p, kind, cp, z, s0, T, substeps, n_periods, stop, max_swing,
         so a plain run neither compiles nor loads the sensor, drive, jitter and guard
         kernels (most of a first run's compile time).  The numbers are the same as with
         the arrays, whose flags would switch those branches off at run time.
+        ``tel_out=None`` (allowed with ``record=False``) likewise leaves the telemetry
+        kernels out: a run that keeps only its metrics compiles and loads no telemetry.
     record : bool
         Write one row per sampling instant into ``t_out``, ``s_out`` (true state),
         ``f_out`` (applied force), ``tel_out`` (telemetry at the true state) and
@@ -234,7 +236,8 @@ def run_sampled(p, kind, cp, z, s0, T, substeps, n_periods, stop, max_swing,
                     s_out[k, 1] = xd
                     s_out[k, 2] = th
                     s_out[k, 3] = thd
-                    control_telemetry(kind, x, xd, th, thd, cp, z, p, tel_out[k])
+                    if tel_out is not None:
+                        control_telemetry(kind, x, xd, th, thd, cp, z, p, tel_out[k])
                     dig_out[k, 0] = F_ctrl
                     dig_out[k, 1] = xm
                     dig_out[k, 2] = xdm
@@ -300,7 +303,9 @@ def run_sampled(p, kind, cp, z, s0, T, substeps, n_periods, stop, max_swing,
                         s_out[k + 1, 2] = th
                         s_out[k + 1, 3] = thd
                         f_out[k + 1] = f_app
-                        control_telemetry(kind, x, xd, th, thd, cp, z, p, tel_out[k + 1])
+                        if tel_out is not None:
+                            control_telemetry(kind, x, xd, th, thd, cp, z, p,
+                                              tel_out[k + 1])
                         for c in range(N_DIGITAL_CHANNELS):
                             dig_out[k + 1, c] = np.nan
                         rows = k + 2
@@ -323,13 +328,12 @@ def run_sampled_batch(P, kind, CP, Z, S0, T, substeps, n_periods, stop, max_swin
     n = P.shape[0]
     dummy_t = np.zeros(1)
     dummy_s = np.zeros((1, 4))
-    dummy_tel = np.zeros((1, N_TELEMETRY_MAX))
     dummy_dig = np.zeros((1, N_DIGITAL_CHANNELS))
     for i in prange(n):
         st, rs, rows = run_sampled(P[i], kind, CP[i], Z[i], S0[i], T, substeps, n_periods,
                                    stop[i], max_swing, KICK_PERIOD[i], KICK_RATE[i], DG[i],
                                    RNG[i],
-                                   GP[i], False, dummy_t, dummy_s, dummy_t, dummy_tel,
+                                   GP[i], False, dummy_t, dummy_s, dummy_t, None,
                                    dummy_dig, ACC[i])
         STATUS[i, 0] = st
         STATUS[i, 1] = rs
@@ -698,7 +702,8 @@ def _simulate_sampled(controller, plant, friction, rail, initial, settings, dist
             pr.p, pr.kind, pr.cp, z, pr.s0, T, pr.substeps, n, pr.stop, pr.max_swing,
             pr.kick_period, pr.kick_rate, pr.dg,
             pr.rng.copy() if pr.dg[DG_ON] != 0.0 else None,  # None: ideal loop (see kernel)
-            pr.gp if pr.gp[GP_ON] != 0.0 else None, record, t_out, s_out, f_out, tel, dig, acc)
+            pr.gp if pr.gp[GP_ON] != 0.0 else None, record, t_out, s_out, f_out,
+            tel if record else None, dig, acc)
         digital_on = pr.dg[DG_ON] != 0.0 or pr.gp[GP_ON] != 0.0
         z_final = z[: len(controller.initial_internal())]
     else:
@@ -726,6 +731,9 @@ def _simulate_sampled(controller, plant, friction, rail, initial, settings, dist
         t_stop = done * T  # the instant whose force was not finite (no row for it)
     else:
         t_stop = float(t_out[-1]) if record and done else max(done - 1, 0) * T
+        if not record and reason in (REASON_HARD_STOP, REASON_SWING_LIMIT):
+            # the stop instant is the last point fed to the metrics (the record's last row)
+            t_stop = float(acc[M_T_PREV])
     return SimulationResult(
         time=t_out, state=s_out, force=f_out, telemetry=telemetry, metrics=summarize(acc),
         status=STATUS_NAMES[status], message=_status_message(status, reason, t_stop),

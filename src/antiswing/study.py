@@ -208,34 +208,53 @@ def run_study(scenario: str, out, n: int = 200, seed: int = 0, t_final: float | 
                      "baseline": base_over, "guard": guard, "vary": list(VARY),
                      "t_final": t_final or base.simulation.t_final,
                      "mechanisms": mechanism_numbers(base), "factors": {}}
-    for factor in factors:
-        label, unit, levels = FACTORS[factor]
-        rows = []
-        for lev_label, value, over in levels:
-            level_over = {**base_over, **over}
-            if guard:
-                level_over.setdefault("drive.force_limit", GUARD_DRIVE_LIMIT)
-            folder = out / "campaigns" / factor / _slug(lev_label)
-            spec = build_spec(scenario, n=n, controllers=CONTROLLERS, vary=VARY, seed=seed,
-                              overrides=level_over, t_final=t_final)
-            res = run_campaign(spec, folder / "unguarded" if guard else folder,
-                               progress=progress, figures=False)
-            row = {"level": lev_label, "value": value, "overrides": over,
-                   "controllers": _level_summary(res.table, res.summary)}
-            if guard:
-                gspec = build_spec(scenario, n=n, controllers=CONTROLLERS, vary=VARY,
-                                   seed=seed, overrides={**level_over, "guard.enabled": True},
-                                   t_final=t_final)
-                gres = run_campaign(gspec, folder / "guarded", progress=progress,
-                                    figures=False)
-                row["guarded"] = _level_summary(gres.table, gres.summary)
-                row["price"] = guard_price(res.table, gres.table, seed)
-            rows.append(row)
-        results["factors"][factor] = {"label": label, "unit": unit, "levels": rows}
+    # one overall bar over every campaign of the study (factor, level, i/N), instead of
+    # one unlabeled bar per campaign
+    n_campaigns = sum(len(FACTORS[f][2]) for f in factors) * (2 if guard else 1)
+    bar, tid = _study_progress(n_campaigns, progress)
+    with bar:
+        for factor in factors:
+            label, unit, levels = FACTORS[factor]
+            rows = []
+            for lev_label, value, over in levels:
+                bar.update(tid, description=f"{factor} = {lev_label}")
+                level_over = {**base_over, **over}
+                if guard:
+                    level_over.setdefault("drive.force_limit", GUARD_DRIVE_LIMIT)
+                folder = out / "campaigns" / factor / _slug(lev_label)
+                spec = build_spec(scenario, n=n, controllers=CONTROLLERS, vary=VARY, seed=seed,
+                                  overrides=level_over, t_final=t_final)
+                res = run_campaign(spec, folder / "unguarded" if guard else folder,
+                                   progress=False, figures=False)
+                bar.advance(tid)
+                row = {"level": lev_label, "value": value, "overrides": over,
+                       "controllers": _level_summary(res.table, res.summary)}
+                if guard:
+                    gspec = build_spec(scenario, n=n, controllers=CONTROLLERS, vary=VARY,
+                                       seed=seed, overrides={**level_over, "guard.enabled": True},
+                                       t_final=t_final)
+                    gres = run_campaign(gspec, folder / "guarded", progress=False,
+                                        figures=False)
+                    bar.advance(tid)
+                    row["guarded"] = _level_summary(gres.table, gres.summary)
+                    row["price"] = guard_price(res.table, gres.table, seed)
+                rows.append(row)
+            results["factors"][factor] = {"label": label, "unit": unit, "levels": rows}
     atomic_write_text(out / "study.json", json.dumps(results, indent=2, allow_nan=False) + "\n")
     atomic_write_text(out / "study.md", study_markdown(results))
     plot_study(results, out / "figures")
     return results
+
+
+def _study_progress(total: int, enabled: bool):
+    """One rich progress bar on stderr over the study's ``total`` campaigns."""
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
+
+    bar = Progress(TextColumn("[bold]study digital"), BarColumn(bar_width=12),
+                   MofNCompleteColumn(), TextColumn("campaigns  {task.description}"),
+                   console=Console(stderr=True), disable=not enabled)
+    return bar, bar.add_task("", total=total)
 
 
 def _slug(text: str) -> str:
