@@ -117,7 +117,23 @@ def test_animate_errors_exit_2(tmp_path, capsys, monkeypatch):
     rc = main(["animate", "exp1", "--out", str(tmp_path / "a.mp4")])
     err = capsys.readouterr().err
     assert rc == 2 and "ffmpeg" in err and err.count("\n") == 1
+    assert "antiswing[video]" in err  # names the extra that brings ffmpeg
     assert not list(tmp_path.iterdir())  # nothing written on bad input
+
+
+@pytest.mark.parametrize("exe", ["missing", "not-executable"])
+def test_broken_imageio_ffmpeg_exe_is_one_line(tmp_path, capsys, monkeypatch, exe):
+    target = tmp_path / "ffmpeg-here"
+    if exe == "not-executable":
+        target.write_text("not a program")
+    monkeypatch.setattr(animation.shutil, "which", lambda name: None)  # no ffmpeg on PATH
+    monkeypatch.setenv("IMAGEIO_FFMPEG_EXE", str(target))
+    out = tmp_path / "a.mp4"
+    rc = main(["animate", "exp1", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1, err
+    assert "IMAGEIO_FFMPEG_EXE" in err and "not an executable file" in err
+    assert not out.exists()
 
 
 def test_diverged_run_is_animated_and_exit_3(tmp_path, capsys):

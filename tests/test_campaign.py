@@ -370,3 +370,25 @@ def test_a_campaign_with_nothing_varied_says_its_runs_are_repeats(tmp_path):
     assert repeats_note(build_spec("exp1", n=3, vary=["plant.payload_mass=0.5:3"])) is None
     noisy = build_spec("exp1", n=3, overrides={"sensors.angle_noise_deg": 0.1})
     assert "random sensor noise" in repeats_note(noisy)
+
+
+def test_violation_map_titles_neither_overlap_nor_leave_the_figure(tmp_path, monkeypatch):
+    import antiswing.campaign as campaign
+
+    saved = {}
+
+    def keep(fig, path):
+        fig.canvas.draw()
+        saved[Path(path).name] = [ax.title.get_window_extent() for ax in fig.axes
+                                  if ax.get_title()], fig.bbox
+
+    monkeypatch.setattr(campaign, "_save", keep)
+    spec = build_spec("exp1", n=6, vary=["sensors.encoder_resolution=0:1e-4",
+                                         "plant.payload_mass=0.5:3"], t_final=0.5)
+    run_campaign(spec, tmp_path / "c", progress=False)
+    boxes, fig_box = saved["violation_map.png"]
+    assert len(boxes) == 3  # one panel per controller
+    for b in boxes:
+        assert fig_box.x0 <= b.x0 and b.x1 <= fig_box.x1 and b.y1 <= fig_box.y1, (b, fig_box)
+    for a, b in zip(boxes, boxes[1:], strict=False):
+        assert a.x1 < b.x0, (a, b)  # left to right, with a gap

@@ -156,7 +156,7 @@ def test_reproduce_end_to_end(tmp_path, capsys):
     assert rc == 0
     summary = json.loads((out / "summary.json").read_text(),
                          parse_constant=lambda c: pytest.fail(f"{c} in summary.json"))
-    assert set(summary) == {"paper", "settings", "table1", "runs", "files"}
+    assert set(summary) == {"paper", "settings", "table1", "runs", "files", "index"}
     assert summary["settings"]["modes"] == ["sampled"] and summary["settings"]["t_final"] == 2
     assert summary["paper"]["table1"] == PAPER_TABLE1
     # every promised file exists; every PNG is a real image of the figure's size
@@ -166,13 +166,29 @@ def test_reproduce_end_to_end(tmp_path, capsys):
                 | {f"{c.stem}_{k}.png" for c in cases if c.controller == "adaptive"
                    for k in ("omega_hat", "lyapunov")}
                 | {"exp1_overlay_sampled.png", "exp1-fr0-0_overlay_sampled.png",
-                   "table1.csv", "table1.md", "summary.json"})
+                   "table1.csv", "table1.md", "index.md", "summary.json"}
+                | {f"trajectories/{s}.npz" for s in stems})
     assert set(summary["files"]) == expected
-    assert {p.name for p in out.iterdir()} == expected
+    assert {str(p.relative_to(out)) for p in out.rglob("*") if p.is_file()} == expected
+    # the index names every file once, and the paper's figure of each run's figure
+    index = {e["file"]: e for e in summary["index"]}
+    assert set(index) == expected and len(summary["index"]) == len(expected)
+    assert index["exp1_adaptive_sampled.png"]["paper"] == "Fig. 2"
+    assert index["exp1_smc_sampled.png"]["paper"] == "Fig. 3"
+    assert index["exp1_active_sampled.png"]["paper"] == "Fig. 4"
+    assert index["exp2-case3_adaptive_sampled.png"]["paper"] == "Fig. 7"
+    md_index = (out / "index.md").read_text()
+    assert all(f"`{name}`" in md_index for name in expected)
+    # the trajectories are the runs' data: same length as the run, same final x as the table
+    for c in cases:
+        with np.load(out / "trajectories" / f"{c.stem}.npz") as z:
+            assert z["time"][-1] == pytest.approx(2.0, abs=1e-9)
+            assert float(np.max(z["x"])) == next(
+                r["metrics"]["max_x"] for r in summary["runs"] if r["key"] == c.stem)
     for name in expected:
         p = out / name
         assert p.stat().st_size > 1000, name
-        if name.endswith(".png"):
+        if name.endswith(".png") and "/" not in name:
             w, h = _png_size(p)
             if name.endswith(("_omega_hat.png",)):
                 assert (w, h) == (10 * DPI, round(7.6 * DPI)), name
@@ -202,7 +218,9 @@ def test_reproduce_end_to_end(tmp_path, capsys):
         assert f"| {paper['max_x']:.3f} |" in md and f"| {paper['max_abs_theta_deg']:.1f} |" in md
     assert "Experiment 2" in md
     printed = capsys.readouterr().out
-    assert "Table 1 reproduced, sampled mode" in printed
+    assert "Table 1 of the paper (hardware) beside this model (simulation), sampled mode" \
+        in printed
+    assert "Not a reproduction of the paper's numbers" in printed
     assert "0.298 → 0.0" in printed  # adaptive after 2 s: paper vs ours
     # the runs were shortened to 2 s, and their numbers are finite where they exist
     for run in summary["runs"]:

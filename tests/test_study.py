@@ -106,6 +106,10 @@ def test_study_command_end_to_end(tmp_path, capsys):
     code = main(["study", "digital", "exp1", "--n", "3", "--t-final", "1", "--factors",
                  "rate,friction", "--out", str(tmp_path)])
     assert code == 0
+    # one overall bar over the 7 + 5 campaigns, not one unlabeled bar per campaign
+    err = capsys.readouterr().err
+    assert err.count("study digital") == 1 and "12/12" in err, err
+    assert "samples" not in err, err
     data = json.loads((tmp_path / "study.json").read_text())
     assert set(data["factors"]) == {"rate", "friction"}
     assert len(data["factors"]["rate"]["levels"]) == 7
@@ -142,3 +146,45 @@ def test_campaign_guard_flag_reaches_every_row(tmp_path, capsys):
     assert code == 0
     table = pq.read_table(tmp_path / "results.parquet")
     assert table.column("guard_assumptions_ok").to_pylist() == [True, True, True]
+
+
+def _fake_results(levels_of):
+    """A study result with made-up numbers per level: only the figure reads it."""
+    from antiswing.study import CONTROLLERS, FACTORS
+
+    ctl = {"violation_rate": 0.1, "violation_ci95": [0.05, 0.2], "settled_fraction": 0.5,
+           "max_abs_theta_deg_median": 3.0}
+    factors = {f: {"label": FACTORS[f][0], "unit": FACTORS[f][1],
+                   "levels": [{"level": lab, "value": v,
+                               "controllers": {c: dict(ctl) for c in CONTROLLERS}}
+                              for lab, v, _ in FACTORS[f][2]]} for f in levels_of}
+    return {"scenario": "exp1", "guard": False, "samples_per_level": 2, "factors": factors}
+
+
+def test_study_levels_sit_on_a_numeric_axis():
+    import matplotlib.pyplot as plt
+
+    from antiswing.study import FACTORS, level_axis, study_figure
+
+    res = _fake_results(["rate", "force_limit", "encoder", "delay"])
+    scales = {"rate": "log", "force_limit": "linear", "encoder": "symlog", "delay": "linear"}
+    for factor, scale in scales.items():
+        fig = study_figure(res, factor)
+        values = [v for _, v, _ in FACTORS[factor][2]]
+        xs, sc, _ = level_axis(res["factors"][factor]["levels"])
+        assert sc == scale
+        for ax in fig.axes:
+            assert ax.get_xscale() == scale
+            ticks = ax.get_xticks()
+            # every numeric level at its own value, in order; "none" beyond the largest
+            for x, v in zip(ticks, values, strict=True):
+                if v is not None:
+                    assert x == pytest.approx(v, rel=1e-12, abs=1e-300)
+                else:
+                    assert x > max(u for u in values if u is not None)
+            labels = [t.get_text() for t in ax.get_xticklabels()]
+            assert labels == [lab.replace("um", "µm") for lab, _, _ in FACTORS[factor][2]]
+        plt.close(fig)
+    # the positions are the rates themselves [Hz], not their indices 0..6
+    xs, _, _ = level_axis(res["factors"]["rate"]["levels"])
+    assert xs.tolist() == [v for _, v, _ in FACTORS["rate"][2]]

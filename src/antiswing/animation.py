@@ -42,12 +42,29 @@ HEAD_HEIGHT = 0.45
 
 
 
+#: What a user without ffmpeg is told to do.
+FFMPEG_HINT = ("install the video extra (pip install 'antiswing[video]') or put ffmpeg on "
+               "the PATH, or write a .gif")
+
+
 def find_ffmpeg() -> str | None:
     """Path of an ffmpeg executable: the one on the PATH, else the binary shipped by the
-    ``imageio-ffmpeg`` package (installed with the ``test`` extra), else None."""
+    ``imageio-ffmpeg`` package (the ``video`` extra), else None.
+
+    ``IMAGEIO_FFMPEG_EXE`` (imageio-ffmpeg's override) that names no executable file is
+    bad input: a one-line :class:`InputError`, rather than a traceback when it is run.
+    """
+    import os
+
     path = shutil.which("ffmpeg")
     if path:
         return path
+    env = os.environ.get("IMAGEIO_FFMPEG_EXE")
+    if env:
+        if not (os.path.isfile(env) and os.access(env, os.X_OK)):
+            raise InputError(f"IMAGEIO_FFMPEG_EXE = {env[:80]!r}: not an executable file; "
+                             "unset it or point it to an ffmpeg binary")
+        return env
     try:
         import imageio_ffmpeg
     except ImportError:
@@ -241,12 +258,16 @@ def _encode_mp4(frames, path: Path, fps: float, size: tuple[int, int]) -> None:
 
     ffmpeg = find_ffmpeg()
     if ffmpeg is None:  # checked by check_output already; a race with an uninstall
-        raise InputError("writing .mp4 needs ffmpeg, which is not on the PATH")
+        raise InputError(f"writing .mp4 needs ffmpeg: {FFMPEG_HINT}")
     w, h = size
     cmd = [ffmpeg, "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24",
            "-s", f"{w}x{h}", "-r", f"{fps:g}", "-i", "-",
            "-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2", "-pix_fmt", "yuv420p", str(path)]
-    proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stderr=subprocess.PIPE)
+    except OSError as exc:  # not an executable ffmpeg after all (exec format, permission)
+        raise InputError(f"ffmpeg = {ffmpeg[:80]!r} cannot be run ({exc.strerror or exc}); "
+                         f"{FFMPEG_HINT}") from None
     try:
         for im in frames:
             proc.stdin.write(im.tobytes())
@@ -364,8 +385,8 @@ def check_output(path: Path) -> None:
     if suffix not in (".gif", ".mp4"):
         raise InputError(f"--out = '{path}': must end in .gif or .mp4")
     if suffix == ".mp4" and find_ffmpeg() is None:
-        raise InputError(f"--out = '{path}': writing .mp4 needs ffmpeg, which is not on the "
-                         "PATH; install ffmpeg or write a .gif")
+        raise InputError(f"--out = '{str(path)[:80]}': writing .mp4 needs ffmpeg: "
+                         f"{FFMPEG_HINT}")
 
 
 def animate_cli(args) -> int:

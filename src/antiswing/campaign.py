@@ -784,7 +784,9 @@ def key_unit(key: str) -> str:
 
 
 def _label(name: str, unit: str) -> str:
-    return f"{name} [{unit}]" if unit else name
+    from .plotting import unit_text
+
+    return f"{name} [{unit_text(unit)}]" if unit else name
 
 
 def _as_grid(table, name: str, n: int, nc: int) -> np.ndarray:
@@ -1147,8 +1149,12 @@ def plot_violation_map(spec: CampaignSpec, design: Design, table, summary: dict,
         ax.scatter(x[v], yy[v], s=size * 2, marker="x", color="C3", alpha=0.8, lw=0.8,
                    label="violated |x| >= chi")
         r = rho[name]
-        rtext = ", ".join(f"rho({k}) = {_fmt(r[k], '.2f')}" if r[k] is not None
-                          else f"rho({k}) = n/a (constant margin)" for k in axes_keys)
+        # one short line per key (the section prefix dropped), so that a title never runs
+        # into its neighbour's or past the figure's edge
+        rtext = "\n".join(f"Spearman ρ({k.split('.', 1)[-1]}) = {_fmt(r[k], '.2f')}"
+                           if r[k] is not None else
+                           f"Spearman ρ({k.split('.', 1)[-1]}) = n/a (constant margin)"
+                           for k in axes_keys)
         ax.set_title(f"{name}: {int(v.sum())}/{n} violated\n{rtext}", fontsize=9)
         ax.set_xlabel(_label(kx, key_unit(kx)))
         if not ky:

@@ -15,6 +15,7 @@ Every function returns the figure and, given ``path``, writes it with :func:`sav
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +32,17 @@ OMEGA_LABELS = {
     "omega_hat_f_r0": r"$\hat\omega_5 = \hat f_{r0}$",
     "omega_hat_k_r": r"$\hat\omega_6 = \hat k_r$",
 }
+
+
+_SUPERSCRIPT = str.maketrans("0123456789-", "⁰¹²³⁴⁵⁶⁷⁸⁹⁻")
+
+
+def unit_text(unit: str) -> str:
+    """A unit in the one style every figure uses: ``N s^2/m^2`` -> ``N s²/m²``,
+    ``N^2 s`` -> ``N² s``, ``um`` -> ``µm``, ``deg`` -> ``°``."""
+    out = re.sub(r"\^(-?\d+)", lambda m: m.group(1).translate(_SUPERSCRIPT), unit)
+    out = re.sub(r"\bum\b", "µm", out)
+    return re.sub(r"\bdeg\b", "°", out)
 
 
 #: One colour per built-in method, the same in every figure and animation.
@@ -220,7 +232,12 @@ def plot_result(result, path=None, title: str | None = None, fig=None, label=Non
             continue
         for s in (1, -1):
             ax.axhline(s * chi, color="crimson", ls="--", lw=1.1)
-        ax.axhline(x_f, color="0.4", ls=":", lw=1.0)
+    # the target, in the main panel too: the zoom is empty when a run never arrives
+    ax_x.axhline(x_f, color="forestgreen", ls="-.", lw=1.2, label=f"target x_f = {x_f:g} m")
+    ax_x.text(0.995, x_f, f"$x_f$ = {x_f:g} m", transform=ax_x.get_yaxis_transform(),
+              ha="right", va="top", fontsize=8, color="forestgreen")
+    if ax_z is not None:
+        ax_z.axhline(x_f, color="forestgreen", ls="-.", lw=1.0)
     ax_x.text(0.005, chi, rf"$+\chi$ = {chi:g} m", transform=ax_x.get_yaxis_transform(),
               ha="left", va="bottom", fontsize=8, color="crimson")
     ax_x.text(0.005, -chi, rf"$-\chi$ = {-chi:g} m", transform=ax_x.get_yaxis_transform(),

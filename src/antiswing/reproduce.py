@@ -14,8 +14,12 @@ continuous mode, and writes into one folder:
 * ``<run>_omega_hat.png`` and ``<run>_lyapunov.png`` for every adaptive run: the estimates
   omega_hat(t) against the true values and V(t) of (16) (with V(0) + the integral of (17)
   in continuous mode) -- the figures the paper left out;
+* ``trajectories/<run>.npz``: every channel of every run (time, state, force, telemetry;
+  :meth:`antiswing.engine.SimulationResult.to_npz`), the data behind the figures;
+* ``index.md``: which file is which figure of the paper (Figs. 2-7), and what the others
+  are;
 * ``summary.json``: every number of the tables (``null`` for a quantity that does not
-  exist; never NaN or Infinity), the settings and the list of files.
+  exist; never NaN or Infinity), the settings, the list of files and the same index.
 
 Besides the scenarios as bundled (the default friction f_r0 = 4.4 N, k_r = -0.5 N s^2/m^2),
 Experiment 1 is also run with f_r0 = 0 (variant ``fr0-0``): the paper gives no friction
@@ -43,6 +47,18 @@ PAPER_TABLE1: dict[str, dict[str, float]] = {
     "smc": {"max_x": 0.302, "max_abs_theta_deg": 3.1},
     "active": {"max_x": 0.296, "max_abs_theta_deg": 2.9},
 }
+
+#: What the table is, and why its numbers are not the paper's (printed under the title).
+TABLE_TITLE = "Table 1 of the paper (hardware) beside this model (simulation)"
+TABLE_REASON = ("Not a reproduction of the paper's numbers: the paper measured its testbed; "
+                "these are simulations of its model (1)-(3) with friction it does not give "
+                "(f_r0, k_r from refs. [17], [23]), under which the runs arrive late or not at "
+                "all (see x(T) - x_f).  Why they differ: docs/REPRODUCTION.md.")
+
+#: Which figure of the paper each run's x/theta/F figure corresponds to.
+PAPER_FIGURES = {("exp1", "adaptive"): "Fig. 2", ("exp1", "smc"): "Fig. 3",
+                 ("exp1", "active"): "Fig. 4", ("exp2-case1", "adaptive"): "Fig. 5",
+                 ("exp2-case2", "adaptive"): "Fig. 6", ("exp2-case3", "adaptive"): "Fig. 7"}
 
 #: How the paper names each method.
 METHOD_NAMES = {
@@ -235,7 +251,9 @@ def table_markdown(rows: list[dict[str, Any]], t_final: float | None = None) -> 
     """table1.md: Experiment 1 beside the paper's Table 1, then Experiment 2, per variant."""
     horizon = f"{t_final:g} s" if t_final is not None else "15 s (the scenarios' horizon)"
     lines = [
-        "# Table 1 reproduced",
+        f"# {TABLE_TITLE}",
+        "",
+        TABLE_REASON,
         "",
         "Paper: Sun, Fang & Chen, Table 1 (hardware experiments on the testbed).  Ours: "
         f"this model, horizon {horizon}.  Metrics as in README (`--json` keys): margins "
@@ -341,6 +359,55 @@ def _overlay(results: list, variant: str, mode: str, out: Path) -> str:
     return name
 
 
+# ---------------------------------------------------------------- index of the outputs
+
+def output_index(cases: list[Case], figures: dict[Case, list[str]],
+                 overlays: list[str]) -> list[dict[str, Any]]:
+    """One entry per output file: ``{"file", "what", "paper"}`` (the paper's figure or
+    table it corresponds to, or None for what the paper does not show)."""
+    names = dict(EXPERIMENT_2)
+    out = [{"file": "table1.md", "what": f"{TABLE_TITLE}, and Experiment 2",
+            "paper": "Table 1"},
+           {"file": "table1.csv", "what": "the same table as CSV (units in the header)",
+            "paper": "Table 1"}]
+    for case in cases:
+        what = (f"Experiment 1, {METHOD_NAMES[case.controller]}" if case.experiment == "1"
+                else f"Experiment 2, {names[case.scenario]}")
+        what += f", {case.mode} mode"
+        if case.variant != "default":
+            what += f" [{VARIANT_NOTES[case.variant]}]"
+        fig = PAPER_FIGURES.get((case.scenario, case.controller))
+        files = figures[case]
+        out.append({"file": files[0], "what": f"x(t), theta(t), F(t): {what}",
+                    "paper": fig + (" (our model, a variant the paper does not show)"
+                                    if case.variant != "default" else "")})
+        for f in files[1:]:
+            kind = ("omega_hat(t) against the true omega" if f.endswith("_omega_hat.png")
+                    else "V(t) of (16)")
+            out.append({"file": f, "what": f"{kind}: {what}",
+                        "paper": None if f.endswith("_lyapunov.png") else
+                        "left out of Figs. 5-7 (footnote 5)"})
+        out.append({"file": f"trajectories/{case.stem}.npz",
+                    "what": f"every channel of the run (time, state, force, telemetry): {what}",
+                    "paper": f"data of {fig}"})
+    for name in overlays:
+        out.append({"file": name, "what": "Experiment 1, the three methods on the same axes",
+                    "paper": "Figs. 2-4 overlaid"})
+    out.append({"file": "summary.json", "what": "every number, the settings and this index",
+                "paper": None})
+    out.append({"file": "index.md", "what": "this index", "paper": None})
+    return out
+
+
+def index_markdown(index: list[dict[str, Any]]) -> str:
+    """index.md: the output files, what each is and the paper's figure it corresponds to."""
+    lines = ["# Outputs of `antiswing reproduce`", "",
+             "| file | what | in the paper |", "|---|---|---|"]
+    for e in index:
+        lines.append(f"| `{e['file']}` | {e['what']} | {e['paper'] or '—'} |")
+    return "\n".join(lines) + "\n"
+
+
 # ---------------------------------------------------------------- the command
 
 def _run_label(r: dict[str, Any]) -> str:
@@ -361,7 +428,8 @@ def terminal_tables(rows: list[dict[str, Any]]) -> list:
         sel = [r for r in rows if r["mode"] == mode]
         if not sel:
             continue
-        t = Table(title=f"Table 1 reproduced, {mode} mode (paper → ours)", box=box.SIMPLE_HEAD,
+        t = Table(title=f"{TABLE_TITLE}, {mode} mode (paper → ours)\n"
+                  f"[dim]{escape(TABLE_REASON)}[/]", box=box.SIMPLE_HEAD,
                   padding=(0, 1), title_justify="left")
         for col in ("run", "max x [m]", "max|θ| [°]", "χ − max x", "off rail", "settled [s]",
                     "x(T) − x_f", "max|F| [N]"):
@@ -426,6 +494,8 @@ def run_reproduce(out, mode: str = "both", t_final: float | None = None,
     n_overlays = len(modes) * len(VARIANTS)
     results: dict[Case, Any] = {}
     files: list[str] = []
+    figures: dict[Case, list[str]] = {}
+    overlays: list[str] = []
     runs: list[dict[str, Any]] = []
     err = Console(stderr=True)
     with Progress(SpinnerColumn(), TextColumn("{task.description}"), BarColumn(),
@@ -437,7 +507,9 @@ def run_reproduce(out, mode: str = "both", t_final: float | None = None,
             res = run_case(case, t_final, guard)
             results[case] = res
             figs = _figures(case, res, out)
-            files += figs
+            res.to_npz(out / "trajectories" / f"{case.stem}.npz")
+            figures[case] = figs
+            files += [*figs, f"trajectories/{case.stem}.npz"]
             entry = {
                 "key": case.stem, "experiment": case.experiment, "scenario": case.scenario,
                 "variant": case.variant, "method": case.controller, "mode": case.mode,
@@ -457,12 +529,15 @@ def run_reproduce(out, mode: str = "both", t_final: float | None = None,
                 progress.update(task, description=f"overlay {variant} {m}")
                 group = [results[c] for c in cases
                          if c.mode == m and c.variant == variant and c.experiment == "1"]
-                files.append(_overlay(group, variant, m, out))
+                overlays.append(_overlay(group, variant, m, out))
+                files.append(overlays[-1])
                 progress.advance(task)
     rows = [table_row(c, results[c]) for c in cases]
     atomic_write_text(out / "table1.csv", table_csv(rows))
     atomic_write_text(out / "table1.md", table_markdown(rows, t_final))
-    files = ["table1.csv", "table1.md", *files, "summary.json"]
+    index = output_index(cases, figures, overlays)
+    atomic_write_text(out / "index.md", index_markdown(index))
+    files = ["table1.csv", "table1.md", *files, "index.md", "summary.json"]
     summary = {
         "paper": {"table1": PAPER_TABLE1, "methods": METHOD_NAMES,
                   "source": "Sun, Fang & Chen, Table 1 (hardware experiments)"},
@@ -473,6 +548,7 @@ def run_reproduce(out, mode: str = "both", t_final: float | None = None,
         "table1": rows,
         "runs": runs,
         "files": files,
+        "index": index,
     }
     atomic_write_text(out / "summary.json",
                       json.dumps(json_safe(summary), allow_nan=False, indent=2) + "\n")

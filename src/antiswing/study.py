@@ -335,60 +335,116 @@ def _guard_markdown(d: dict) -> list[str]:
     return lines
 
 
+def level_axis(levels: list[dict]) -> tuple[np.ndarray, str, float]:
+    """Positions of the levels on a numeric axis, its scale, and the controllers' offset.
+
+    Levels sit at their numeric ``value`` (a level without one, e.g. "none" for no force
+    limit, one step beyond the largest, labelled as it is).  The axis is logarithmic when
+    the values are positive and span 20x or more (the control rate), symmetric-log when
+    they also include 0 (the encoder resolution), else linear.
+
+    Returns
+    -------
+    xs : ndarray
+        One position per level.
+    scale : {"linear", "log", "symlog"}
+    step : float
+        The controllers' side-by-side offset: additive (linear) or a factor (log scales).
+    """
+    vals = [r["value"] for r in levels]
+    known = np.array([v for v in vals if v is not None], dtype=float)
+    if known.size == 0:
+        return np.arange(len(levels), dtype=float), "linear", 0.08
+    pos = known[known > 0]
+    wide = pos.size >= 2 and pos.max() / pos.min() >= 20
+    scale = "linear"
+    if wide:
+        scale = "log" if np.all(known > 0) else "symlog"
+    if scale == "linear":
+        span = float(known.max() - known.min()) or 1.0
+        beyond = known.max() + 0.25 * span
+        step = 0.012 * span
+    else:
+        beyond = known.max() * 3.0
+        step = (pos.max() / pos.min()) ** 0.012
+    xs = np.array([beyond if v is None else float(v) for v in vals])
+    return xs, scale, step
+
+
 def plot_study(results: dict, folder: Path) -> None:
-    """One figure per factor: violation rate with its CI, settled share, median max swing."""
+    """One figure per factor (:func:`study_figure`), written as ``<factor>.png``."""
     import io
 
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
     from .io import atomic_write_bytes
 
     folder = Path(folder)
-    for factor, d in results["factors"].items():
-        levels = d["levels"]
-        labels = [r["level"] for r in levels]
-        xs = np.arange(len(levels))
-        fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
-        for j, name in enumerate(CONTROLLERS):
-            rate = np.array([100 * r["controllers"][name]["violation_rate"] for r in levels])
-            ci = np.array([[100 * v for v in r["controllers"][name]["violation_ci95"]]
-                           for r in levels])
-            off = (j - 1) * 0.08
-            axes[0].errorbar(xs + off, rate, yerr=[rate - ci[:, 0], ci[:, 1] - rate],
-                             marker="o", capsize=3, label=name, color=f"C{j}")
-            if results["guard"]:
-                grate = [100 * r["guarded"][name]["violation_rate"] for r in levels]
-                axes[0].plot(xs + off, grate, ls="--", marker="x", color=f"C{j}",
-                             label=f"{name} + guard")
-                axes[1].plot(xs + off, [100 * r["guarded"][name]["settled_fraction"]
-                                        for r in levels], ls="--", marker="x", color=f"C{j}")
-            axes[1].plot(xs + off, [100 * r["controllers"][name]["settled_fraction"]
-                                    for r in levels], marker="s", color=f"C{j}", label=name)
-            sw = [r["controllers"][name].get("max_abs_theta_deg_median") for r in levels]
-            axes[2].plot(xs + off, [np.nan if v is None else v for v in sw], marker="^",
-                         color=f"C{j}", label=name)
-        axes[0].set_ylabel("runs that left the rail [%]")
-        axes[0].set_ylim(-5, 105)
-        axes[1].set_ylabel("runs settled within the horizon [%]")
-        axes[1].set_ylim(-5, 105)
-        axes[2].set_ylabel("median max |theta| [deg]")
-        for ax in axes:
-            ax.set_xticks(xs, labels, rotation=30, ha="right", fontsize=8)
-            ax.set_xlabel(f"{d['label']} [{d['unit']}]")
-            ax.grid(alpha=0.3)
-        axes[0].legend(fontsize=8)
-        fig.suptitle(f"{results['scenario']}: {d['label']}"
-                     + (" (dashed: with the rail guard)" if results["guard"] else "")
-                     + f", {results['samples_per_level']} paired samples per level, 95 % "
-                     "Wilson intervals", fontsize=10)
-        fig.tight_layout()
+    for factor in results["factors"]:
+        fig = study_figure(results, factor)
         buf = io.BytesIO()
         fig.savefig(buf, format="png", dpi=110)
         plt.close(fig)
         atomic_write_bytes(folder / f"{factor}.png", buf.getvalue())
+
+
+def study_figure(results: dict, factor: str):
+    """Violation rate with its CI, settled share and median max swing against the levels
+    of ``factor``, on a numeric axis (:func:`level_axis`)."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    from .plotting import unit_text
+
+    d = results["factors"][factor]
+    levels = d["levels"]
+    labels = [r["level"] for r in levels]
+    xs, scale, step = level_axis(levels)
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
+    for j, name in enumerate(CONTROLLERS):
+        rate = np.array([100 * r["controllers"][name]["violation_rate"] for r in levels])
+        ci = np.array([[100 * v for v in r["controllers"][name]["violation_ci95"]]
+                       for r in levels])
+        # side by side (so that equal values stay visible), by a fixed share of the axis
+        off = xs * (step ** (j - 1) - 1.0) if scale != "linear" else (j - 1) * step
+        axes[0].errorbar(xs + off, rate, yerr=[rate - ci[:, 0], ci[:, 1] - rate],
+                         marker="o", capsize=3, label=name, color=f"C{j}")
+        if results["guard"]:
+            grate = [100 * r["guarded"][name]["violation_rate"] for r in levels]
+            axes[0].plot(xs + off, grate, ls="--", marker="x", color=f"C{j}",
+                         label=f"{name} + guard")
+            axes[1].plot(xs + off, [100 * r["guarded"][name]["settled_fraction"]
+                                    for r in levels], ls="--", marker="x", color=f"C{j}")
+        axes[1].plot(xs + off, [100 * r["controllers"][name]["settled_fraction"]
+                                for r in levels], marker="s", color=f"C{j}", label=name)
+        sw = [r["controllers"][name].get("max_abs_theta_deg_median") for r in levels]
+        axes[2].plot(xs + off, [np.nan if v is None else v for v in sw], marker="^",
+                     color=f"C{j}", label=name)
+    axes[0].set_ylabel("runs that left the rail [%]")
+    axes[0].set_ylim(-5, 105)
+    axes[1].set_ylabel("runs settled within the horizon [%]")
+    axes[1].set_ylim(-5, 105)
+    axes[2].set_ylabel("median max |θ| [°]")
+    for ax in axes:
+        if scale == "symlog":
+            pos = xs[xs > 0]
+            ax.set_xscale("symlog", linthresh=float(pos.min()), linscale=0.5)
+        elif scale == "log":
+            ax.set_xscale("log")
+        ax.set_xticks(xs, [unit_text(lab) for lab in labels], rotation=30, ha="right",
+                      fontsize=8)
+        ax.minorticks_off()
+        ax.set_xlabel(f"{d['label']} [{unit_text(d['unit'])}]")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.suptitle(f"{results['scenario']}: {d['label']}"
+                 + (" (dashed: with the rail guard)" if results["guard"] else "")
+                 + f", {results['samples_per_level']} paired samples per level, 95 % "
+                 "Wilson intervals", fontsize=10)
+    fig.tight_layout()
+    return fig
 
 
 def study_cli(args) -> int:
