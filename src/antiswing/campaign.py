@@ -811,7 +811,9 @@ def key_unit(key: str) -> str:
 
 
 def _label(name: str, unit: str) -> str:
-    return f"{name} [{unit}]" if unit else name
+    from .plotting import unit_text
+
+    return f"{name} [{unit_text(unit)}]" if unit else name
 
 
 def _as_grid(table, name: str, n: int, nc: int) -> np.ndarray:
@@ -820,6 +822,25 @@ def _as_grid(table, name: str, n: int, nc: int) -> np.ndarray:
     if col.dtype == object:
         col = np.array([np.nan if v is None else float(v) for v in col])
     return np.asarray(col, dtype=float).reshape(n, nc)
+
+
+def repeats_note(spec: CampaignSpec) -> str | None:
+    """One line when the samples are not different plants: nothing is varied.
+
+    The only random draws of a run are the angle-sensor noise and the sampling jitter;
+    without them and without ``--vary`` every sample is the same deterministic run, so
+    the N rows per controller are repeats and the violation rate is 0 or 1 (its Wilson
+    interval counts repeats, not independent plants).
+    """
+    if spec.vary:
+        return None
+    noisy = (spec.base.sensors.angle_noise_deg > 0) or (spec.base.timing.jitter > 0)
+    if noisy:
+        return (f"note: nothing is varied (no --vary): the {spec.n} samples are one plant "
+                "that differs only in its random sensor noise and jitter draws")
+    return (f"note: nothing is varied (no --vary) and the plant has no random draws: the "
+            f"{spec.n} runs per controller are repeats of one deterministic run, and the "
+            "Wilson interval counts repeats, not independent plants")
 
 
 def summarize_campaign(spec: CampaignSpec, design: Design, table) -> dict:
@@ -901,6 +922,7 @@ def summarize_campaign(spec: CampaignSpec, design: Design, table) -> dict:
             "control_period": spec.base.simulation.control_period,
             "periods_per_run": spec.periods_per_run,
             "design_sha256": design.sha256,
+            "note": repeats_note(spec),
         },
         "controllers": per,
         "paired": pairs,
@@ -973,6 +995,8 @@ def summary_markdown(summary: dict) -> str:
               f"{len(c['controllers'])} controllers, paired (same plant and seed per "
               f"sample); varied: {vary}; horizon {c['t_final']:g} s at T = "
               f"{c['control_period']:g} s.", ""]
+    if c.get("note"):
+        lines += [c["note"][0].upper() + c["note"][1:], ""]
     lines += ["## Rail violations (|x| >= chi at some point)", "",
               "| controller | violated | rate | 95% CI (Wilson) | ok | diverged | "
               "solver_failed |", "|---|---:|---:|---|---:|---:|---:|"]
@@ -1152,8 +1176,12 @@ def plot_violation_map(spec: CampaignSpec, design: Design, table, summary: dict,
         ax.scatter(x[v], yy[v], s=size * 2, marker="x", color="C3", alpha=0.8, lw=0.8,
                    label="violated |x| >= chi")
         r = rho[name]
-        rtext = ", ".join(f"rho({k}) = {_fmt(r[k], '.2f')}" if r[k] is not None
-                          else f"rho({k}) = n/a (constant margin)" for k in axes_keys)
+        # one short line per key (the section prefix dropped), so that a title never runs
+        # into its neighbour's or past the figure's edge
+        rtext = "\n".join(f"Spearman ρ({k.split('.', 1)[-1]}) = {_fmt(r[k], '.2f')}"
+                           if r[k] is not None else
+                           f"Spearman ρ({k.split('.', 1)[-1]}) = n/a (constant margin)"
+                           for k in axes_keys)
         ax.set_title(f"{name}: {int(v.sum())}/{n} violated\n{rtext}", fontsize=9)
         ax.set_xlabel(_label(kx, key_unit(kx)))
         if not ky:
@@ -1625,6 +1653,8 @@ def campaign_cli(args) -> int:
                   file=sys.stderr)
         return 130
     s = res.summary
+    if s["campaign"].get("note"):
+        print(f"antiswing: {s['campaign']['note']}")
     print(f"{spec.n} samples x {len(spec.controllers)} controllers "
           f"({res.run['wall_s']:.1f} s, {res.run['chunks']['resumed']} chunks resumed)")
     for name, d in s["controllers"].items():

@@ -73,7 +73,7 @@ from .guard import (
     guard_filter,
     guard_off,
 )
-from .metrics import N_METRICS, metrics_init, metrics_update, summarize
+from .metrics import M_T_PREV, N_METRICS, metrics_init, metrics_update, summarize
 from .params import (
     Disturbance,
     FrictionParams,
@@ -143,6 +143,13 @@ def run_sampled(p, kind, cp, z, s0, T, substeps, n_periods, stop, max_swing,
     dg : float64[N_DIGITAL]
         Drive, sensor and timing effects (:mod:`antiswing.digital`); ``rng`` uint64[4] the
         run's PRNG state (advanced in place); ``gp`` the rail guard's parameters.
+        ``rng=None`` declares an ideal loop (``dg[DG_ON] == 0``) and ``gp=None`` a loop
+        without the guard: numba prunes the branches on ``is not None`` at compile time,
+        so a plain run neither compiles nor loads the sensor, drive, jitter and guard
+        kernels (most of a first run's compile time).  The numbers are the same as with
+        the arrays, whose flags would switch those branches off at run time.
+        ``tel_out=None`` (allowed with ``record=False``) likewise leaves the telemetry
+        kernels out: a run that keeps only its metrics compiles and loads no telemetry.
     record : bool
         Write one row per sampling instant into ``t_out``, ``s_out`` (true state),
         ``f_out`` (applied force), ``tel_out`` (telemetry at the true state) and
@@ -195,10 +202,12 @@ def run_sampled(p, kind, cp, z, s0, T, substeps, n_periods, stop, max_swing,
     u = 0.0  # command in effect (nothing issued yet: zero)
     f_drive = 0.0  # drive output
     done = False
-    guarded = gp[GP_ON] != 0.0
-    if guarded:
-        guard_check_start(x, gp, acc)
-        guard_check_swing(th, thd, gp, acc)
+    # gp is None for a run without the guard: numba prunes every `gp is not None` branch
+    # at compile time (so the guard kernels are neither compiled nor loaded)
+    if gp is not None:
+        if gp[GP_ON] != 0.0:
+            guard_check_start(x, gp, acc)
+            guard_check_swing(th, thd, gp, acc)
     for k in range(n_periods + 1):
         t0 = k * T
         while j_kick < n_kicks and kick_period[j_kick] <= k:
@@ -207,9 +216,10 @@ def run_sampled(p, kind, cp, z, s0, T, substeps, n_periods, stop, max_swing,
         last = k == n_periods
         s_k = t0
         jit = 0.0
-        if jitter > 0.0 and not last:
-            jit = jitter * uniform(rng)
-            s_k = t0 + jit
+        if rng is not None:  # (compile-time branch: see the docstring)
+            if jitter > 0.0 and not last:
+                jit = jitter * uniform(rng)
+                s_k = t0 + jit
         t_end = (k + 1) * T
         t = t0
         j = 0  # index of the substep-grid point at or before t
@@ -218,11 +228,11 @@ def run_sampled(p, kind, cp, z, s0, T, substeps, n_periods, stop, max_swing,
         row_pending = False
         while True:
             if not sampled and s_k <= t:
-                if digital:
-                    xm, xdm, thm, thdm, xd_seen = measure(x, xd, th, thd, T, dg, rng, hist,
-                                                          sw)
-                else:
-                    xm, xdm, thm, thdm, xd_seen = x, xd, th, thd, xd
+                xm, xdm, thm, thdm, xd_seen = x, xd, th, thd, xd
+                if rng is not None:
+                    if digital:
+                        xm, xdm, thm, thdm, xd_seen = measure(x, xd, th, thd, T, dg, rng,
+                                                              hist, sw)
                 F_cmd = control_law(kind, xm, xdm, thm, thdm, cp, z, zdot)
                 if not math.isfinite(F_cmd):
                     # never clip a NaN into a full-scale force: the run ends here
@@ -231,9 +241,10 @@ def run_sampled(p, kind, cp, z, s0, T, substeps, n_periods, stop, max_swing,
                     done = True
                     break
                 F_ctrl = F_cmd
-                if guarded:
-                    guard_check_truth(x, xd, th, thd, xd_seen, xdm, gp, acc)
-                    F_cmd = guard_filter(F_cmd, s_k, xm, xdm, thm, gp, gw, acc)
+                if gp is not None:
+                    if gp[GP_ON] != 0.0:
+                        guard_check_truth(x, xd, th, thd, xd_seen, xdm, gp, acc)
+                        F_cmd = guard_filter(F_cmd, s_k, xm, xdm, thm, gp, gw, acc)
                 if immediate:
                     # no delay, no jitter: the command acts now (the common case skips the
                     # queue, which would otherwise sit on the loop's critical path)
@@ -251,7 +262,8 @@ def run_sampled(p, kind, cp, z, s0, T, substeps, n_periods, stop, max_swing,
                     s_out[k, 1] = xd
                     s_out[k, 2] = th
                     s_out[k, 3] = thd
-                    control_telemetry(kind, x, xd, th, thd, cp, z, p, tel_out[k])
+                    if tel_out is not None:
+                        control_telemetry(kind, x, xd, th, thd, cp, z, p, tel_out[k])
                     dig_out[k, 0] = F_ctrl
                     dig_out[k, 1] = xm
                     dig_out[k, 2] = xdm
@@ -269,7 +281,10 @@ def run_sampled(p, kind, cp, z, s0, T, substeps, n_periods, stop, max_swing,
                 q_head = (q_head + 1) % n_q
                 q_len -= 1
             if last:
-                f_app = drive_step(f_drive, u, 0.0, dg) if digital else u
+                f_app = u
+                if rng is not None:
+                    if digital:
+                        f_app = drive_step(f_drive, u, 0.0, dg)
                 metrics_update(acc, t, x, xd, th, f_app)
                 if row_pending:
                     f_out[k] = f_app
@@ -286,15 +301,19 @@ def run_sampled(p, kind, cp, z, s0, T, substeps, n_periods, stop, max_swing,
                 t_next = q_t[q_head]
                 next_on_grid = False
             dt = h if (on_grid and next_on_grid) else t_next - t
-            f_app = drive_step(f_drive, u, dt, dg) if digital else u
+            f_app = u
+            if rng is not None:
+                if digital:
+                    f_app = drive_step(f_drive, u, dt, dg)
             f_drive = f_app
             metrics_update(acc, t, x, xd, th, f_app)
             if row_pending:
                 f_out[k] = f_app
                 row_pending = False
             x, xd, th, thd = rk4_step_c(x, xd, th, thd, f_app, pc, dt)
-            if guarded:
-                guard_check_swing(th, thd, gp, acc)
+            if gp is not None:
+                if gp[GP_ON] != 0.0:
+                    guard_check_swing(th, thd, gp, acc)
             t = t_next
             if next_on_grid:
                 j += 1
@@ -313,7 +332,9 @@ def run_sampled(p, kind, cp, z, s0, T, substeps, n_periods, stop, max_swing,
                         s_out[k + 1, 2] = th
                         s_out[k + 1, 3] = thd
                         f_out[k + 1] = f_app
-                        control_telemetry(kind, x, xd, th, thd, cp, z, p, tel_out[k + 1])
+                        if tel_out is not None:
+                            control_telemetry(kind, x, xd, th, thd, cp, z, p,
+                                              tel_out[k + 1])
                         for c in range(N_DIGITAL_CHANNELS):
                             dig_out[k + 1, c] = np.nan
                         rows = k + 2
@@ -336,13 +357,12 @@ def run_sampled_batch(P, kind, CP, Z, S0, T, substeps, n_periods, stop, max_swin
     n = P.shape[0]
     dummy_t = np.zeros(1)
     dummy_s = np.zeros((1, 4))
-    dummy_tel = np.zeros((1, N_TELEMETRY_MAX))
     dummy_dig = np.zeros((1, N_DIGITAL_CHANNELS))
     for i in prange(n):
         st, rs, rows = run_sampled(P[i], kind, CP[i], Z[i], S0[i], T, substeps, n_periods,
                                    stop[i], max_swing, KICK_PERIOD[i], KICK_RATE[i], DG[i],
                                    RNG[i],
-                                   GP[i], False, dummy_t, dummy_s, dummy_t, dummy_tel,
+                                   GP[i], False, dummy_t, dummy_s, dummy_t, None,
                                    dummy_dig, ACC[i])
         STATUS[i, 0] = st
         STATUS[i, 1] = rs
@@ -901,8 +921,10 @@ def _simulate_sampled(controller, plant, friction, rail, initial, settings, dist
         dig = np.zeros((rows, N_DIGITAL_CHANNELS))
         status, reason, done = run_sampled(
             pr.p, pr.kind, pr.cp, z, pr.s0, T, pr.substeps, n, pr.stop, pr.max_swing,
-            pr.kick_period, pr.kick_rate, pr.dg, pr.rng.copy(), pr.gp, record, t_out, s_out,
-            f_out, tel, dig, acc)
+            pr.kick_period, pr.kick_rate, pr.dg,
+            pr.rng.copy() if pr.dg[DG_ON] != 0.0 else None,  # None: ideal loop (see kernel)
+            pr.gp if pr.gp[GP_ON] != 0.0 else None, record, t_out, s_out, f_out,
+            tel if record else None, dig, acc)
         digital_on = pr.dg[DG_ON] != 0.0 or pr.gp[GP_ON] != 0.0
         z_final = z[: len(controller.initial_internal())]
     else:
@@ -939,6 +961,9 @@ def _simulate_sampled(controller, plant, friction, rail, initial, settings, dist
         t_stop = done * T  # the instant whose force was not finite (no row for it)
     else:
         t_stop = float(t_out[-1]) if record and done else max(done - 1, 0) * T
+        if not record and reason in (REASON_HARD_STOP, REASON_SWING_LIMIT):
+            # the stop instant is the last point fed to the metrics (the record's last row)
+            t_stop = float(acc[M_T_PREV])
     return SimulationResult(
         time=t_out, state=s_out, force=f_out, telemetry=telemetry, metrics=summarize(acc),
         status=STATUS_NAMES[status], message=_status_message(status, reason, t_stop),
