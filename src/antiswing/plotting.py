@@ -238,9 +238,7 @@ def plot_result(result, path=None, title: str | None = None, fig=None, label=Non
         for s in (1, -1):
             ax.axhline(s * chi, color="crimson", ls="--", lw=1.1)
     # the target, in the main panel too: the zoom is empty when a run never arrives
-    ax_x.axhline(x_f, color="forestgreen", ls="-.", lw=1.2, label=f"target x_f = {x_f:g} m")
-    ax_x.text(0.995, x_f, f"$x_f$ = {x_f:g} m", transform=ax_x.get_yaxis_transform(),
-              ha="right", va="top", fontsize=8, color="forestgreen")
+    ax_x.axhline(x_f, color="forestgreen", ls="-.", lw=1.2)
     if ax_z is not None:
         ax_z.axhline(x_f, color="forestgreen", ls="-.", lw=1.0)
     ax_x.text(0.005, chi, rf"$+\chi$ = {chi:g} m", transform=ax_x.get_yaxis_transform(),
@@ -248,7 +246,7 @@ def plot_result(result, path=None, title: str | None = None, fig=None, label=Non
     ax_x.text(0.005, -chi, rf"$-\chi$ = {-chi:g} m", transform=ax_x.get_yaxis_transform(),
               ha="left", va="top", fontsize=8, color="crimson")
     ax_x.text(0.995, x_f, rf"target $x_f$ = {x_f:g} m", transform=ax_x.get_yaxis_transform(),
-              ha="right", va="bottom", fontsize=8, color="0.3")
+              ha="right", va="bottom", fontsize=8, color="forestgreen")
     ax_x.set_ylim(-chi - 0.06, chi + 0.1)
     ax_x.set_ylabel("trolley x [m]")
     # above the panel, so it never hides a curve
