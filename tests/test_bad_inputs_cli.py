@@ -98,6 +98,12 @@ CORPUS = [
     (["simulate", "exp1", *T, "--out", PROC], ["--out", PROC, "cannot write"]),
     (["simulate", "exp1", *T, "--out", ""], ["--out", "''", "empty"]),
     (["simulate", "exp1", *T, "--out", "dangling"], ["--out", "'dangling'", "broken"]),
+    (["simulate", "exp1", *T, "--out", "/proc"], ["--out", "'/proc'", "cannot write in it"]),
+    (["campaign", "exp1", "--n", "2", *T, "--out", "/proc"], ["--out", "'/proc'",
+                                                            "cannot write in it"]),
+    (["reproduce", "--mode", "sampled", *T, "--out", "/proc"], ["--out", "cannot write"]),
+    (["study", "digital", "exp1", "--n", "2", *T, "--factors", "friction", "--out", "/proc"],
+     ["--out", "cannot write"]),
     (["campaign", "exp1", "--n", "2", *T, "--out", "dangling"], ["--out", "broken"]),
     (["animate", "exp1", *T, "--out", "dangling"], ["--out", "broken"]),
     (["simulate", "exp1", *T, "--out", "figdir"], ["--out", "exp1_adaptive_sampled.png",
@@ -183,6 +189,7 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(ws, capsys, argv, needl
     assert_refused(code, out, err, needles)
     assert snapshot(ws) == before
     assert not Path(PROC).parent.exists()
+    assert not [n for n in os.listdir("/") if "antiswing" in n]  # nothing beside /proc
 
 
 def test_every_writing_command_documents_overwrite(capsys):

@@ -171,6 +171,16 @@ class StagedDir:
         self.overwrite = overwrite
         self.anchor = nearest_existing(self.target, flag)
         base = Path(os.path.abspath(self.target)).name or "out"
+        if self.target.is_dir():
+            # the results are moved into it at the end: it must take new entries (tested
+            # by making one, since permission bits do not tell, e.g. for root)
+            try:
+                fd, probe = tempfile.mkstemp(prefix=f".{STAGE_TAG}-probe-", dir=self.target)
+                os.close(fd)
+                os.unlink(probe)
+            except OSError as exc:
+                raise InputError(f"{flag} = '{_show(self.target)}': cannot write in it "
+                                 f"({_reason(exc)})") from None
         try:
             if name is None:
                 try:
