@@ -482,7 +482,8 @@ def test_adversarial_harness_small():
                 worst = genes[np.argsort(margin)[:4]]
                 genes = np.clip(np.repeat(worst, 6, axis=0)
                                 + 0.05 * rng.standard_normal((24, N_GENES)), 0, 1)
-    assert inside_total >= 200
+    # about 45 % of the attacks stay inside the stated bounds (the bench: 39-48 % per family)
+    assert inside_total >= 150
     push = [pack_attack(base, "constant-push", g) for g in rng.random((40, N_GENES))]
     acc, _ = run_packed([dataclasses.replace(r, gp=guard_off()) for r in push])
     assert (acc[:, M_VIOLATED] != 0).sum() >= 30
