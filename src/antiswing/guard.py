@@ -80,8 +80,14 @@ GW_HEAD = 1
 GW_K = 2
 GW_STRONG = 3  # 1.0: the +chi plan of the last accepted command is being continued
 GW_STRONG_DOWN = 4  # the same for -chi
+GW_C_T = 5  # the last accepted certificate: its measurement instant [s],
+GW_C_K = 6  # its sample index,
+GW_C_XU = 7  # and its (inflated, mirrored) start bounds towards +chi [m, m/s]
+GW_C_VU = 8
+GW_C_XD = 9  # and towards -chi
+GW_C_VD = 10
 GW_HIST_MAX = 64
-GW_F0 = 5
+GW_F0 = 11
 GW_T0 = GW_F0 + GW_HIST_MAX
 N_GUARD_WORK = GW_T0 + GW_HIST_MAX
 #: Flag bits raised by the guard and the simulator's checks (antiswing.metrics has the text).
@@ -287,7 +293,7 @@ def _segment(x, v, t_a, t_b, f, brake_from, gp):
 
 
 @kernel
-def _reach(x_m, v_m, force, t, sign, gw, gp, inflate):
+def _reach(x_m, v_m, force, t, sign, gw, gp, inflate, x_cap=np.inf, v_cap=np.inf):
     """Worst-case reach [m] towards ``sign`` (+1: +chi, -1: -chi, in mirrored coordinates
     ``x_m``, ``v_m``, ``force`` already multiplied by ``sign``) when ``force`` is commanded
     at the sampling instant ``t``.
@@ -300,10 +306,14 @@ def _reach(x_m, v_m, force, t, sign, gw, gp, inflate):
     ``(k+1) T + J + D_a``, then full braking until the velocity bound is zero.  When the
     needed history is longer than the guard keeps, every force in the window is bounded by
     F_b instead (from the earliest possible measurement instant).
+
+    ``x_cap``, ``v_cap``: other upper bounds on the state at the measurement instant (the
+    continued plan of the last accepted command, :func:`_plan_state`); the smaller bound
+    is used.
     """
     e_v = gp[GP_EV] + gp[GP_JREL] * (abs(v_m) + gp[GP_EV])
-    x = x_m + inflate * gp[GP_EX]
-    v = max(v_m + inflate * e_v, 0.0)
+    x = min(x_m + inflate * gp[GP_EX], x_cap)
+    v = max(min(v_m + inflate * e_v, v_cap), 0.0)
     T = gp[GP_T]
     d_a = gp[GP_DA]
     l_d = gp[GP_LDRIVE]
@@ -351,7 +361,8 @@ def _reach(x_m, v_m, force, t, sign, gw, gp, inflate):
 
 
 @kernel
-def guard_margin(x_m, v_m, force, t, gp, gw, inflate=1.0, sign=1.0):
+def guard_margin(x_m, v_m, force, t, gp, gw, inflate=1.0, sign=1.0, x_cap=np.inf,
+                 v_cap=np.inf):
     """Distance [m] left between the worst-case reach and the limit towards ``sign`` (+1:
     +chi; -1: -chi, with ``x_m``, ``v_m``, ``force`` given in mirrored coordinates, i.e.
     multiplied by -1) when ``force`` is commanded at the sampling instant ``t`` (negative:
@@ -363,7 +374,8 @@ def guard_margin(x_m, v_m, force, t, gp, gw, inflate=1.0, sign=1.0):
     measurement by another, so a command certified from ``x_m + 3 e_x``, ``v_m + 3 e_v``
     leaves full braking certifiable at the next sample.
     """
-    return gp[GP_CHI] - gp[GP_MARGIN] - _reach(x_m, v_m, force, t, sign, gw, gp, inflate)
+    return gp[GP_CHI] - gp[GP_MARGIN] - _reach(x_m, v_m, force, t, sign, gw, gp, inflate,
+                                                x_cap, v_cap)
 
 
 def far_distance(gp: np.ndarray, speed: float) -> float:
@@ -395,33 +407,73 @@ def _largest_safe(x_m, v_m, f_lo, f_hi, t, sign, gp, gw):
 
 
 @kernel
-def _margins(x_m, v_m, force, t, gp, gw, inflate):
-    """(+chi margin, -chi margin) [m] for ``force`` commanded now."""
-    return (guard_margin(x_m, v_m, force, t, gp, gw, inflate, 1.0),
-            guard_margin(-x_m, -v_m, -force, t, gp, gw, inflate, -1.0))
+def _margins(x_m, v_m, force, t, gp, gw, inflate, cap):
+    """(+chi margin, -chi margin) [m] for ``force`` commanded now; ``cap`` = (x, v
+    towards +chi, x, v towards -chi) are other upper bounds at the measurement instant."""
+    return (guard_margin(x_m, v_m, force, t, gp, gw, inflate, 1.0, cap[0], cap[1]),
+            guard_margin(-x_m, -v_m, -force, t, gp, gw, inflate, -1.0, cap[2], cap[3]))
 
 
 @kernel
-def _max_min(x_m, v_m, t, gp, gw):
+def _max_min(x_m, v_m, t, gp, gw, cap):
     """The force in [-F_b, F_b] that maximises the smaller of the two margins (the +chi
     margin decreases with F, the -chi margin increases: bisection on their difference)."""
     f_b = gp[GP_FB]
     lo = -f_b
     hi = f_b
-    up, down = _margins(x_m, v_m, lo, t, gp, gw, 1.0)
+    up, down = _margins(x_m, v_m, lo, t, gp, gw, 1.0, cap)
     if up <= down:
         return lo
-    up, down = _margins(x_m, v_m, hi, t, gp, gw, 1.0)
+    up, down = _margins(x_m, v_m, hi, t, gp, gw, 1.0, cap)
     if up >= down:
         return hi
     for _ in range(BISECTIONS):
         mid = 0.5 * (lo + hi)
-        up, down = _margins(x_m, v_m, mid, t, gp, gw, 1.0)
+        up, down = _margins(x_m, v_m, mid, t, gp, gw, 1.0, cap)
         if up > down:
             lo = mid
         else:
             hi = mid
     return 0.5 * (lo + hi)
+
+
+@kernel
+def _plan_state(x, v, sign, t_to, gw, gp):
+    """Advance the start bounds (x, v) of the last accepted certificate (towards ``sign``,
+    mirrored) from its measurement instant to ``t_to`` through the commands recorded since
+    (the same integration as :func:`_reach`): an upper bound on the true state at
+    ``t_to`` while that certificate's assumptions hold.  (inf, inf) when the history no
+    longer reaches back to it."""
+    k = int(gw[GW_K])
+    n_s = int(gp[GP_NS])
+    k_c = int(gw[GW_C_K])
+    lo = max(max(k_c - n_s, 0) - int(gp[GP_NBACK]), 0)
+    if gp[GP_HIST] < 0.0 or k - lo > min(int(gw[GW_COUNT]), GW_HIST_MAX) or k == 0:
+        return np.inf, np.inf
+    d_a = gp[GP_DA]
+    l_d = gp[GP_LDRIVE]
+    t_from = gw[GW_C_T]
+    v = max(v, 0.0)
+    if lo == 0:
+        s_0 = _hist(gw, k)[1]
+        x, v = _segment(x, v, t_from, min(s_0 + d_a, t_to), 0.0, np.inf, gp)
+    run_start = np.inf
+    for r in range(lo, k):
+        f_r, s_r = _hist(gw, k - r)
+        f_r *= sign
+        if _is_braking(f_r, gp):
+            if run_start == np.inf:
+                run_start = s_r + d_a
+        else:
+            run_start = np.inf
+        if r == k - 1:
+            break  # the last command acts from s_{k-1} + D_a, after t_to's commands below
+        s_n = _hist(gw, k - r - 1)[1]
+        x, v = _segment(x, v, max(t_from, s_r + d_a), min(s_n + d_a, t_to), f_r,
+                        run_start + l_d, gp)
+    f_r, s_r = _hist(gw, 1)
+    x, v = _segment(x, v, max(t_from, s_r + d_a), t_to, sign * f_r, run_start + l_d, gp)
+    return x, v
 
 
 @kernel
@@ -434,6 +486,33 @@ def _record(gw, force, t):
     gw[GW_COUNT] = min(gw[GW_COUNT] + 1.0, float(GW_HIST_MAX))
     gw[GW_K] += 1.0
     return force
+
+
+@kernel
+def _measurement_instant(t, gw, gp):
+    """The instant [s] the measurement of the current sample (at ``t``) was taken."""
+    k = int(gw[GW_K])
+    m = max(k - int(gp[GP_NS]), 0)
+    if m == k:
+        return t
+    if k - m > int(gw[GW_COUNT]):
+        return m * gp[GP_T]  # earliest possible (only in the history-free case)
+    return _hist(gw, k - m)[1]
+
+
+@kernel
+def _certify(x_m, xdot_m, t, gp, gw):
+    """Keep the start bounds of the certificate of a command accepted now (both limits,
+    mirrored, inflated as for acceptance) and mark both plans as continued."""
+    e_v = gp[GP_EV] + gp[GP_JREL] * (abs(xdot_m) + gp[GP_EV])
+    gw[GW_C_T] = _measurement_instant(t, gw, gp)
+    gw[GW_C_K] = gw[GW_K]
+    gw[GW_C_XU] = x_m + ACCEPT * gp[GP_EX]
+    gw[GW_C_VU] = max(xdot_m + ACCEPT * e_v, 0.0)
+    gw[GW_C_XD] = -x_m + ACCEPT * gp[GP_EX]
+    gw[GW_C_VD] = max(-xdot_m + ACCEPT * e_v, 0.0)
+    gw[GW_STRONG] = 1.0
+    gw[GW_STRONG_DOWN] = 1.0
 
 
 @kernel
@@ -494,10 +573,10 @@ def guard_filter(command, t, x_m, xdot_m, theta_m, gp, gw, acc):
         acc[M_G_FLAGS] = float(int(acc[M_G_FLAGS]) | flag)
         return _record(gw, failsafe_force(x_m, xdot_m, gp), t)
     f = min(f_b, max(-f_b, command))
-    up, down = _margins(x_m, xdot_m, f, t, gp, gw, ACCEPT)
+    no_cap = (np.inf, np.inf, np.inf, np.inf)
+    up, down = _margins(x_m, xdot_m, f, t, gp, gw, ACCEPT, no_cap)
     if up > 0.0 and down > 0.0:
-        gw[GW_STRONG] = 1.0
-        gw[GW_STRONG_DOWN] = 1.0
+        _certify(x_m, xdot_m, t, gp, gw)
         return _record(gw, f, t)
     out = np.nan
     if up <= 0.0:
@@ -511,20 +590,29 @@ def guard_filter(command, t, x_m, xdot_m, theta_m, gp, gw, acc):
                                                  1.0) > 0.0:
             out = cand
     if not math.isnan(out):
-        gw[GW_STRONG] = 1.0
-        gw[GW_STRONG_DOWN] = 1.0
+        _certify(x_m, xdot_m, t, gp, gw)
     else:
-        # no command passes the inflated check: continue the last plan (braking)
-        out = _max_min(x_m, xdot_m, t, gp, gw)
-        up, down = _margins(x_m, xdot_m, out, t, gp, gw, 1.0)
+        # no command passes the inflated check: continue the last plan (braking).  The
+        # plan of the last accepted command is itself an upper bound on the state now
+        # (while it is continued); the smaller of it and the plain bounds is used
+        t_m = _measurement_instant(t, gw, gp)
+        xu, vu = np.inf, np.inf
+        xd, vd = np.inf, np.inf
+        if gw[GW_STRONG] != 0.0:
+            xu, vu = _plan_state(gw[GW_C_XU], gw[GW_C_VU], 1.0, t_m, gw, gp)
+        if gw[GW_STRONG_DOWN] != 0.0:
+            xd, vd = _plan_state(gw[GW_C_XD], gw[GW_C_VD], -1.0, t_m, gw, gp)
+        cap = (xu, vu, xd, vd)
+        out = _max_min(x_m, xdot_m, t, gp, gw, cap)
+        up, down = _margins(x_m, xdot_m, out, t, gp, gw, 1.0, cap)
         if min(up, down) <= 0.0:
             # the +chi plan of the last accepted command is full braking -F_b from the
             # next sample on, and it covers that braking from the plain bounds of every
             # later sample while it is continued (the same for -chi and +F_b): failing
             # that breaks the argument (flag 64).  When each limit can still be protected
             # but not both at once, the limits conflict (flag 512: a limitation, below)
-            up_b = guard_margin(x_m, xdot_m, -f_b, t, gp, gw, 1.0, 1.0)
-            down_b = guard_margin(-x_m, -xdot_m, -f_b, t, gp, gw, 1.0, -1.0)
+            up_b = guard_margin(x_m, xdot_m, -f_b, t, gp, gw, 1.0, 1.0, xu, vu)
+            down_b = guard_margin(-x_m, -xdot_m, -f_b, t, gp, gw, 1.0, -1.0, xd, vd)
             if (gw[GW_STRONG] != 0.0 and up_b <= 0.0) or (gw[GW_STRONG_DOWN] != 0.0
                                                           and down_b <= 0.0):
                 acc[M_G_FLAGS] = float(int(acc[M_G_FLAGS]) | 64)
