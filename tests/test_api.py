@@ -556,3 +556,46 @@ def test_plot_overlays_with_labels(tmp_path):
     import matplotlib.pyplot as plt
 
     plt.close("all")
+
+
+# ----------------------------------------------------------------------------------------
+# Bounded time and memory of one run
+# ----------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("mode", ["sampled", "continuous"])
+def test_a_recording_too_large_is_refused_before_allocation(mode):
+    with deadline(30), pytest.raises(InputError) as ei:
+        simulate(PDController(), settings={"t_final": 1e5, "mode": mode})
+    assert one_line(ei) == (
+        "recording this run needs about 23.8 GiB (100,000,001 rows of t_final / "
+        "control_period = 100000 / 0.001), more than the limit of 4 GiB; run it with "
+        "record=False (metrics only, bounded memory), a shorter t_final or a longer "
+        "control_period")
+
+
+def test_continuous_nan_derivative_at_start_ends_diverged():
+    # m = 1e308 kg: m g overflows, the very first derivative is NaN; the solver's first step
+    # size would be NaN and its step loop would never end
+    with deadline(120):
+        r = simulate(AdaptiveController(), plant={"payload_mass": 1e308},
+                     settings={"t_final": 0.2, "mode": "continuous"})
+    assert r.status == "diverged"
+    assert r.message == ("diverged at t = 0 s: non-finite state derivative (the model "
+                         "overflows at these values)")
+
+
+def test_continuous_step_cap(monkeypatch):
+    from antiswing import engine
+
+    monkeypatch.setattr(engine, "max_solver_steps", lambda settings: 5)
+    r = simulate(AdaptiveController(), settings={"t_final": 15.0, "mode": "continuous"},
+                 record=False)
+    assert r.status == "solver_failed" and r.info["solver_steps"] == 5
+    assert "s: 5 solver steps and not done (the closed loop is stiff" in r.message
+    # the real cap is far above what a normal run needs
+    monkeypatch.undo()
+    normal = simulate(AdaptiveController(), settings={"t_final": 15.0, "mode": "continuous"},
+                      record=False)
+    assert normal.status == "ok"
+    assert normal.info["solver_steps"] * 50 < engine.max_solver_steps(
+        SimulationSettings(t_final=15.0))

@@ -86,9 +86,22 @@ REASON_HARD_STOP = 2
 REASON_SWING_LIMIT = 3
 REASON_NONFINITE_FORCE = 4
 REASON_NONFINITE_RATE = 5
+REASON_NONFINITE_RHS = 6
 REASON_TEXT = ("", "non-finite state", "|x| reached the hard stop",
                "|theta| reached max_swing_deg", "non-finite control force",
-               "non-finite internal rate dz/dt of the controller")
+               "non-finite internal rate dz/dt of the controller",
+               "non-finite state derivative (the model overflows at these values)")
+
+#: Continuous mode gives up (``solver_failed``) after this many solver steps, or 4 per
+#: output-grid point if more: a normal run takes a few hundred (exp1: ~400 in 15 s, cap
+#: 60,000); an explicit method on a stiff closed loop would otherwise creep on for hours
+#: (a step costs ~0.3-1 ms of Python, so the cap is about a minute at most).
+MIN_SOLVER_STEP_CAP = 50_000
+
+
+def max_solver_steps(settings) -> int:
+    """The step cap of a continuous run (see :data:`MIN_SOLVER_STEP_CAP`)."""
+    return max(MIN_SOLVER_STEP_CAP, 4 * settings.n_periods)
 
 
 @kernel
@@ -622,6 +635,26 @@ def simulate(controller: Controller, plant: PlantParams | dict | None = None,
     return res
 
 
+#: Largest recording of one run [bytes] (``record=True``); a longer one is refused before
+#: anything is allocated.  A recorded row (time, state, force, telemetry, digital channels
+#: and the per-channel copies of the result) takes at most ``RECORD_ROW_BYTES``.
+MAX_RECORD_BYTES = 4 * 2**30
+RECORD_ROW_BYTES = 256
+
+
+def check_record_size(rows: int, settings: SimulationSettings) -> None:
+    """Refuse a recording of ``rows`` rows that would exceed :data:`MAX_RECORD_BYTES`
+    (:class:`InputError` with the size and what to do)."""
+    size = rows * RECORD_ROW_BYTES
+    if size > MAX_RECORD_BYTES:
+        raise InputError(
+            f"recording this run needs about {size / 2**30:.1f} GiB ({rows:,} rows of "
+            f"t_final / control_period = {settings.t_final:g} / {settings.control_period:g}),"
+            f" more than the limit of {MAX_RECORD_BYTES / 2**30:g} GiB; run it with "
+            "record=False (metrics only, bounded memory), a shorter t_final or a longer "
+            "control_period")
+
+
 def _arg(value, cls, name: str):
     """An argument of :func:`simulate` as a ``cls``: None is the default, a dict is
     validated (errors name ``name.key``), anything else is refused naming ``name``."""
@@ -836,6 +869,8 @@ def _simulate_sampled(controller, plant, friction, rail, initial, settings, dist
     acc = np.zeros(N_METRICS)
     metrics_init(acc, rail.limit, rail.target)
     rows = n + 1 if record else 1
+    if record:
+        check_record_size(n + 1, settings)
     names = controller.telemetry_names
     if controller.kind_id is not None:
         pr = pack_run(controller, plant, friction, rail, initial, settings, disturbances,
@@ -1061,6 +1096,8 @@ def _simulate_continuous(controller, p, s0, plant, rail, settings, disturbances,
         names.append("certificate_integral")
     T_out = settings.control_period
     t_final = settings.n_periods * T_out
+    if record:
+        check_record_size(settings.n_periods + 1, settings)
     grid = np.arange(settings.n_periods + 1) * T_out
     dist, _, rates = _kick_schedule(disturbances, plant, T_out)
     kick_times = [d.time for d in dist if d.time < t_final]
@@ -1095,11 +1132,20 @@ def _simulate_continuous(controller, p, s0, plant, rail, settings, disturbances,
     alive = emit(np.zeros(1), y[None, :])
     gi = 1  # next grid index to emit
     seg = 0
+    max_steps = max_solver_steps(settings)
     while alive and seg < len(bounds):
         t_end = bounds[seg]
         if t_end > t:
             try:
-                solver = Solver(fun, t, y, t_end, rtol=settings.rtol, atol=settings.atol)
+                with np.errstate(all="ignore"):
+                    f0 = fun(t, y)
+                if not np.all(np.isfinite(f0)):
+                    # a NaN derivative at the start of a segment makes the solver's first
+                    # step size NaN, and its step loop never ends: stop here instead
+                    raise _LawDiverged(t, REASON_NONFINITE_FORCE if bad_force
+                                       else REASON_NONFINITE_RHS)
+                with np.errstate(all="ignore"):
+                    solver = Solver(fun, t, y, t_end, rtol=settings.rtol, atol=settings.atol)
             except _LawDiverged as exc:
                 status, reason = STATUS_DIVERGED, exc.reason
                 t_fail[0] = exc.t
@@ -1140,6 +1186,12 @@ def _simulate_continuous(controller, p, s0, plant, rail, settings, disturbances,
                     Y = solver.y[None, :]
                 gi = g_end + 1 if (g_end < len(grid) and grid[g_end] == t_new) else g_end
                 alive = emit(ts, Y)
+                if alive and n_steps >= max_steps and solver.status == "running":
+                    status = STATUS_SOLVER_FAILED
+                    message = (f"solver_failed at t = {solver.t:.6g} s: {max_steps:,} solver "
+                               "steps and not done (the closed loop is stiff at these values:"
+                               " use method = 'Radau' or 'BDF', or sampled mode)")
+                    alive = False
             t, y = solver.t, solver.y.copy()
         seg += 1
         if alive and seg < len(bounds) + 0 and seg - 1 < len(kick_times):

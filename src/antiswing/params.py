@@ -409,7 +409,9 @@ class SimulationSettings(Frozen):
         ``sampled`` (default): digital loop, controller once per ``control_period`` with
         zero-order hold, plant by fixed-step RK4 with ``substeps`` per period.
         ``continuous``: controller inside the ODE (the paper's analysis), ``method`` with
-        ``rtol``/``atol``; the output grid has spacing ``control_period``.
+        ``rtol``/``atol``; the output grid has spacing ``control_period``.  It ends as
+        ``solver_failed`` after max(50,000, 4 t_final/control_period) solver steps (a stiff
+        closed loop under an explicit method).
     t_final : float
         Horizon [s], in (0, 1e5].
     control_period : float
