@@ -492,6 +492,18 @@ def test_simulate_scenario_overrides():
         asw.simulate_scenario("exp1", overrides={"plant.mass": 1.0})
 
 
+@pytest.mark.parametrize("bad,msg", [
+    ([("plant.payload_mass", 2.0)], "overrides = [('plant.payload_mass', 2.0)]: must be a "
+                                    "dict of dotted keys"),
+    ({1: 2}, "overrides key 1: must be a dotted key"),
+    ({"plant.": 1}, "overrides key 'plant.': must be a dotted key"),
+])
+def test_bad_overrides_are_one_line(bad, msg):
+    with pytest.raises(InputError) as ei:
+        asw.simulate_scenario("exp1", overrides=bad)
+    assert one_line(ei).startswith(msg)
+
+
 @pytest.mark.parametrize("cls", [PDController, AdaptiveController, ActiveController,
                                  SMCController])
 def test_controller_gains_are_in_the_signature_and_help(cls):

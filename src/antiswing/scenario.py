@@ -176,7 +176,7 @@ class Scenario(Frozen):
     def with_overrides(self, overrides: dict[str, Any]) -> Scenario:
         """A copy with dotted-key overrides applied, validated like a file."""
         data = self.to_dict()
-        for key, value in overrides.items():
+        for key, value in _check_overrides(overrides).items():
             set_dotted(data, key, value)
         return scenario_from_dict(data)
 
@@ -257,9 +257,22 @@ def load_scenario(name_or_path: str | Path, overrides: dict[str, Any] | None = N
         names = ", ".join(bundled_scenarios())
         raise InputError(f"scenario '{name}' is neither a bundled scenario ({names}) nor an "
                          "existing file")
-    for key, value in (overrides or {}).items():
+    for key, value in _check_overrides(overrides).items():
         set_dotted(data, key, value)
     return scenario_from_dict(data)
+
+
+def _check_overrides(overrides) -> dict[str, Any]:
+    if overrides is None:
+        return {}
+    if not isinstance(overrides, dict):
+        raise InputError(f"overrides = {short_repr(overrides)}: must be a dict of dotted keys "
+                         "to values ({'plant.payload_mass': 2.0})")
+    for key in overrides:
+        if not (isinstance(key, str) and key and all(key.split("."))):
+            raise InputError(f"overrides key {short_repr(key)}: must be a dotted key like "
+                             "'plant.payload_mass'")
+    return overrides
 
 
 def parse_value(text: str) -> Any:

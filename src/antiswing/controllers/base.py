@@ -109,8 +109,8 @@ class BuiltinController(Controller):
     (:class:`~antiswing.errors.InputError` naming both).
 
     Subclasses take their gains as keyword arguments (listed in their signature and
-    docstring); ``gains`` is a complete gains model instead, and a keyword gain that
-    given explicitly overrides the entry of ``gains``.
+    docstring); ``gains`` is a complete gains model instead, and a keyword gain given
+    explicitly overrides its entry of ``gains``.
     """
 
     gains_model: ClassVar[type] = None  # type: ignore[assignment]
