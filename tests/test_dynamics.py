@@ -27,6 +27,7 @@ from antiswing.params import (
     Disturbance,
     FrictionParams,
     InitialParams,
+    ModelParams,
     PlantParams,
     RailParams,
     SimulationSettings,
@@ -361,7 +362,9 @@ def test_single_run_and_batch_give_bit_identical_accumulators(kick):
     rail = RailParams()
     initial = InitialParams(swing_deg=3.0, swing_rate_deg_s=-5.0)
     cfg = SimulationSettings(t_final=3.0, control_period=2e-3, substeps=3)
-    ctrl = AdaptiveController(rail=rail)
+    # an explicit nominal model: the batch below packs one controller for every plant (a
+    # controller without one would take each simulated plant's eps)
+    ctrl = AdaptiveController(rail=rail, model=ModelParams())
     # a kick is applied with one rate for the whole batch, so all plants share l
     dist = [Disturbance(time=1.1, swing_deg=2.0)] if kick else []
     singles = [antiswing.simulate(ctrl, plant, fr, rail, initial, cfg, disturbances=dist,

@@ -919,7 +919,7 @@ def _simulate_sampled(controller, plant, friction, rail, initial, settings, dist
 
 
 class _LawDiverged(Exception):
-    """Raised inside the ODE right side when a Python law's force or rate is not finite."""
+    """The closed loop's derivative is not finite at the start of a segment."""
 
     def __init__(self, t: float, reason: int):
         super().__init__(t, reason)
@@ -1059,6 +1059,7 @@ def _simulate_continuous(controller, p, s0, plant, rail, settings, disturbances,
     cp = controller.packed if builtin else None
 
     bad_force = []  # times at which the law gave a non-finite force inside the solver
+    bad_rate = []  # ... a non-finite internal rate (Python laws)
 
     def fun(t, y):
         out = np.empty_like(y)
@@ -1068,12 +1069,10 @@ def _simulate_continuous(controller, p, s0, plant, rail, settings, disturbances,
                 bad_force.append(t)
         else:
             F, rate = call_law(controller, t, y[:4], y[4:4 + nz])
-            # a non-finite force or rate ends the run now: the solver cannot shrink its way
-            # out of a NaN (at t = 0 its first step size itself is NaN and it never ends)
             if not math.isfinite(F):
-                raise _LawDiverged(t, REASON_NONFINITE_FORCE)
+                bad_force.append(t)
             if not np.all(np.isfinite(rate)):
-                raise _LawDiverged(t, REASON_NONFINITE_RATE)
+                bad_rate.append(t)
             xdd, thdd = accelerations(y[0], y[1], y[2], y[3], F, p)
             out[0], out[1], out[2], out[3] = y[1], xdd, y[3], thdd
             out[4:4 + nz] = rate
@@ -1137,12 +1136,14 @@ def _simulate_continuous(controller, p, s0, plant, rail, settings, disturbances,
         t_end = bounds[seg]
         if t_end > t:
             try:
+                n_bad = (len(bad_force), len(bad_rate))
                 with np.errstate(all="ignore"):
                     f0 = fun(t, y)
                 if not np.all(np.isfinite(f0)):
                     # a NaN derivative at the start of a segment makes the solver's first
                     # step size NaN, and its step loop never ends: stop here instead
-                    raise _LawDiverged(t, REASON_NONFINITE_FORCE if bad_force
+                    raise _LawDiverged(t, REASON_NONFINITE_FORCE if len(bad_force) > n_bad[0]
+                                       else REASON_NONFINITE_RATE if len(bad_rate) > n_bad[1]
                                        else REASON_NONFINITE_RHS)
                 with np.errstate(all="ignore"):
                     solver = Solver(fun, t, y, t_end, rtol=settings.rtol, atol=settings.atol)
@@ -1156,21 +1157,17 @@ def _simulate_continuous(controller, p, s0, plant, rail, settings, disturbances,
                 status, message = STATUS_SOLVER_FAILED, f"solver_failed at t = {t:.6g} s: {exc}"
                 break
             while alive and solver.status == "running":
-                try:
-                    with np.errstate(all="ignore"):
-                        msg = solver.step()
-                except _LawDiverged as exc:
-                    status, reason = STATUS_DIVERGED, exc.reason
-                    t_fail[0] = exc.t
-                    alive = False
-                    break
+                with np.errstate(all="ignore"):
+                    msg = solver.step()
                 n_steps += 1
                 if solver.status == "failed":
-                    if bad_force:
-                        # the solver failed because the law's force went non-finite inside
-                        # its stages: that is a divergence of the closed loop
-                        status, reason = STATUS_DIVERGED, REASON_NONFINITE_FORCE
-                        message = _status_message(status, reason, float(min(bad_force)))
+                    if bad_force or bad_rate:
+                        # the solver failed because the law's force (rate) went non-finite
+                        # inside its stages: that is a divergence of the closed loop
+                        reason = REASON_NONFINITE_FORCE if bad_force else REASON_NONFINITE_RATE
+                        status = STATUS_DIVERGED
+                        message = _status_message(status, reason,
+                                                  float(min(bad_force or bad_rate)))
                     else:
                         status = STATUS_SOLVER_FAILED
                         message = f"solver_failed at t = {solver.t:.6g} s: {msg}"
