@@ -100,9 +100,22 @@ REASON_HARD_STOP = 2
 REASON_SWING_LIMIT = 3
 REASON_NONFINITE_FORCE = 4
 REASON_NONFINITE_RATE = 5
+REASON_NONFINITE_RHS = 6
 REASON_TEXT = ("", "non-finite state", "|x| reached the hard stop",
                "|theta| reached max_swing_deg", "non-finite control force",
-               "non-finite internal rate dz/dt of the controller")
+               "non-finite internal rate dz/dt of the controller",
+               "non-finite state derivative (the model overflows at these values)")
+
+#: Continuous mode gives up (``solver_failed``) after this many solver steps, or 4 per
+#: output-grid point if more: a normal run takes a few hundred (exp1: ~400 in 15 s, cap
+#: 60,000); an explicit method on a stiff closed loop would otherwise creep on for hours
+#: (a step costs ~0.3-1 ms of Python, so the cap is about a minute at most).
+MIN_SOLVER_STEP_CAP = 50_000
+
+
+def max_solver_steps(settings) -> int:
+    """The step cap of a continuous run (see :data:`MIN_SOLVER_STEP_CAP`)."""
+    return max(MIN_SOLVER_STEP_CAP, 4 * settings.n_periods)
 
 
 @kernel
@@ -694,6 +707,26 @@ def simulate(controller: Controller, plant: PlantParams | dict | None = None,
     return res
 
 
+#: Largest recording of one run [bytes] (``record=True``); a longer one is refused before
+#: anything is allocated.  A recorded row (time, state, force, telemetry, digital channels
+#: and the per-channel copies of the result) takes at most ``RECORD_ROW_BYTES``.
+MAX_RECORD_BYTES = 4 * 2**30
+RECORD_ROW_BYTES = 256
+
+
+def check_record_size(rows: int, settings: SimulationSettings) -> None:
+    """Refuse a recording of ``rows`` rows that would exceed :data:`MAX_RECORD_BYTES`
+    (:class:`InputError` with the size and what to do)."""
+    size = rows * RECORD_ROW_BYTES
+    if size > MAX_RECORD_BYTES:
+        raise InputError(
+            f"recording this run needs about {size / 2**30:.1f} GiB ({rows:,} rows of "
+            f"t_final / control_period = {settings.t_final:g} / {settings.control_period:g}),"
+            f" more than the limit of {MAX_RECORD_BYTES / 2**30:g} GiB; run it with "
+            "record=False (metrics only, bounded memory), a shorter t_final or a longer "
+            "control_period")
+
+
 def _arg(value, cls, name: str):
     """An argument of :func:`simulate` as a ``cls``: None is the default, a dict is
     validated (errors name ``name.key``), anything else is refused naming ``name``."""
@@ -909,6 +942,8 @@ def _simulate_sampled(controller, plant, friction, rail, initial, settings, dist
     acc = np.zeros(N_METRICS)
     metrics_init(acc, rail.limit, rail.target)
     rows = n + 1 if record else 1
+    if record:
+        check_record_size(n + 1, settings)
     names = controller.telemetry_names
     if controller.kind_id is not None:
         pr = pack_run(controller, plant, friction, rail, initial, settings, disturbances,
@@ -973,7 +1008,7 @@ def _simulate_sampled(controller, plant, friction, rail, initial, settings, dist
 
 
 class _LawDiverged(Exception):
-    """Raised inside the ODE right side when a Python law's force or rate is not finite."""
+    """The closed loop's derivative is not finite at the start of a segment."""
 
     def __init__(self, t: float, reason: int):
         super().__init__(t, reason)
@@ -1256,6 +1291,7 @@ def _simulate_continuous(controller, p, s0, plant, rail, settings, disturbances,
     cp = controller.packed if builtin else None
 
     bad_force = []  # times at which the law gave a non-finite force inside the solver
+    bad_rate = []  # ... a non-finite internal rate (Python laws)
 
     def fun(t, y):
         out = np.empty_like(y)
@@ -1265,12 +1301,10 @@ def _simulate_continuous(controller, p, s0, plant, rail, settings, disturbances,
                 bad_force.append(t)
         else:
             F, rate = call_law(controller, t, y[:4], y[4:4 + nz])
-            # a non-finite force or rate ends the run now: the solver cannot shrink its way
-            # out of a NaN (at t = 0 its first step size itself is NaN and it never ends)
             if not math.isfinite(F):
-                raise _LawDiverged(t, REASON_NONFINITE_FORCE)
+                bad_force.append(t)
             if not np.all(np.isfinite(rate)):
-                raise _LawDiverged(t, REASON_NONFINITE_RATE)
+                bad_rate.append(t)
             xdd, thdd = accelerations(y[0], y[1], y[2], y[3], F, p)
             out[0], out[1], out[2], out[3] = y[1], xdd, y[3], thdd
             out[4:4 + nz] = rate
@@ -1293,6 +1327,8 @@ def _simulate_continuous(controller, p, s0, plant, rail, settings, disturbances,
         names.append("certificate_integral")
     T_out = settings.control_period
     t_final = settings.n_periods * T_out
+    if record:
+        check_record_size(settings.n_periods + 1, settings)
     grid = np.arange(settings.n_periods + 1) * T_out
     dist, _, rates = _kick_schedule(disturbances, plant, T_out)
     kick_times = [d.time for d in dist if d.time < t_final]
@@ -1327,11 +1363,22 @@ def _simulate_continuous(controller, p, s0, plant, rail, settings, disturbances,
     alive = emit(np.zeros(1), y[None, :])
     gi = 1  # next grid index to emit
     seg = 0
+    max_steps = max_solver_steps(settings)
     while alive and seg < len(bounds):
         t_end = bounds[seg]
         if t_end > t:
             try:
-                solver = Solver(fun, t, y, t_end, rtol=settings.rtol, atol=settings.atol)
+                n_bad = (len(bad_force), len(bad_rate))
+                with np.errstate(all="ignore"):
+                    f0 = fun(t, y)
+                if not np.all(np.isfinite(f0)):
+                    # a NaN derivative at the start of a segment makes the solver's first
+                    # step size NaN, and its step loop never ends: stop here instead
+                    raise _LawDiverged(t, REASON_NONFINITE_FORCE if len(bad_force) > n_bad[0]
+                                       else REASON_NONFINITE_RATE if len(bad_rate) > n_bad[1]
+                                       else REASON_NONFINITE_RHS)
+                with np.errstate(all="ignore"):
+                    solver = Solver(fun, t, y, t_end, rtol=settings.rtol, atol=settings.atol)
             except _LawDiverged as exc:
                 status, reason = STATUS_DIVERGED, exc.reason
                 t_fail[0] = exc.t
@@ -1342,21 +1389,17 @@ def _simulate_continuous(controller, p, s0, plant, rail, settings, disturbances,
                 status, message = STATUS_SOLVER_FAILED, f"solver_failed at t = {t:.6g} s: {exc}"
                 break
             while alive and solver.status == "running":
-                try:
-                    with np.errstate(all="ignore"):
-                        msg = solver.step()
-                except _LawDiverged as exc:
-                    status, reason = STATUS_DIVERGED, exc.reason
-                    t_fail[0] = exc.t
-                    alive = False
-                    break
+                with np.errstate(all="ignore"):
+                    msg = solver.step()
                 n_steps += 1
                 if solver.status == "failed":
-                    if bad_force:
-                        # the solver failed because the law's force went non-finite inside
-                        # its stages: that is a divergence of the closed loop
-                        status, reason = STATUS_DIVERGED, REASON_NONFINITE_FORCE
-                        message = _status_message(status, reason, float(min(bad_force)))
+                    if bad_force or bad_rate:
+                        # the solver failed because the law's force (rate) went non-finite
+                        # inside its stages: that is a divergence of the closed loop
+                        reason = REASON_NONFINITE_FORCE if bad_force else REASON_NONFINITE_RATE
+                        status = STATUS_DIVERGED
+                        message = _status_message(status, reason,
+                                                  float(min(bad_force or bad_rate)))
                     else:
                         status = STATUS_SOLVER_FAILED
                         message = f"solver_failed at t = {solver.t:.6g} s: {msg}"
@@ -1372,6 +1415,12 @@ def _simulate_continuous(controller, p, s0, plant, rail, settings, disturbances,
                     Y = solver.y[None, :]
                 gi = g_end + 1 if (g_end < len(grid) and grid[g_end] == t_new) else g_end
                 alive = emit(ts, Y)
+                if alive and n_steps >= max_steps and solver.status == "running":
+                    status = STATUS_SOLVER_FAILED
+                    message = (f"solver_failed at t = {solver.t:.6g} s: {max_steps:,} solver "
+                               "steps and not done (the closed loop is stiff at these values:"
+                               " use method = 'Radau' or 'BDF', or sampled mode)")
+                    alive = False
             t, y = solver.t, solver.y.copy()
         seg += 1
         if alive and seg < len(bounds) + 0 and seg - 1 < len(kick_times):
