@@ -176,3 +176,51 @@ def test_full_length_gif_has_every_frame(tmp_path):
     assert rc == 0
     with Image.open(out) as im:
         assert im.n_frames == 376 and im.size == expected_size(3)
+    # only the pixels that move are stored per frame: about 2 MB, not 8 MB
+    assert out.stat().st_size <= 2.5e6
+
+
+def test_rows_share_the_theta_and_force_scales(tmp_path, monkeypatch):
+    from antiswing.scenario import load_scenario
+
+    spans = []
+
+    class Row(animation._Row):
+        def __init__(self, *args):
+            super().__init__(*args)
+            spans.append(args[-2:])
+
+    monkeypatch.setattr(animation, "_Row", Row)
+    scen = load_scenario("exp1", {"simulation.t_final": 3.0})
+    results = [scen.simulate(k) for k in ("adaptive", "active")]
+    animation.render_animation(results, tmp_path / "two.gif", fps=2)
+    th = max(float(np.max(np.abs(r.theta_deg))) for r in results)
+    f = max(float(np.percentile(np.abs(r.force), 99.5)) for r in results)
+    # the adaptive law swings ~5 deg, the active law < 1 deg: one scale for both rows
+    assert max(float(np.max(np.abs(results[1].theta_deg))), 1.0) < th
+    assert spans == [(th, f), (th, f)]
+
+
+def test_gif_frames_decode_to_what_was_drawn(tmp_path, monkeypatch):
+    """The delta-encoded GIF (unchanged pixels transparent over the previous frame)
+    decodes to exactly the frames drawn, after quantisation to its palette."""
+    drawn = []
+    encode = animation._encode_gif
+
+    def keep(frames, path, fps):
+        drawn.extend(frames)
+        encode(frames, path, fps)
+
+    monkeypatch.setattr(animation, "_encode_gif", keep)
+    out = tmp_path / "d.gif"
+    assert main(["animate", "exp1", "--controllers", "smc", "--t-final", "2", "--fps", "5",
+                 "--out", str(out)]) == 0
+    frames, _ = _frames(out)
+    assert len(frames) == len(drawn) == 11
+    with Image.open(out) as im:
+        colours = im.getpalette()[: 3 * 127]  # the 127 drawing colours (128th: "unchanged")
+    ref = Image.new("P", (1, 1))
+    ref.putpalette(colours + colours[:3] * (256 - 127))
+    for got, want in zip(frames, drawn, strict=True):
+        want = want.quantize(palette=ref, dither=Image.Dither.NONE).convert("RGB")
+        assert np.array_equal(got, np.asarray(want, dtype=np.int16))

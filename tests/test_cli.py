@@ -152,3 +152,89 @@ def test_diverged_run_exits_3_with_a_status(capsys):
     assert code == 3
     data = json.loads(out)
     assert data["status"] == "diverged" and "max_swing_deg" in data["message"]
+
+
+def _all_subparsers(parser, prefix=()):
+    """(command path, parser) of every leaf subcommand."""
+    import argparse
+
+    subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    if not subs:
+        yield prefix, parser
+        return
+    for name, sp in subs[0].choices.items():
+        yield from _all_subparsers(sp, (*prefix, name))
+
+
+def test_every_option_says_what_it_is_and_its_default():
+    from antiswing.cli import build_parser
+
+    seen = 0
+    for path, sp in _all_subparsers(build_parser()):
+        for action in sp._actions:
+            if not action.option_strings or action.dest in ("help",):
+                continue
+            seen += 1
+            text = sp._get_formatter()._expand_help(action) if action.help else ""
+            where = f"{' '.join(path)} {action.option_strings[0]}"
+            assert len(text) > 20, where  # what it is
+            assert "default" in text or "required" in text, where
+            if action.default not in (None, False, [], "==SUPPRESS=="):
+                assert str(action.default if not isinstance(action.default, float)
+                           else f"{action.default:g}") in text, (where, text)
+    assert seen >= 40  # every subcommand's options were looked at
+
+
+def test_help_names_units_of_physical_options():
+    from antiswing.cli import build_parser
+
+    for path, sp in _all_subparsers(build_parser()):
+        for action in sp._actions:
+            if action.dest in ("t_final", "fps"):
+                assert "[s]" in action.help or "[1/s]" in action.help, (path, action.dest)
+
+
+def test_scenarios_show_prints_the_bundled_toml(capsys, tmp_path):
+    from importlib import resources
+
+    code, out, _ = run(["scenarios", "show", "exp1"], capsys)
+    assert code == 0
+    assert out == (resources.files("antiswing.scenarios") / "exp1.toml").read_text()
+    # what it prints is a scenario file that runs as given
+    path = tmp_path / "mine.toml"
+    path.write_text(out)
+    code, out2, _ = run(["simulate", str(path), "--json", "--t-final", "0.5"], capsys)
+    code1, out1, _ = run(["simulate", "exp1", "--json", "--t-final", "0.5"], capsys)
+    assert code == code1 == 0
+    a, b = json.loads(out2), json.loads(out1)
+    a.pop("scenario"), b.pop("scenario")
+    assert a == b
+    code, out, err = run(["scenarios", "show", "nope"], capsys)
+    assert code == 2 and out == "" and err.count("\n") == 1
+    assert "'nope'" in err and "exp1" in err  # names the value and the allowed ones
+
+
+def test_simulate_summary_says_when_the_run_did_not_arrive(capsys):
+    from antiswing.scenario import load_scenario
+
+    code, out, _ = run(["simulate", "exp1"], capsys)
+    assert code == 0
+    m = load_scenario("exp1").simulate("adaptive", record=False).metrics
+    assert m["arrival_time"] is None and m["final_error"] < -0.1
+    short = round(-m["final_error"] * 1e3)
+    assert f"did not arrive: ends {short} mm short of x_f = 0.3 m" in out
+    # without friction the adaptive law arrives, and the line says so
+    code, out, _ = run(["simulate", "exp1", "--set", "friction.static=0"], capsys)
+    m0 = load_scenario("exp1", {"friction.static": 0.0}).simulate("adaptive").metrics
+    assert code == 0 and m0["arrival_time"] is not None
+    assert f"arrived at x_f = 0.3 m at t = {m0['arrival_time']:.3g} s" in out
+
+
+def test_arrival_line_direction_and_leaving_again():
+    from antiswing.cli import arrival_line
+
+    # moving towards -x: ending above the target is short of it
+    assert "short of" in arrival_line({"final_error": 0.01, "arrival_time": None}, 0.3, -0.3)
+    assert "past" in arrival_line({"final_error": -0.01, "arrival_time": None}, 0.3, -0.3)
+    line = arrival_line({"final_error": 0.02, "arrival_time": 3.0}, -0.3, 0.3)
+    assert line.startswith("arrived at t = 3 s but did not stay: ends 20 mm past")

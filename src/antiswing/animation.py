@@ -3,15 +3,18 @@
 One row per controller (stacked rails, the same scenario and time base): on the left the
 crane to scale -- the rail with its limits +-chi (red end stops), the target x_f, the
 trolley, the rope and the payload -- with the swing angle, the position and the margin to
-+chi written beside it; on the right x(t) and theta(t) drawn up to the current time.  A
-time stamp heads the frame.  A trolley at or beyond a limit turns red.
++chi written beside it; on the right x(t), theta(t) and the force F(t) drawn up to the
+current time, theta and F on the same scale in every row, so that the controllers compare
+at a glance.  A time stamp heads the frame.  A trolley at or beyond a limit turns red.
 
 Frames are the state at ``t_j = j / fps`` (the last recorded state at or before t_j: in
 sampled mode the control instants, in continuous mode the solver's output), so the
 animation runs in real time.  The static parts are drawn once and each frame redraws only
 what moves (blitting on matplotlib's Agg canvas, ~30 ms a frame for three rows, against
 ~110 ms for ``matplotlib.animation``'s writers, which redraw the whole figure).  GIF is
-written by Pillow and works everywhere; MP4 pipes the frames into ``ffmpeg``, which must
+written by Pillow and works everywhere; every frame after the first stores only the pixels
+that changed (the others are transparent over the previous frame), which makes the exp1
+animation about 2 MB instead of 8; MP4 pipes the frames into ``ffmpeg``, which must
 be on the PATH (otherwise a one-line :class:`InputError`, exit code 2).  The file is
 written atomically.
 """
@@ -36,9 +39,14 @@ FRAME_DPI = 72
 #: Points per trace line (the full trajectory is decimated to this for drawing).
 TRACE_POINTS = 1500
 #: Figure width, height per controller row and of the heading [in].
-FIG_WIDTH = 9.6
-ROW_HEIGHT = 2.35
-HEAD_HEIGHT = 0.45
+FIG_WIDTH = 10.4
+ROW_HEIGHT = 2.9
+HEAD_HEIGHT = 0.5
+#: Font sizes [pt]: tick labels, axis labels, the numbers beside the crane, row titles.
+FONT_TICK = 8.5
+FONT_LABEL = 9.5
+FONT_INFO = 10.0
+FONT_TITLE = 12.0
 
 
 
@@ -124,7 +132,7 @@ class _Row:
     TROLLEY_H = 0.04  # [m]
     PAYLOAD_R = 0.03  # [m]
 
-    def __init__(self, fig, gs_row, result, color, t_frames, x_lim, y_low):
+    def __init__(self, fig, gs_row, result, color, t_frames, x_lim, y_low, th_span, f_span):
         from matplotlib.patches import Circle, Rectangle
 
         self.r = result
@@ -135,7 +143,8 @@ class _Row:
         self.t_frames = t_frames
         self.t_end = float(result.time[-1])
         x_f = result.rail.target
-        gs = gs_row.subgridspec(2, 3, width_ratios=[1.0, 0.62, 2.3], hspace=0.1, wspace=0.08)
+        gs = gs_row.subgridspec(3, 3, width_ratios=[1.0, 0.62, 2.3], hspace=0.12,
+                                wspace=0.1)
         ax = fig.add_subplot(gs[:, 0])
         ax.set_aspect("equal")
         ax.set_xlim(-x_lim, x_lim)
@@ -145,16 +154,17 @@ class _Row:
             ax.add_patch(Rectangle((chi if s > 0 else -chi - 0.014, -0.04), 0.014, 0.08,
                                    color="crimson", zorder=2))
             ax.axvline(s * chi, color="crimson", lw=0.8, ls="--", alpha=0.5, zorder=0)
-        ax.text(chi, 0.055, r"$+\chi$", color="crimson", ha="center", fontsize=8)
-        ax.text(-chi, 0.055, r"$-\chi$", color="crimson", ha="center", fontsize=8)
+        ax.text(chi, 0.055, r"$+\chi$", color="crimson", ha="center", fontsize=FONT_LABEL)
+        ax.text(-chi, 0.055, r"$-\chi$", color="crimson", ha="center", fontsize=FONT_LABEL)
         ax.plot([x_f], [-0.06], marker="^", color="green", ms=6, zorder=3)
-        ax.text(x_f - 0.03, -0.07, r"$x_f$", color="green", ha="right", va="top", fontsize=8)
-        ax.set_xlabel("x [m]", fontsize=8, labelpad=1)
-        ax.tick_params(labelsize=7)
+        ax.text(x_f - 0.03, -0.07, r"$x_f$", color="green", ha="right", va="top",
+                fontsize=FONT_LABEL)
+        ax.set_xlabel("x [m]", fontsize=FONT_LABEL, labelpad=1)
+        ax.tick_params(labelsize=FONT_TICK)
         ax.set_yticks([])
         ax.set_title(result.controller + ("" if result.status == "ok"
                                           else f" ({result.status})"),
-                     fontsize=10, color=color, loc="left", pad=2, fontweight="bold")
+                     fontsize=FONT_TITLE, color=color, loc="left", pad=2, fontweight="bold")
         self.trolley = Rectangle((0, 0), self.TROLLEY_W, self.TROLLEY_H, fc=color, ec="k",
                                  lw=1.0, zorder=4, animated=True)
         ax.add_patch(self.trolley)
@@ -166,43 +176,52 @@ class _Row:
         ax.add_patch(self.payload)
         ax_txt = fig.add_subplot(gs[:, 1])
         ax_txt.axis("off")
-        self.info = ax_txt.text(0.02, 0.5, "", transform=ax_txt.transAxes, fontsize=8.5,
+        self.info = ax_txt.text(0.02, 0.5, "", transform=ax_txt.transAxes, fontsize=FONT_INFO,
                                 family="monospace", va="center", animated=True)
-        # traces: the whole run faint, the part up to now bold
+        # traces: the whole run faint, the part up to now bold; theta and F on the scales
+        # shared by every row (th_span [deg], f_span [N])
         ax_x = fig.add_subplot(gs[0, 2])
         ax_th = fig.add_subplot(gs[1, 2], sharex=ax_x)
+        ax_f = fig.add_subplot(gs[2, 2], sharex=ax_x)
         t_full, x_full = _decimate(result.time, result.x)
         _, th_full = _decimate(result.time, result.theta_deg)
+        _, f_full = _decimate(result.time, result.force)
         ax_x.plot(t_full, x_full, color=color, lw=0.8, alpha=0.25)
         ax_th.plot(t_full, th_full, color=color, lw=0.8, alpha=0.25)
+        ax_f.plot(t_full, f_full, color=color, lw=0.8, alpha=0.25)
         for s in (-1, 1):
             ax_x.axhline(s * chi, color="crimson", ls="--", lw=0.8)
-        ax_x.axhline(x_f, color="0.4", ls=":", lw=0.8)
+        ax_x.axhline(x_f, color="green", ls="-.", lw=0.8)
         ax_th.axhline(0, color="0.6", lw=0.6)
+        ax_f.axhline(0, color="0.6", lw=0.6)
         self.x_at = result.x[self.idx]
         self.th_at = result.theta_deg[self.idx]
-        (self.x_line,) = ax_x.plot([], [], color=color, lw=1.4, animated=True)
-        (self.th_line,) = ax_th.plot([], [], color=color, lw=1.4, animated=True)
-        (self.x_dot,) = ax_x.plot([], [], "o", color=color, ms=3.5, animated=True)
-        (self.th_dot,) = ax_th.plot([], [], "o", color=color, ms=3.5, animated=True)
+        self.f_at = result.force[self.idx]
+        self.lines, self.dots = [], []
+        for a in (ax_x, ax_th, ax_f):
+            (line,) = a.plot([], [], color=color, lw=1.4, animated=True)
+            (dot,) = a.plot([], [], "o", color=color, ms=3.5, animated=True)
+            self.lines.append(line)
+            self.dots.append(dot)
         # a diverged run's last point can be astronomically far: scale to the sane part
         x_ok = result.x[np.abs(result.x) <= result.rail.stop]
-        th_ok = np.abs(result.theta_deg)
-        th_ok = th_ok[th_ok <= 180.0]
         x_top = float(np.max(x_ok)) if x_ok.size else chi
         ax_x.set_ylim(-chi - 0.05, max(chi, x_top) + 0.05)
-        th_span = max(1.0, float(np.max(th_ok)) if th_ok.size else 1.0)
         ax_th.set_ylim(-1.15 * th_span, 1.15 * th_span)
+        ax_f.set_ylim(-1.15 * f_span, 1.15 * f_span)
         ax_x.set_xlim(0, 1.015 * t_frames[-1] if t_frames.size > 1 else 1.0)
-        ax_x.set_ylabel("x [m]", fontsize=8)
-        ax_th.set_ylabel("θ [deg]", fontsize=8)
-        ax_th.set_xlabel("time t [s]", fontsize=8, labelpad=1)
-        for a in (ax_x, ax_th):
-            a.tick_params(labelsize=7)
+        ax_x.set_ylabel("x [m]", fontsize=FONT_LABEL)
+        ax_th.set_ylabel("θ [°]", fontsize=FONT_LABEL)
+        ax_f.set_ylabel("F [N]", fontsize=FONT_LABEL)
+        ax_f.set_xlabel("time t [s]", fontsize=FONT_LABEL, labelpad=1)
+        for a in (ax_x, ax_th, ax_f):
+            a.tick_params(labelsize=FONT_TICK)
             a.grid(True, alpha=0.3)
+            a.yaxis.set_major_locator(_three_ticks())
         ax_x.tick_params(labelbottom=False)
-        self.artists = [self.plumb, self.rope, self.trolley, self.payload, self.info, self.x_line,
-                        self.th_line, self.x_dot, self.th_dot]
+        ax_th.tick_params(labelbottom=False)
+        self.artists = [self.plumb, self.rope, self.trolley, self.payload, self.info,
+                        *self.lines, *self.dots]
 
     def update(self, k: int) -> None:
         """Move every artist to frame ``k``."""
@@ -223,10 +242,35 @@ class _Row:
             + (f"\nstopped:\n{self.r.status}" if stopped else ""))
         self.info.set_color("red" if off else "black")
         t = self.t_frames[: k + 1]
-        self.x_line.set_data(t, self.x_at[: k + 1])
-        self.th_line.set_data(t, self.th_at[: k + 1])
-        self.x_dot.set_data([t[-1]], [self.x_at[k]])
-        self.th_dot.set_data([t[-1]], [self.th_at[k]])
+        for line, dot, ys in zip(self.lines, self.dots, (self.x_at, self.th_at, self.f_at),
+                                 strict=True):
+            line.set_data(t, ys[: k + 1])
+            dot.set_data([t[-1]], [ys[k]])
+
+
+def _three_ticks():
+    from matplotlib.ticker import MaxNLocator
+
+    return MaxNLocator(nbins=3, symmetric=False, prune=None)
+
+
+def shared_spans(results) -> tuple[float, float]:
+    """The theta [deg] and force [N] half-ranges every row is drawn with.
+
+    The largest |theta| and |F| over all runs, from the sane part of each run: a diverged
+    run's last points can be astronomically large, so |theta| > 180 deg is dropped and
+    |F| is taken at its 99.5th percentile.  At least 1 deg and 1 N.
+    """
+    th, f = [1.0], [1.0]
+    for r in results:
+        a = np.abs(r.theta_deg[np.isfinite(r.theta_deg)])
+        a = a[a <= 180.0]
+        if a.size:
+            th.append(float(a.max()))
+        b = np.abs(r.force[np.isfinite(r.force)])
+        if b.size:
+            f.append(float(np.percentile(b, 99.5)))
+    return max(th), max(f)
 
 
 def _encode_gif(frames, path: Path, fps: float) -> None:
@@ -240,16 +284,32 @@ def _encode_gif(frames, path: Path, fps: float) -> None:
     from PIL import Image
 
     w, h = frames[0].size
+    n_colors = 128
     swatch = Image.new("RGB", (2 * w, h + 8), "white")
     swatch.paste(frames[0], (0, 0))
     swatch.paste(frames[-1], (w, 0))
     for j, c in enumerate(["red", "crimson", "green", "black", *(f"C{i}" for i in range(10))]):
         swatch.paste(tuple(round(255 * v) for v in to_rgb(c)), (8 * j, h, 8 * j + 8, h + 8))
-    palette = swatch.quantize(colors=128, method=Image.Quantize.MEDIANCUT,
+    # n_colors - 1 colours; the last index is the "unchanged" (transparent) pixel
+    palette = swatch.quantize(colors=n_colors - 1, method=Image.Quantize.MEDIANCUT,
                               dither=Image.Dither.NONE)
-    pal = [im.quantize(palette=palette, dither=Image.Dither.NONE) for im in frames]
-    pal[0].save(path, save_all=True, append_images=pal[1:], duration=round(1000.0 / fps),
-                loop=0, optimize=False)
+    clear = n_colors - 1
+    rgb = palette.getpalette()[: 3 * clear]
+    rgb += [255, 255, 255] * (clear - len(rgb) // 3) + [255, 0, 255]
+    idx = [np.asarray(im.quantize(palette=palette, dither=Image.Dither.NONE))
+           for im in frames]
+    out = []
+    for k, a in enumerate(idx):
+        d = a.copy()
+        if k:
+            # a pixel that did not change shows the previous frame through (disposal 1):
+            # a frame then costs only what moved, which LZW stores in a few kB
+            d[a == idx[k - 1]] = clear
+        im = Image.fromarray(d, "P")
+        im.putpalette(rgb)
+        out.append(im)
+    out[0].save(path, save_all=True, append_images=out[1:], duration=round(1000.0 / fps),
+                loop=0, optimize=False, transparency=clear, disposal=1)
 
 
 def _encode_mp4(frames, path: Path, fps: float, size: tuple[int, int]) -> None:
@@ -332,11 +392,12 @@ def render_animation(results, path, fps: float = 25.0, title: str | None = None)
     fig = Figure(figsize=(FIG_WIDTH, height), dpi=FRAME_DPI)
     canvas = FigureCanvasAgg(fig)
     gs = fig.add_gridspec(n, 1, left=0.035, right=0.985, top=1 - HEAD_HEIGHT / height,
-                          bottom=0.45 / height, hspace=0.45)
+                          bottom=0.45 / height, hspace=0.38)
     colors = run_colors(results)
-    rows = [_Row(fig, gs[i], r, colors[i], t_frames, chi + 0.09, -max(ropes) - 0.09)
-            for i, r in enumerate(results)]
-    stamp = fig.text(0.5, 1 - 0.1 / height, "", ha="center", va="top", fontsize=11,
+    th_span, f_span = shared_spans(results)
+    rows = [_Row(fig, gs[i], r, colors[i], t_frames, chi + 0.09, -max(ropes) - 0.09,
+                 th_span, f_span) for i, r in enumerate(results)]
+    stamp = fig.text(0.5, 1 - 0.1 / height, "", ha="center", va="top", fontsize=13,
                      family="monospace", animated=True)
     head = title or ""
     canvas.draw()

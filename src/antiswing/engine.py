@@ -686,7 +686,9 @@ def _simulate_sampled(controller, plant, friction, rail, initial, settings, dist
     T = settings.control_period
     n = settings.n_periods
     acc = np.zeros(N_METRICS)
-    metrics_init(acc, rail.limit, rail.target)
+    # the kernel's own source run by Python: the same numbers (constants written into the
+    # array), without loading one more compiled function at start-up
+    metrics_init.py_func(acc, rail.limit, rail.target)
     rows = n + 1 if record else 1
     names = controller.telemetry_names
     if controller.kind_id is not None:
