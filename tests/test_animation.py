@@ -189,6 +189,7 @@ def test_rows_share_the_theta_and_force_scales(tmp_path, monkeypatch):
         def __init__(self, *args):
             super().__init__(*args)
             spans.append(args[-2:])
+            assert len(self.lines) == 3  # x, theta and the force F traces
 
     monkeypatch.setattr(animation, "_Row", Row)
     scen = load_scenario("exp1", {"simulation.t_final": 3.0})
