@@ -238,3 +238,29 @@ def test_arrival_line_direction_and_leaving_again():
     assert "past" in arrival_line({"final_error": -0.01, "arrival_time": None}, 0.3, -0.3)
     line = arrival_line({"final_error": 0.02, "arrival_time": 3.0}, -0.3, 0.3)
     assert line.startswith("arrived at t = 3 s but did not stay: ends 20 mm past")
+
+
+def test_readme_synopsis_lists_every_option():
+    from pathlib import Path
+
+    from antiswing.cli import build_parser
+
+    readme = Path(__file__).resolve().parents[1] / "README.md"
+    text = readme.read_text()
+    block = text[text.index("## Command line"):]
+    block = block[block.index("```") + 3:]
+    block = block[:block.index("```")]
+    lines = block.splitlines()
+    for path, sp in _all_subparsers(build_parser()):
+        options = [o for a in sp._actions for o in a.option_strings
+                   if o.startswith("--") and o != "--help"]
+        if not options:  # (scenarios list / show)
+            continue
+        # the synopsis of this subcommand: its first line and the continuation lines
+        start = next(i for i, ln in enumerate(lines)
+                     if ln.startswith("antiswing " + " ".join(path)))
+        end = next((i for i in range(start + 1, len(lines))
+                    if lines[i].startswith("antiswing ")), len(lines))
+        synopsis = " ".join(lines[start:end])
+        for opt in options:
+            assert opt in synopsis, (path, opt)

@@ -375,6 +375,9 @@ def plot_study(results: dict, folder: Path) -> None:
     """One figure per factor (:func:`study_figure`), written as ``<factor>.png``."""
     import io
 
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
     from .io import atomic_write_bytes
