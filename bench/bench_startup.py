@@ -16,7 +16,9 @@ and the ratios stay side by side.  Wall time and CPU time (user + sys of the chi
 ``getrusage``) are both reported: on a loaded machine CPU time is the steadier of the two.
 
 The cold run also lists what it compiled: one numba index file (``*.nbi``) per compiled
-function, named after the module and the function.
+function, named after the module and the function.  ``--phases`` adds the split of one
+warm call's CPU time (numpy, numba, pydantic, the package's modules, numba's target
+context, the cache load and run), measured inside a fresh process.
 
 Run from the repository root: ``python bench/bench_startup.py [--repeats 5]
 [--baseline /path/to/other/src] [--json startup.json]``.  Targets (issue 10): cold <= 4 s,
@@ -83,6 +85,44 @@ def numba_floor(record: dict) -> None:
         record["floor_cpu"].append(c)
 
 
+PHASES = """import json, resource, sys
+def cpu():
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+marks = [("start", cpu())]
+import numpy
+marks.append(("import numpy", cpu()))
+import numba
+marks.append(("import numba", cpu()))
+import pydantic
+marks.append(("import pydantic", cpu()))
+import antiswing.cli
+marks.append(("import antiswing.cli", cpu()))
+from antiswing.scenario import load_scenario
+marks.append(("the package's modules (pydantic models, numba dispatchers)", cpu()))
+sc = load_scenario("exp1")
+marks.append(("load and validate exp1", cpu()))
+from numba.core.registry import cpu_target
+cpu_target.target_context.refresh()
+marks.append(("numba target context (its registries import scipy.linalg)", cpu()))
+r = sc.simulate("adaptive", record=False)
+marks.append(("cache load of run_sampled + the run", cpu()))
+sc.simulate("adaptive", record=False)
+marks.append(("a second run (the run alone)", cpu()))
+json.dump([[b, t1 - t0] for (a, t0), (b, t1) in zip(marks, marks[1:])], sys.stdout)
+"""
+
+
+def phases(src: Path, repeats: int) -> list[tuple[str, float]]:
+    """Median CPU time [s] per phase of a warm call, over ``repeats`` fresh processes."""
+    with tempfile.TemporaryDirectory(prefix="bench-phases-") as tmp:
+        env = env_for(src, Path(tmp) / "cache")
+        timed(CMD, env)  # fill the cache
+        runs = [json.loads(timed([sys.executable, "-c", PHASES], env)[2])
+                for _ in range(repeats)]
+    return [(runs[0][i][0], med([r[i][1] for r in runs])) for i in range(len(runs[0]))]
+
+
 def one_round(src: Path, warm_calls: int, record: dict) -> None:
     with tempfile.TemporaryDirectory(prefix="bench-startup-") as tmp:
         cache = Path(tmp) / "numba-cache"
@@ -116,6 +156,8 @@ def main(argv=None) -> int:
     ap.add_argument("--baseline", type=Path, default=None,
                     help="a second source tree (its src/ folder) measured side by side")
     ap.add_argument("--json", type=Path, default=None, help="write every number here")
+    ap.add_argument("--phases", action="store_true",
+                    help="also split a warm call's CPU time by phase (this tree only)")
     args = ap.parse_args(argv)
 
     trees = {"this": HERE / "src"}
@@ -160,8 +202,14 @@ def main(argv=None) -> int:
     for name in trees:
         print(f"{name}: the cold run compiled {len(rec[name]['compiled'])} functions: "
               + ", ".join(rec[name]["compiled"]))
+    split = None
+    if args.phases:
+        split = phases(trees["this"], max(3, args.repeats))
+        print("warm call of this tree, CPU time by phase (medians):")
+        for name, t in split:
+            print(f"  {t:7.3f} s  {name}")
     if args.json:
-        out = {"load_start": load0, "load_end": load1, "repeats": args.repeats,
+        out = {"phases": split,"load_start": load0, "load_end": load1, "repeats": args.repeats,
                "warm": args.warm, "trees": {n: str(p) for n, p in trees.items()},
                "results": rec, "numba_floor": floor}
         args.json.write_text(json.dumps(out, indent=2) + "\n")
