@@ -41,3 +41,19 @@ def test_caption_uses_the_same_unit_style():
     res = load_scenario("exp1", {"simulation.t_final": 0.1}).simulate("pd")
     cap = scenario_caption(res)
     assert "N s²/m²" in cap and "^" not in cap
+
+
+def test_estimate_and_swing_axes_use_the_unit_style():
+    import matplotlib.pyplot as plt
+
+    from antiswing.plotting import plot_estimates
+
+    res = load_scenario("exp1", {"simulation.t_final": 0.5}).simulate("adaptive")
+    fig = plot_estimates(res)
+    labels = [ax.get_ylabel() for ax in fig.axes]
+    assert any(lab.endswith("[N s²/m²]") for lab in labels), labels  # k_r
+    assert not any("^" in lab.split("[")[-1] for lab in labels), labels
+    plt.close(fig)
+    fig = plot_result(res)
+    assert fig.axes[2].get_ylabel().endswith("[°]")
+    plt.close(fig)

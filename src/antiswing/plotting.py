@@ -275,7 +275,7 @@ def plot_result(result, path=None, title: str | None = None, fig=None, label=Non
                       label="swing kick (disturbance)" if j == 0 else None)
     if kicks:
         ax_th.legend(loc="upper right", fontsize=7.5, framealpha=0.9)
-    ax_th.set_ylabel(r"swing $\theta$ [deg]")
+    ax_th.set_ylabel(r"swing $\theta$ [°]")
     ax_f.set_ylabel("force F [N]")
     ax_f.set_xlabel("time t [s]")
     forces = np.concatenate([r.force for r in results]) if results else np.zeros(0)
@@ -346,7 +346,7 @@ def plot_estimates(result, path=None, title: str | None = None):
         lo, hi = float(np.min(vals)), float(np.max(vals))
         pad = 0.15 * (hi - lo) if hi > lo else max(abs(hi), 1.0) * 0.1
         ax.set_ylim(lo - pad, hi + pad)
-        ax.set_ylabel(f"{OMEGA_LABELS.get(name, name)} [{units.get(name, '')}]")
+        ax.set_ylabel(f"{OMEGA_LABELS.get(name, name)} [{unit_text(units.get(name, ''))}]")
         ax.legend(loc="best", fontsize=7.5, framealpha=0.9)
         ax.grid(True, alpha=0.3)
         ax.axhline(0.0, color="0.6", lw=0.7)
