@@ -196,7 +196,8 @@ def test_rows_share_the_theta_and_force_scales(tmp_path, monkeypatch):
     results = [scen.simulate(k) for k in ("adaptive", "active")]
     animation.render_animation(results, tmp_path / "two.gif", fps=2)
     th = max(float(np.max(np.abs(r.theta_deg))) for r in results)
-    f = max(float(np.percentile(np.abs(r.force), 99.5)) for r in results)
+    # no barrier spike here: the largest |F| of any row (the adaptive law's start)
+    f = max(float(np.max(np.abs(r.force))) for r in results)
     # the adaptive law swings ~5 deg, the active law < 1 deg: one scale for both rows
     assert max(float(np.max(np.abs(results[1].theta_deg))), 1.0) < th
     assert spans == [(th, f), (th, f)]

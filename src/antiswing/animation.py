@@ -258,8 +258,9 @@ def shared_spans(results) -> tuple[float, float]:
     """The theta [deg] and force [N] half-ranges every row is drawn with.
 
     The largest |theta| and |F| over all runs, from the sane part of each run: a diverged
-    run's last points can be astronomically large, so |theta| > 180 deg is dropped and
-    |F| is taken at its 99.5th percentile.  At least 1 deg and 1 N.
+    run's last points can be astronomically large, so |theta| > 180 deg is dropped, and
+    max |F| is used unless it is over 20 times the 98th percentile (a barrier spike or a
+    divergence), where the 99.5th percentile is used instead.  At least 1 deg and 1 N.
     """
     th, f = [1.0], [1.0]
     for r in results:
@@ -269,7 +270,9 @@ def shared_spans(results) -> tuple[float, float]:
             th.append(float(a.max()))
         b = np.abs(r.force[np.isfinite(r.force)])
         if b.size:
-            f.append(float(np.percentile(b, 99.5)))
+            top = float(b.max())
+            f.append(top if top <= 20.0 * float(np.percentile(b, 98))
+                     else float(np.percentile(b, 99.5)))
     return max(th), max(f)
 
 
