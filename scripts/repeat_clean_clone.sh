@@ -17,7 +17,9 @@
 #            with an environment that already has the dependencies).
 #   LOG      log file (default: repeat_clean_clone.log in the current directory)
 #   WORKDIR  where clones go (default: a fresh mktemp -d; every clone is removed after
-#            its run, its pytest output is kept beside the log)
+#            its run)
+#   OUTDIR   where each run's pytest output is kept (default: beside the log,
+#            LOG without .log + .runs/)
 #
 # Each run gets HYPOTHESIS_PROFILE=dev (random examples, tests/conftest.py), a seed drawn
 # here and passed through PYTEST_ADDOPTS=--hypothesis-seed=SEED (so the README command
@@ -32,7 +34,7 @@ TESTS=${TESTS:-}
 INSTALL=${INSTALL:-1}
 LOG=${LOG:-$PWD/repeat_clean_clone.log}
 WORKDIR=${WORKDIR:-$(mktemp -d)}
-OUTDIR="${LOG%.log}.runs"
+OUTDIR=${OUTDIR:-"${LOG%.log}.runs"}
 mkdir -p "$WORKDIR" "$OUTDIR"
 PY=${PYTHON:-python3}
 
