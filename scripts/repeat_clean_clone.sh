@@ -16,6 +16,7 @@
 #            current python runs the clone's sources through PYTHONPATH (quick repeats
 #            with an environment that already has the dependencies).
 #   LOG      log file (default: repeat_clean_clone.log in the current directory)
+#   TAG      prefix of the run numbers in the log (two loops into one log: TAG=b)
 #   WORKDIR  where clones go (default: a fresh mktemp -d; every clone is removed after
 #            its run)
 #   OUTDIR   where each run's pytest output is kept (default: beside the log,
@@ -52,7 +53,7 @@ for i in $(seq 1 "$N"); do
     clone="$WORKDIR/clone-$i"
     rm -rf "$clone"
     if ! git clone -q --branch "$BRANCH" "$REPO" "$clone"; then
-        echo "run $i CLONE-FAILED" >> "$LOG"
+        echo "run ${TAG:-}$i CLONE-FAILED" >> "$LOG"
         fail=$((fail + 1))
         continue
     fi
@@ -91,7 +92,7 @@ for i in $(seq 1 "$N"); do
         fail=$((fail + 1))
         verdict=FAIL
     fi
-    echo "run $i $verdict rc=$rc commit=$commit hypothesis_seed=$seed ${dt}s | $summary" >> "$LOG"
+    echo "run ${TAG:-}$i $verdict rc=$rc commit=$commit hypothesis_seed=$seed ${dt}s | $summary" >> "$LOG"
     rm -rf "$clone"
 done
 echo "# total: $pass passed, $fail failed of $N" >> "$LOG"
