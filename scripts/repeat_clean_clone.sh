@@ -95,5 +95,5 @@ for i in $(seq 1 "$N"); do
     echo "run ${TAG:-}$i $verdict rc=$rc commit=$commit hypothesis_seed=$seed ${dt}s | $summary" >> "$LOG"
     rm -rf "$clone"
 done
-echo "# total: $pass passed, $fail failed of $N" >> "$LOG"
+echo "# total${TAG:+ (loop $TAG)}: $pass passed, $fail failed of $N" >> "$LOG"
 [ "$fail" = 0 ]
