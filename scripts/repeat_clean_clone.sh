@@ -16,8 +16,11 @@
 #            current python runs the clone's sources through PYTHONPATH (quick repeats
 #            with an environment that already has the dependencies).
 #   LOG      log file (default: repeat_clean_clone.log in the current directory)
+#   TAG      prefix of the run numbers in the log (two loops into one log: TAG=b)
 #   WORKDIR  where clones go (default: a fresh mktemp -d; every clone is removed after
-#            its run, its pytest output is kept beside the log)
+#            its run)
+#   OUTDIR   where each run's pytest output is kept (default: beside the log,
+#            LOG without .log + .runs/)
 #
 # Each run gets HYPOTHESIS_PROFILE=dev (random examples, tests/conftest.py), a seed drawn
 # here and passed through PYTEST_ADDOPTS=--hypothesis-seed=SEED (so the README command
@@ -32,7 +35,7 @@ TESTS=${TESTS:-}
 INSTALL=${INSTALL:-1}
 LOG=${LOG:-$PWD/repeat_clean_clone.log}
 WORKDIR=${WORKDIR:-$(mktemp -d)}
-OUTDIR="${LOG%.log}.runs"
+OUTDIR=${OUTDIR:-"${LOG%.log}.runs"}
 mkdir -p "$WORKDIR" "$OUTDIR"
 PY=${PYTHON:-python3}
 
@@ -50,7 +53,7 @@ for i in $(seq 1 "$N"); do
     clone="$WORKDIR/clone-$i"
     rm -rf "$clone"
     if ! git clone -q --branch "$BRANCH" "$REPO" "$clone"; then
-        echo "run $i CLONE-FAILED" >> "$LOG"
+        echo "run ${TAG:-}$i CLONE-FAILED" >> "$LOG"
         fail=$((fail + 1))
         continue
     fi
@@ -89,8 +92,8 @@ for i in $(seq 1 "$N"); do
         fail=$((fail + 1))
         verdict=FAIL
     fi
-    echo "run $i $verdict rc=$rc commit=$commit hypothesis_seed=$seed ${dt}s | $summary" >> "$LOG"
+    echo "run ${TAG:-}$i $verdict rc=$rc commit=$commit hypothesis_seed=$seed ${dt}s | $summary" >> "$LOG"
     rm -rf "$clone"
 done
-echo "# total: $pass passed, $fail failed of $N" >> "$LOG"
+echo "# total${TAG:+ (loop $TAG)}: $pass passed, $fail failed of $N" >> "$LOG"
 [ "$fail" = 0 ]
