@@ -578,11 +578,12 @@ def test_plot_overlays_with_labels(tmp_path):
 def test_a_recording_too_large_is_refused_before_allocation(mode):
     with deadline(30), pytest.raises(InputError) as ei:
         simulate(PDController(), settings={"t_final": 1e5, "mode": mode})
-    assert one_line(ei) == (
-        "recording this run needs about 23.8 GiB (100,000,001 rows of t_final / "
-        "control_period = 100000 / 0.001), more than the limit of 4 GiB; run it with "
-        "record=False (metrics only, bounded memory), a shorter t_final or a longer "
-        "control_period")
+    # one limit for every path (engine.check_record_size): 5,000,000 recorded points
+    assert re.fullmatch(
+        r"simulation\.t_final / simulation\.control_period = 100,000,000 periods: recording "
+        r"100,000,001 points needs [0-9.]+ GiB \(limit 5,000,000 points\); shorten "
+        r"simulation\.t_final, use a coarser simulation\.control_period, or keep the metrics "
+        r"only \(--json without --out; record=False\)", one_line(ei))
 
 
 def test_continuous_nan_derivative_at_start_ends_diverged():

@@ -707,26 +707,6 @@ def simulate(controller: Controller, plant: PlantParams | dict | None = None,
     return res
 
 
-#: Largest recording of one run [bytes] (``record=True``); a longer one is refused before
-#: anything is allocated.  A recorded row (time, state, force, telemetry, digital channels
-#: and the per-channel copies of the result) takes at most ``RECORD_ROW_BYTES``.
-MAX_RECORD_BYTES = 4 * 2**30
-RECORD_ROW_BYTES = 256
-
-
-def check_record_size(rows: int, settings: SimulationSettings) -> None:
-    """Refuse a recording of ``rows`` rows that would exceed :data:`MAX_RECORD_BYTES`
-    (:class:`InputError` with the size and what to do)."""
-    size = rows * RECORD_ROW_BYTES
-    if size > MAX_RECORD_BYTES:
-        raise InputError(
-            f"recording this run needs about {size / 2**30:.1f} GiB ({rows:,} rows of "
-            f"t_final / control_period = {settings.t_final:g} / {settings.control_period:g}),"
-            f" more than the limit of {MAX_RECORD_BYTES / 2**30:g} GiB; run it with "
-            "record=False (metrics only, bounded memory), a shorter t_final or a longer "
-            "control_period")
-
-
 def _arg(value, cls, name: str):
     """An argument of :func:`simulate` as a ``cls``: None is the default, a dict is
     validated (errors name ``name.key``), anything else is refused naming ``name``."""
@@ -944,8 +924,6 @@ def _simulate_sampled(controller, plant, friction, rail, initial, settings, dist
     # array), without loading one more compiled function at start-up
     metrics_init.py_func(acc, rail.limit, rail.target)
     rows = n + 1 if record else 1
-    if record:
-        check_record_size(n + 1, settings)
     names = controller.telemetry_names
     if controller.kind_id is not None:
         pr = pack_run(controller, plant, friction, rail, initial, settings, disturbances,
@@ -1329,8 +1307,6 @@ def _simulate_continuous(controller, p, s0, plant, rail, settings, disturbances,
         names.append("certificate_integral")
     T_out = settings.control_period
     t_final = settings.n_periods * T_out
-    if record:
-        check_record_size(settings.n_periods + 1, settings)
     grid = np.arange(settings.n_periods + 1) * T_out
     dist, _, rates = _kick_schedule(disturbances, plant, T_out)
     kick_times = [d.time for d in dist if d.time < t_final]
