@@ -113,11 +113,11 @@ CORPUS = [
     (["simulate", "exp1", "--t-final", "1e5", "--out", "new"],
      ["simulation.t_final", "100,000,000", "GiB", "5,000,000", "--json"]),
     (["simulate", "exp1", "--t-final", "1e5", "--set", "simulation.control_period=1e-9",
-      "--out", "new"], ["simulation."]),
+      "--out", "new"], ["simulation", "1e+14", "limit of 1e+09"]),
     (["simulate", "exp1", "--overwrite=yes"], ["--overwrite"]),
     # scenarios
-    (["scenarios", "--out", "x"], ["unrecognized arguments: --out x"]),
-    (["scenarios", "extra"], ["unrecognized arguments: extra"]),
+    (["scenarios", "--out", "x"], ["invalid choice: 'x'", "'list', 'show'"]),
+    (["scenarios", "extra"], ["invalid choice: 'extra'", "'list', 'show'"]),
     # design lqr
     (["design", "lqr", "exp1", "--q", "1,2,x,4"], ["--q", "1,2,x,4"]),
     (["design", "lqr", "exp1", "--out", "x"], ["unrecognized arguments: --out x"]),

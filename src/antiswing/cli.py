@@ -296,7 +296,7 @@ def build_parser() -> argparse.ArgumentParser:
     def overwrite(sp, what="the outputs of an earlier run in DIR"):
         sp.add_argument("--overwrite", action="store_true",
                         help=f"replace {what} (the files this command writes; other files "
-                        "are never touched); without it such a target is refused")
+                        "are never touched); default: off, and such a target is refused")
 
     s = sub.add_parser("simulate", help="run one scenario and print its metrics")
     s.add_argument("scenario", help="bundled scenario name (see `antiswing scenarios`) or path "
