@@ -22,10 +22,8 @@ def test_target_is_drawn_in_the_main_position_panel():
     flat = [ln for ln in ax_x.get_lines()
             if np.allclose(ln.get_ydata(), res.rail.target) and len(set(ln.get_ydata())) == 1]
     assert flat, "no horizontal line at x_f in the main panel"
-    assert any("x_f" in (ln.get_label() or "") for ln in flat)
-    legend = [t.get_text() for t in ax_x.get_legend().get_texts()]
-    assert any(t.startswith("target x_f = 0.3 m") for t in legend)
-    assert any("x_f" in t.get_text() for t in ax_x.texts)
+    # named on the panel itself, beside the line (the legend lists the runs only)
+    assert any("target $x_f$ = 0.3 m" in t.get_text() for t in ax_x.texts)
     plt.close(fig)
 
 
