@@ -440,15 +440,18 @@ def _render(results, path: Path, fps: float, title: str | None) -> dict:
 
 
 def parse_controllers(text: str) -> list[str]:
-    """``"adaptive,active,smc"`` -> the list, checked against the built-in controllers."""
+    """``"adaptive,active,smc"`` -> the list, checked against the built-in controllers and
+    the baselines."""
     from .controllers import CONTROLLERS
+    from .scenario import BASELINES
 
+    known = (*CONTROLLERS, *BASELINES)
     kinds = [k.strip() for k in (text or "").split(",") if k.strip()]
     if not kinds:
-        raise InputError("--controllers: give at least one of " + ", ".join(CONTROLLERS))
+        raise InputError("--controllers: give at least one of " + ", ".join(known))
     for k in kinds:
-        if k not in CONTROLLERS:
-            raise InputError(f"--controllers: {k!r} is not one of {', '.join(CONTROLLERS)}")
+        if k not in known:
+            raise InputError(f"--controllers: {k!r} is not one of {', '.join(known)}")
     if len(set(kinds)) != len(kinds):
         raise InputError(f"--controllers = {text!r}: a controller is listed twice")
     return kinds

@@ -302,6 +302,10 @@ def build_spec(scenario, n: int, controllers="adaptive,active,smc", vary=(),
         raise InputError(f"--controllers = {controllers!r}: a comma-separated list of "
                          f"{', '.join(CONTROLLERS)}")
     for c in names:
+        if c in ("shaper", "mpc", "planner"):
+            raise InputError(f"--controllers: {c!r} is a Python baseline (docs/BASELINES.md); "
+                             "it runs in simulate and animate, not yet in campaigns (one of "
+                             f"{', '.join(CONTROLLERS)})")
         if c not in CONTROLLERS:
             raise InputError(f"--controllers: {c!r} is not a controller (one of "
                              f"{', '.join(CONTROLLERS)})")

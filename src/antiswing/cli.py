@@ -301,9 +301,13 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("simulate", help="run one scenario and print its metrics")
     s.add_argument("scenario", help="bundled scenario name (see `antiswing scenarios`) or path "
                    "to a TOML file")
-    s.add_argument("--controller", choices=["adaptive", "active", "smc", "pd"],
-                   help="control law: adaptive (11)-(12), active (45), smc [36] or pd; "
-                   "default: the scenario's controller.kind (adaptive in exp1)")
+    s.add_argument("--controller",
+                   choices=["adaptive", "active", "smc", "pd", "shaper", "mpc", "planner"],
+                   help="control law: adaptive (11)-(12), active (45), smc [36], pd, or a "
+                   "baseline of docs/BASELINES.md (shaper: ZVD input shaping, mpc: linear "
+                   "MPC with a hard rail bound, planner: tracked minimum-time plan; the last "
+                   "two need the [plan] extra); default: the scenario's controller.kind "
+                   "(adaptive in exp1)")
     s.add_argument("--mode", choices=["sampled", "continuous"],
                    help="sampled: digital loop, force held over each control period; "
                    "continuous: controller inside the ODE; default: the scenario's "

@@ -33,7 +33,9 @@ from pydantic import BaseModel, Field, ValidationError, model_validator
 from .controllers import CONTROLLERS
 from .controllers.active import ActiveGains
 from .controllers.adaptive import AdaptiveGains
+from .controllers.mpc import MPCGains
 from .controllers.pd import PDGains
+from .controllers.shaping import ShaperGains
 from .controllers.smc import SMCGains
 from .digital import DriveParams, SensorParams, TimingParams
 from .errors import InputError, short_repr
@@ -70,14 +72,36 @@ class ModelSection(Frozen):
         return ModelParams(**vals)
 
 
+class PlannerSection(Frozen):
+    """``[controller.planner]``: the bounds of the minimum-time plan
+    (:class:`antiswing.planning.PlanBounds`) and the gains of its tracking loop."""
+
+    max_velocity: float = Field(0.4, gt=0, description="|xdot| [m/s]")
+    max_acceleration: float = Field(0.6, gt=0, description="|xddot| [m/s^2]")
+    max_jerk: float = Field(6.0, gt=0, description="|xddot'| [m/s^3]")
+    max_swing_deg: float = Field(2.0, gt=0, lt=90, description="|theta| [deg]")
+    force_limit: float = Field(30.0, gt=0, description="|F| [N]")
+    rail_margin: float = Field(0.001, ge=0, description="|x| <= chi - margin [m]")
+    k_p: float = Field(1800.0, gt=0, description="tracking position gain [N/m]")
+    k_d: float = Field(216.0, ge=0, description="tracking velocity gain [N s/m]")
+
+
+#: Controllers of docs/BASELINES.md: Python controllers, so they run in ``simulate`` and
+#: ``animate`` (not yet in campaigns, whose batch kernel runs the compiled laws only).
+BASELINES = ("shaper", "mpc", "planner")
+
+
 class ControllerSection(Frozen):
     """``[controller]``: the default kind and the gains of every kind."""
 
-    kind: Literal["pd", "adaptive", "active", "smc"] = "adaptive"
+    kind: Literal["pd", "adaptive", "active", "smc", "shaper", "mpc", "planner"] = "adaptive"
     pd: PDGains = PDGains()
     adaptive: AdaptiveGains = AdaptiveGains()
     active: ActiveGains = ActiveGains()
     smc: SMCGains = SMCGains()
+    shaper: ShaperGains = ShaperGains()
+    mpc: MPCGains = MPCGains()
+    planner: PlannerSection = PlannerSection()
 
 
 class Scenario(Frozen):
@@ -132,11 +156,34 @@ class Scenario(Frozen):
         """The built-in controller ``kind`` (default ``controller.kind``) with this
         scenario's gains, nominal model and rail."""
         kind = kind or self.controller.kind
+        if kind in BASELINES:
+            return self._baseline(kind)
         if kind not in CONTROLLERS:
             raise InputError(f"controller kind = {short_repr(kind)}: must be one of "
-                             f"{', '.join(CONTROLLERS)}")
+                             f"{', '.join((*CONTROLLERS, *BASELINES))}")
         return CONTROLLERS[kind](model=self.model_params, rail=self.rail,
                                  gains=getattr(self.controller, kind))
+
+    def _baseline(self, kind: str):
+        """A baseline of docs/BASELINES.md with this scenario's model, rail and start."""
+        from .params import initial_state
+
+        start = float(initial_state(self.rail, self.initial)[0])
+        gains = getattr(self.controller, kind).model_dump()
+        if kind == "shaper":
+            from .controllers.shaping import ShapedReferenceController
+
+            return ShapedReferenceController(self.model_params, self.rail, start=start, **gains)
+        if kind == "mpc":
+            from .controllers.mpc import LinearMPCController
+
+            return LinearMPCController(self.model_params, self.rail, **gains)
+        from .planning import PlanBounds, PlannedTrajectoryController, plan_minimum_time
+
+        k_p, k_d = gains.pop("k_p"), gains.pop("k_d")
+        plan = plan_minimum_time(self.model_params, self.rail, PlanBounds(**gains),
+                                 start=start)
+        return PlannedTrajectoryController(plan, k_p=k_p, k_d=k_d)
 
     def simulate(self, kind: str | None = None, record: bool = True, controller=None):
         """Run this scenario (with ``controller`` or the built-in ``kind``)."""

@@ -218,7 +218,9 @@ class ShapedReferenceController(Controller):
     model : ModelParams
         Nominal crane: ``omega``, ``zeta`` of the shaper and the feedforward mass.
     rail : RailParams
-        The move goes from ``rail.start`` to ``rail.target`` starting at t = 0.
+        The move goes to ``rail.target``, starting at t = 0.
+    start : float or None
+        Where the move starts [m]; default ``rail.start`` (the engine's default start).
     shaper : {"none", "zv", "zvd", "ei"}
         Impulse sequence (default ``zvd``).
     vibration_tolerance : float
@@ -242,7 +244,7 @@ class ShapedReferenceController(Controller):
     telemetry_units = ("m", "m/s")
 
     def __init__(self, model: ModelParams | None = None, rail: RailParams | None = None, *,
-                 shaper: str = "zvd", vibration_tolerance: float = 0.05,
+                 start: float | None = None, shaper: str = "zvd", vibration_tolerance: float = 0.05,
                  max_velocity: float = 0.3, max_acceleration: float = 0.5,
                  max_jerk: float = 5.0, k_p: float = 1800.0, k_d: float = 216.0,
                  feedforward: bool = True) -> None:
@@ -256,7 +258,8 @@ class ShapedReferenceController(Controller):
         self.omega, self.zeta = pendulum_frequency(self.model)
         self.amplitudes, self.delays = shaper_impulses(g.shaper, self.omega, self.zeta,
                                                        g.vibration_tolerance)
-        self.profile = scurve(self.rail.target - self.rail.start, g.max_velocity,
+        self.start = self.rail.start if start is None else float(start)
+        self.profile = scurve(self.rail.target - self.start, g.max_velocity,
                               g.max_acceleration, g.max_jerk)
         self._mass = self.model.trolley_mass + self.model.payload_mass
         super().__init__()
@@ -277,7 +280,10 @@ class ShapedReferenceController(Controller):
             pos = pos + A * p
             vel = vel + A * v
             acc = acc + A * a
-        return self.rail.start + pos, vel, acc
+        # after the move exactly at the target (start + sum A_i D may differ by an ulp)
+        done = t >= self.move_time
+        return (np.where(done, self.rail.target, self.start + pos), np.where(done, 0.0, vel),
+                np.where(done, 0.0, acc))
 
     def law(self, t, state, internal):
         r, rd, rdd = self.reference(t)
