@@ -16,18 +16,22 @@ controller, using only bounded information (docs/GUARD.md gives the argument):
   k_r <= 0 it always opposes the motion, so assuming none is the worst case.
 
 At every sample it computes, for each end of the rail, the worst-case position the
-trolley can reach if (1) during the latency window ``L = D_s + J + D_a + T + L_drive``
-the largest force pushes it towards that end and (2) full braking (at least beta F_b)
-acts afterwards.  If that position is short of the limit, the command passes through
-(clipped to +-F_b); otherwise the guard commands full braking.  Because the window covers
-the time until the *next* decision takes effect, a state judged safe stays recoverable
-until the next sample (recursive feasibility), so |x| < chi holds at every instant, not
-only at the samples, as long as the assumptions hold.
+trolley can reach (the *reach*): from the measurement's error bounds at the instant the
+measurement was taken (jitter included: the guard records its own sampling instants),
+through every command still in the pipeline over exactly the time it acts after that
+instant, the candidate until the next decision can take effect, then full braking (at
+least beta F_b).  A command passes (clipped to +-F_b) when the reach from the bounds
+inflated three times is short of the limit at both ends; otherwise the guard outputs the
+closest force that passes, or, when none does, continues braking.  The plan of the last
+accepted command covers that braking (recursive feasibility, per limit), so |x| < chi
+holds at every instant, not only at the samples, as long as the assumptions hold; the
+start (0 N until the first command) is judged at the first sample.
 
 Assumption checks: the simulator flags a run whose true plant, swing or velocity-estimate
 error left the stated bounds (it is reported, never counted as safe).  At run time the
-guard itself falls back to a latched fail-safe stop (a braking velocity loop) when the
-measured swing or position leaves what its assumptions allow.
+guard itself falls back to a latched fail-safe stop (a braking velocity loop with a
+position term, never towards the nearer limit) when the measured swing or position leaves
+what its assumptions allow.
 """
 
 from __future__ import annotations
