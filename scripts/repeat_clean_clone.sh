@@ -27,73 +27,81 @@
 # stays verbatim and a failure can be replayed with that seed), a clone with no
 # .hypothesis/ database and an empty NUMBA_CACHE_DIR.
 set -uo pipefail
-N=${1:-20}
-HERE=$(cd "$(dirname "$0")/.." && pwd)
-REPO=${REPO:-$(git -C "$HERE" rev-parse --path-format=absolute --git-common-dir)}
-BRANCH=${BRANCH:-main}
-TESTS=${TESTS:-}
-INSTALL=${INSTALL:-1}
-LOG=${LOG:-$PWD/repeat_clean_clone.log}
-WORKDIR=${WORKDIR:-$(mktemp -d)}
-OUTDIR=${OUTDIR:-"${LOG%.log}.runs"}
-mkdir -p "$WORKDIR" "$OUTDIR"
-PY=${PYTHON:-python3}
 
-if [ "$INSTALL" = 1 ]; then
-    "$PY" -m venv "$WORKDIR/venv"
-    # shellcheck disable=SC1091
-    source "$WORKDIR/venv/bin/activate"
-    python -m pip install -q --upgrade pip
-fi
+# Everything runs inside main(), which bash parses completely before it starts: editing
+# this file while a loop runs cannot change what the loop does.
+main() {
+    local N=${1:-20}
+    HERE=$(cd "$(dirname "$0")/.." && pwd)
+    REPO=${REPO:-$(git -C "$HERE" rev-parse --path-format=absolute --git-common-dir)}
+    BRANCH=${BRANCH:-main}
+    TESTS=${TESTS:-}
+    INSTALL=${INSTALL:-1}
+    LOG=${LOG:-$PWD/repeat_clean_clone.log}
+    WORKDIR=${WORKDIR:-$(mktemp -d)}
+    OUTDIR=${OUTDIR:-"${LOG%.log}.runs"}
+    mkdir -p "$WORKDIR" "$OUTDIR"
+    PY=${PYTHON:-python3}
 
-echo "# $(date -u +%FT%TZ) N=$N repo=$REPO branch=$BRANCH tests=${TESTS:-<all>} install=$INSTALL" >> "$LOG"
-pass=0
-fail=0
-for i in $(seq 1 "$N"); do
-    clone="$WORKDIR/clone-$i"
-    rm -rf "$clone"
-    if ! git clone -q --branch "$BRANCH" "$REPO" "$clone"; then
-        echo "run ${TAG:-}$i CLONE-FAILED" >> "$LOG"
-        fail=$((fail + 1))
-        continue
+    if [ "$INSTALL" = 1 ]; then
+        "$PY" -m venv "$WORKDIR/venv"
+        # shellcheck disable=SC1091
+        source "$WORKDIR/venv/bin/activate"
+        python -m pip install -q --upgrade pip
     fi
-    commit=$(git -C "$clone" rev-parse --short HEAD)
-    seed=$(od -An -N4 -tu4 /dev/urandom | tr -d ' ')
-    out="$OUTDIR/run-$i.txt"
-    t0=$(date +%s)
-    (
-        cd "$clone" || exit 99
-        export HYPOTHESIS_PROFILE=dev
-        export PYTEST_ADDOPTS="--hypothesis-seed=$seed"
-        export NUMBA_CACHE_DIR="$clone/.numba-cache"
-        export MPLBACKEND=Agg
-        if [ "$INSTALL" = 1 ]; then
-            export PIP_CONSTRAINT="$clone/constraints.txt"
-            if [ -z "$TESTS" ]; then
-                # The README's test command, verbatim:
-                python -m pip install -e ".[test]" && python -m pytest
-            else
-                # shellcheck disable=SC2086
-                python -m pip install -e ".[test]" && python -m pytest $TESTS
-            fi
-        else
-            export PYTHONPATH="$clone/src"
-            # shellcheck disable=SC2086
-            "$PY" -m pytest ${TESTS:-}
+
+    echo "# $(date -u +%FT%TZ) N=$N repo=$REPO branch=$BRANCH tests=${TESTS:-<all>} install=$INSTALL" >> "$LOG"
+    pass=0
+    fail=0
+    for i in $(seq 1 "$N"); do
+        clone="$WORKDIR/clone-$i"
+        rm -rf "$clone"
+        if ! git clone -q --branch "$BRANCH" "$REPO" "$clone"; then
+            echo "run ${TAG:-}$i CLONE-FAILED" >> "$LOG"
+            fail=$((fail + 1))
+            continue
         fi
-    ) > "$out" 2>&1
-    rc=$?
-    dt=$(( $(date +%s) - t0 ))
-    summary=$(grep -E "^=+ .*(passed|failed|error).* =+$" "$out" | tail -1 | tr -d '=' | sed 's/^ *//;s/ *$//')
-    if [ "$rc" = 0 ]; then
-        pass=$((pass + 1))
-        verdict=PASS
-    else
-        fail=$((fail + 1))
-        verdict=FAIL
-    fi
-    echo "run ${TAG:-}$i $verdict rc=$rc commit=$commit hypothesis_seed=$seed ${dt}s | $summary" >> "$LOG"
-    rm -rf "$clone"
-done
-echo "# total${TAG:+ (loop $TAG)}: $pass passed, $fail failed of $N" >> "$LOG"
-[ "$fail" = 0 ]
+        commit=$(git -C "$clone" rev-parse --short HEAD)
+        seed=$(od -An -N4 -tu4 /dev/urandom | tr -d ' ')
+        out="$OUTDIR/run-$i.txt"
+        t0=$(date +%s)
+        (
+            cd "$clone" || exit 99
+            export HYPOTHESIS_PROFILE=dev
+            export PYTEST_ADDOPTS="--hypothesis-seed=$seed"
+            export NUMBA_CACHE_DIR="$clone/.numba-cache"
+            export MPLBACKEND=Agg
+            if [ "$INSTALL" = 1 ]; then
+                export PIP_CONSTRAINT="$clone/constraints.txt"
+                if [ -z "$TESTS" ]; then
+                    # The README's test command, verbatim:
+                    python -m pip install -e ".[test]" && python -m pytest
+                else
+                    # shellcheck disable=SC2086
+                    python -m pip install -e ".[test]" && python -m pytest $TESTS
+                fi
+            else
+                export PYTHONPATH="$clone/src"
+                # shellcheck disable=SC2086
+                "$PY" -m pytest ${TESTS:-}
+            fi
+        ) > "$out" 2>&1
+        rc=$?
+        dt=$(( $(date +%s) - t0 ))
+        summary=$(grep -E "^=+ .*(passed|failed|error).* =+$" "$out" | tail -1 | tr -d '=' | sed 's/^ *//;s/ *$//')
+        if [ "$rc" = 0 ]; then
+            pass=$((pass + 1))
+            verdict=PASS
+        else
+            fail=$((fail + 1))
+            verdict=FAIL
+        fi
+        echo "run ${TAG:-}$i $verdict rc=$rc commit=$commit hypothesis_seed=$seed ${dt}s | $summary" >> "$LOG"
+        rm -rf "$clone"
+    done
+    echo "# total${TAG:+ (loop $TAG)}: $pass passed, $fail failed of $N" >> "$LOG"
+    [ "$fail" = 0 ]
+}
+
+main "$@"
+exit $?
