@@ -483,9 +483,9 @@ def animate_cli(args) -> int:
         (the animation is written either way).  Bad input raises :class:`InputError`
         (exit code 2 from the CLI).
     """
-    from .cli import overrides_from_args
     from .outdir import StagedFile, check_target
     from .scenario import load_scenario
+    from .scenario_args import overrides_from_args
 
     overwrite = bool(getattr(args, "overwrite", False))
     out = check_target(args.out, "--out", kind="file", overwrite=overwrite)

@@ -782,7 +782,7 @@ def _chunk_is_complete(path: Path, sha: str, c: int, rows: int) -> bool:
 # ----------------------------------------------------------------------------- summary
 
 def _units() -> dict[str, str]:
-    from .cli import METRIC_UNITS
+    from .units import METRIC_UNITS
 
     return {**METRIC_UNITS, MARGIN: "m"}
 

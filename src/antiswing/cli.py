@@ -15,6 +15,8 @@ from pathlib import Path
 
 from . import __version__
 from .errors import InputError
+from .scenario_args import overrides_from_args  # noqa: F401  (re-exported)
+from .units import METRIC_UNITS
 
 EXIT_OK = 0
 EXIT_INPUT = 2
@@ -50,24 +52,6 @@ def _seed(text):
     return v
 
 
-def overrides_from_args(args) -> dict:
-    """Scenario overrides from ``--set``, ``--mode``, ``--t-final``, ``--seed``, ``--guard``."""
-    from .scenario import parse_assignment
-
-    out = {}
-    for item in args.set or ():
-        k, v = parse_assignment(item)
-        out[k] = v
-    if getattr(args, "mode", None):
-        out["simulation.mode"] = args.mode
-    if getattr(args, "t_final", None) is not None:
-        out["simulation.t_final"] = args.t_final
-    if getattr(args, "seed", None) is not None:
-        out["simulation.seed"] = args.seed
-    if getattr(args, "guard", False):
-        out["guard.enabled"] = True
-    return out
-
 
 def _fmt(v) -> str:
     if v is None:
@@ -79,13 +63,6 @@ def _fmt(v) -> str:
     return str(v)
 
 
-METRIC_UNITS = {
-    "max_x": "m", "min_x": "m", "max_abs_x": "m", "upper_margin": "m", "lower_margin": "m",
-    "violated": "", "time_outside": "s", "first_crossing_time": "s", "worst_excursion": "m",
-    "crossing_speed": "m/s", "max_abs_theta_deg": "deg", "arrival_time": "s",
-    "residual_swing_deg": "deg", "final_error": "m", "settling_time": "s",
-    "max_abs_force": "N", "force_energy": "N^2 s",
-}
 
 
 def print_metrics(summary: dict, title: str) -> None:

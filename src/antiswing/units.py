@@ -1,0 +1,11 @@
+"""Units of the metrics, in one light module (no numpy or numba: the CLI's ``--help`` and
+input errors import it)."""
+
+#: Unit of every metric of :func:`antiswing.metrics.summarize` ("" for flags).
+METRIC_UNITS = {
+    "max_x": "m", "min_x": "m", "max_abs_x": "m", "upper_margin": "m", "lower_margin": "m",
+    "violated": "", "time_outside": "s", "first_crossing_time": "s", "worst_excursion": "m",
+    "crossing_speed": "m/s", "max_abs_theta_deg": "deg", "arrival_time": "s",
+    "residual_swing_deg": "deg", "final_error": "m", "settling_time": "s",
+    "max_abs_force": "N", "force_energy": "N^2 s",
+}
