@@ -82,7 +82,7 @@ from .params import (
     PlantParams,
     RailParams,
     SimulationSettings,
-    build,
+    as_model,
     initial_state,
     pack_plant,
 )
@@ -708,16 +708,8 @@ def simulate(controller: Controller, plant: PlantParams | dict | None = None,
 
 
 def _arg(value, cls, name: str):
-    """An argument of :func:`simulate` as a ``cls``: None is the default, a dict is
-    validated (errors name ``name.key``), anything else is refused naming ``name``."""
-    if value is None:
-        return cls()
-    if isinstance(value, cls):
-        return value
-    if isinstance(value, dict):
-        return build(cls, value, name)
-    raise InputError(f"simulate({name}=...): must be a {cls.__name__} or a dict of its "
-                     f"fields, not {type(value).__name__} {short_repr(value)}")
+    """An argument of :func:`simulate` as a ``cls`` (:func:`antiswing.params.as_model`)."""
+    return as_model(value, cls, name, caller="simulate")
 
 
 def _disturbances(items) -> tuple:

@@ -400,6 +400,23 @@ def build(model_cls, data: dict, prefix: str):
         raise InputError(format_validation_error(exc, prefix, model_cls)) from None
 
 
+def as_model(value, cls, name: str, caller: str | None = None):
+    """``value`` as a ``cls``: None is the default, a dict is validated (errors name
+    ``name.key``), a ``cls`` passes, anything else is an :class:`InputError` naming ``name``
+    (as ``caller(name=...)`` when ``caller`` is given)."""
+    if value is None:
+        return cls()
+    if isinstance(value, cls):
+        return value
+    if isinstance(value, dict):
+        return build(cls, value, name)
+    if caller is None:
+        raise InputError(f"{name} = {short_repr(value)}: must be a {cls.__name__} or a dict "
+                         "of its fields")
+    raise InputError(f"{caller}({name}=...): must be a {cls.__name__} or a dict of its "
+                     f"fields, not {type(value).__name__} {short_repr(value)}")
+
+
 class SimulationSettings(Frozen):
     """How a run is carried out (the scenario's ``[simulation]``).
 

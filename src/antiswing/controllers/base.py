@@ -25,20 +25,13 @@ from typing import ClassVar
 
 import numpy as np
 
-from ..errors import InputError, short_repr
-from ..params import ModelParams, RailParams, build
+from ..errors import InputError
+from ..params import ModelParams, RailParams, as_model, build
 
 
 def _as_model(value, cls, name):
     """``value`` as a ``cls`` (None: the default; a dict: validated)."""
-    if value is None:
-        return cls()
-    if isinstance(value, cls):
-        return value
-    if isinstance(value, dict):
-        return build(cls, value, name)
-    raise InputError(f"{name} = {short_repr(value)}: must be a {cls.__name__} or a dict of "
-                     "its fields")
+    return as_model(value, cls, name)
 
 
 @cache
