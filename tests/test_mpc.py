@@ -85,5 +85,8 @@ def test_mpc_bad_inputs():
         LinearMPCController(horizon=1)
     with pytest.raises(InputError, match="controller.mpc"):
         LinearMPCController(q=(1.0, 2.0))
-    with pytest.raises(InputError, match="discontinuous|continuous"):
+    with pytest.raises(InputError) as ei:
         asw.simulate(LinearMPCController(), settings=asw.SimulationSettings(mode="continuous"))
+    assert str(ei.value) == ("controller 'mpc@20Hz' is a sampled-only law (not smooth enough "
+                             "for an ODE solver) and cannot run in continuous mode; use mode "
+                             "= 'sampled'")

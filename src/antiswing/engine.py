@@ -1253,9 +1253,12 @@ def _solver_class(method: str):
 
 def _simulate_continuous(controller, p, s0, plant, rail, settings, disturbances, record):
     if not controller.supports_continuous:
-        raise InputError(
-            f"controller '{controller.name}' is discontinuous (switching = 'sign') and "
-            "cannot run in continuous mode; use mode = 'sampled' or switching = 'tanh'")
+        if controller.name == "smc":
+            why, fix = "is discontinuous (switching = 'sign')", " or switching = 'tanh'"
+        else:  # e.g. the MPC, which holds its input between solves
+            why, fix = "is a sampled-only law (not smooth enough for an ODE solver)", ""
+        raise InputError(f"controller '{controller.name}' {why} and cannot run in continuous "
+                         f"mode; use mode = 'sampled'{fix}")
     z0 = _internal0(controller)
     nz = z0.size
     builtin = controller.kind_id is not None
