@@ -52,6 +52,7 @@ from .params import (
     check_initial,
     format_validation_error,
 )
+from .planning import PlanBounds
 
 
 class ModelSection(Frozen):
@@ -72,16 +73,10 @@ class ModelSection(Frozen):
         return ModelParams(**vals)
 
 
-class PlannerSection(Frozen):
+class PlannerSection(PlanBounds):
     """``[controller.planner]``: the bounds of the minimum-time plan
     (:class:`antiswing.planning.PlanBounds`) and the gains of its tracking loop."""
 
-    max_velocity: float = Field(0.4, gt=0, description="|xdot| [m/s]")
-    max_acceleration: float = Field(0.6, gt=0, description="|xddot| [m/s^2]")
-    max_jerk: float = Field(6.0, gt=0, description="|xddot'| [m/s^3]")
-    max_swing_deg: float = Field(2.0, gt=0, lt=90, description="|theta| [deg]")
-    force_limit: float = Field(30.0, gt=0, description="|F| [N]")
-    rail_margin: float = Field(0.001, ge=0, description="|x| <= chi - margin [m]")
     k_p: float = Field(1800.0, gt=0, description="tracking position gain [N/m]")
     k_d: float = Field(216.0, ge=0, description="tracking velocity gain [N s/m]")
 
