@@ -569,7 +569,7 @@ def test_python_controller_called_once_per_period(t_final, T, substeps):
 
 
 class WrappedAdaptive(Controller):
-    """A Python controller delegating to the built-in adaptive law (no kind_id)."""
+    """A Python controller delegating to the built-in adaptive law (a Python law: no compiled kernel)."""
 
     name = "wrapped"
 

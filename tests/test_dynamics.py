@@ -403,12 +403,12 @@ def test_single_run_and_batch_give_bit_identical_accumulators(kick):
         metrics_init(ACC[i], rail.limit, rail.target)
     STATUS = np.zeros((n, 3), dtype=np.int64)
     ideal = ideal_digital()
-    engine.run_sampled_batch(P, ctrl.kind_id, CP, Z, S0, cfg.control_period, cfg.substeps,
-                             cfg.n_periods, stop, math.radians(cfg.max_swing_deg),
-                             np.stack([kick_period] * n), np.stack([kick_rate] * n),
-                             np.stack([ideal] * n),
-                             np.stack([rng_state(cfg.seed)] * n),
-                             np.stack([guard_off()] * n), ACC, STATUS)
+    ctrl.loops().run_sampled_batch(P, CP, Z, S0, cfg.control_period, cfg.substeps,
+                                   cfg.n_periods, stop, math.radians(cfg.max_swing_deg),
+                                   np.stack([kick_period] * n), np.stack([kick_rate] * n),
+                                   np.stack([ideal] * n),
+                                   np.stack([rng_state(cfg.seed)] * n),
+                                   np.stack([guard_off()] * n), ACC, STATUS)
     for i, res in enumerate(singles):
         assert res.status == "ok"
         assert STATUS[i, 0] == engine.STATUS_OK

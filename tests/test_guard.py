@@ -186,13 +186,13 @@ def _attack_run(scenario, mode, **cp_values):
     import dataclasses
 
     from antiswing.controllers import attack
-    from antiswing.controllers.dispatch import KIND_ATTACK, N_CP
+    from antiswing.controllers.base import BuiltinController
 
-    cp = np.zeros(N_CP)
+    cp = np.zeros(BuiltinController.N_CP)
     cp[attack.A_MODE] = mode
     for name, value in cp_values.items():
         cp[getattr(attack, "A_" + name.upper())] = value
-    return dataclasses.replace(scenario.packed("pd"), kind=KIND_ATTACK, cp=cp,
+    return dataclasses.replace(scenario.packed("pd"), law=attack.AttackLaw, cp=cp,
                                z0=np.zeros(2))
 
 
@@ -416,7 +416,6 @@ def test_guard_works_for_a_python_controller():
     does not leave the rail."""
     from antiswing.controllers.attack import MODE_CONSTANT
     from antiswing.controllers.base import Controller
-    from antiswing.engine import run_sampled
     from antiswing.metrics import N_METRICS, metrics_init
 
     class Push(Controller):
@@ -439,10 +438,10 @@ def test_guard_works_for_a_python_controller():
     t_out, s_out, f_out = np.zeros(n), np.zeros((n, 4)), np.zeros(n)
     acc = np.zeros(N_METRICS)
     metrics_init(acc, pr.chi, pr.x_f)
-    status = run_sampled(pr.p, pr.kind, pr.cp, pr.z0.copy(), pr.s0, pr.T, pr.substeps,
-                         pr.n_periods, pr.stop, pr.max_swing, pr.kick_period, pr.kick_rate,
-                         pr.dg, pr.rng.copy(), pr.gp, True, t_out, s_out, f_out,
-                         np.zeros((n, 9)), np.zeros((n, 6)), acc)
+    status = pr.law.loops().run_sampled(
+        pr.p, pr.cp, pr.z0.copy(), pr.s0, pr.T, pr.substeps, pr.n_periods, pr.stop,
+        pr.max_swing, pr.kick_period, pr.kick_rate, pr.dg, pr.rng.copy(), pr.gp, True, t_out,
+        s_out, f_out, np.zeros((n, 9)), np.zeros((n, 6)), acc)
     assert status[0] == 0
     np.testing.assert_array_equal(r.time, t_out)
     np.testing.assert_array_equal(r.state, s_out)

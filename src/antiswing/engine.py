@@ -28,17 +28,9 @@ from typing import Any
 
 import numba
 import numpy as np
-from numba import prange
 
-from ._jit import kernel, parallel_kernel
-from .controllers.base import BuiltinController, Controller
-from .controllers.dispatch import (
-    N_INTERNAL_MAX,
-    N_TELEMETRY_MAX,
-    certificate_rate,
-    control_law,
-    control_telemetry,
-)
+from ._jit import kernel
+from .controllers.base import BuiltinController, Controller, no_certificate
 from .digital import (
     DG_DELAY,
     DG_DELAY_FRAC,
@@ -88,23 +80,21 @@ from .params import (
 )
 from .rng import rng_state, uniform
 from .state import N_STATES
-
-STATUS_OK = 0
-STATUS_DIVERGED = 1
-STATUS_SOLVER_FAILED = 2
-STATUS_NAMES = ("ok", "diverged", "solver_failed")
-
-REASON_NONE = 0
-REASON_NONFINITE_STATE = 1
-REASON_HARD_STOP = 2
-REASON_SWING_LIMIT = 3
-REASON_NONFINITE_FORCE = 4
-REASON_NONFINITE_RATE = 5
-REASON_NONFINITE_RHS = 6
-REASON_TEXT = ("", "non-finite state", "|x| reached the hard stop",
-               "|theta| reached max_swing_deg", "non-finite control force",
-               "non-finite internal rate dz/dt of the controller",
-               "non-finite state derivative (the model overflows at these values)")
+from .status import (  # noqa: F401 - re-exported: the codes of a run
+    REASON_HARD_STOP,
+    REASON_NONE,
+    REASON_NONFINITE_FORCE,
+    REASON_NONFINITE_RATE,
+    REASON_NONFINITE_RHS,
+    REASON_NONFINITE_STATE,
+    REASON_SWING_LIMIT,
+    REASON_TEXT,
+    STATUS_DIVERGED,
+    STATUS_NAMES,
+    STATUS_OK,
+    STATUS_SOLVER_FAILED,
+    stop_reason,
+)
 
 #: Continuous mode gives up (``solver_failed``) after this many solver steps, or 4 per
 #: output-grid point if more: a normal run takes a few hundred (exp1: ~400 in 15 s, cap
@@ -116,302 +106,6 @@ MIN_SOLVER_STEP_CAP = 50_000
 def max_solver_steps(settings) -> int:
     """The step cap of a continuous run (see :data:`MIN_SOLVER_STEP_CAP`)."""
     return max(MIN_SOLVER_STEP_CAP, 4 * settings.n_periods)
-
-
-@kernel
-def _stop_reason(x, xdot, theta, thetadot, stop, max_swing):
-    if not (math.isfinite(x) and math.isfinite(xdot) and math.isfinite(theta)
-            and math.isfinite(thetadot)):
-        return REASON_NONFINITE_STATE
-    if abs(x) >= stop:
-        return REASON_HARD_STOP
-    if abs(theta) >= max_swing:
-        return REASON_SWING_LIMIT
-    return REASON_NONE
-
-
-@kernel
-def run_sampled(p, kind, cp, z, s0, T, substeps, n_periods, stop, max_swing,
-                kick_period, kick_rate, dg, rng, gp, record, t_out, s_out, f_out, tel_out,
-                dig_out, acc):
-    """The compiled sampled loop for one run of a built-in controller.
-
-    Parameters
-    ----------
-    p : float64[8]
-        Packed true plant.
-    kind : int
-        Built-in law id; ``cp`` its packed parameters; ``z`` its internal state (updated in
-        place; length >= 1 even when the law has none).
-    s0 : float64[4]
-        Initial state.
-    T : float
-        Control period [s]; ``substeps`` RK4 steps of ``T/substeps`` per period.
-    n_periods : int
-        Number of periods; the run covers [0, n_periods T].
-    stop, max_swing : float
-        Hard stop on |x| [m] and swing limit on |theta| [rad].
-    kick_period, kick_rate : int64[k], float64[k]
-        Disturbances: at the start of period ``kick_period[j]`` thetadot += ``kick_rate[j]``.
-    dg : float64[N_DIGITAL]
-        Drive, sensor and timing effects (:mod:`antiswing.digital`); ``rng`` uint64[4] the
-        run's PRNG state (advanced in place); ``gp`` the rail guard's parameters.
-        ``rng=None`` declares an ideal loop (``dg[DG_ON] == 0``) and ``gp=None`` a loop
-        without the guard: numba prunes the branches on ``is not None`` at compile time,
-        so a plain run neither compiles nor loads the sensor, drive, jitter and guard
-        kernels (most of a first run's compile time).  The numbers are the same as with
-        the arrays, whose flags would switch those branches off at run time.
-        ``tel_out=None`` (allowed with ``record=False``) likewise leaves the telemetry
-        kernels out: a run that keeps only its metrics compiles and loads no telemetry.
-    record : bool
-        Write one row per sampling instant into ``t_out``, ``s_out`` (true state),
-        ``f_out`` (applied force), ``tel_out`` (telemetry at the true state) and
-        ``dig_out`` (command and what the controller saw).
-    acc : float64[N_METRICS]
-        Metric accumulator, initialised by the caller, fed at every integration node with
-        the applied force.
-
-    Returns
-    -------
-    status, reason, rows : int
-        Status code, stop reason and number of rows written (or samples taken).
-
-    Notes
-    -----
-    Each period [kT, (k+1)T) is integrated by RK4 over segments that end at the substep
-    grid, at the sampling instant s_k = kT + jitter_k and at the instants when a delayed
-    command takes effect; with every effect off, that is exactly ``substeps`` RK4 steps of
-    length T/substeps with the force F_k held, F_k computed from the state at kT.
-    """
-    x = s0[0]
-    xd = s0[1]
-    th = s0[2]
-    thd = s0[3]
-    nz = z.shape[0]
-    zdot = np.zeros(nz)
-    h = T / substeps
-    n_kicks = kick_period.shape[0]
-    j_kick = 0
-    status = STATUS_OK
-    reason = REASON_NONE
-    rows = 0
-    pc = plant_constants(p)
-    digital = dg[DG_ON] != 0.0
-    jitter = dg[DG_JITTER]
-    delay = dg[DG_DELAY]
-    delay_periods = int(dg[DG_DELAY_PERIODS])
-    delay_frac = dg[DG_DELAY_FRAC]
-    immediate = delay == 0.0 and jitter == 0.0
-    # queue of issued commands waiting for their effective time (FIFO: times increase
-    # because jitter < T)
-    n_q = int(delay / T) + 3
-    q_t = np.empty(n_q)
-    q_f = np.empty(n_q)
-    q_head = 0
-    q_len = 0
-    hist = np.zeros((int(dg[DG_SENS_DELAY]) + 1, 4))
-    sw = np.zeros(N_SENSOR_WORK)
-    gw = np.zeros(N_GUARD_WORK)
-    u = 0.0  # command in effect (nothing issued yet: zero)
-    f_drive = 0.0  # drive output
-    done = False
-    # gp is None for a run without the guard: numba prunes every `gp is not None` branch
-    # at compile time (so the guard kernels are neither compiled nor loaded)
-    if gp is not None:
-        if gp[GP_ON] != 0.0:
-            guard_check_start(x, gp, acc)
-            guard_check_swing(th, thd, gp, acc)
-    for k in range(n_periods + 1):
-        t0 = k * T
-        while j_kick < n_kicks and kick_period[j_kick] <= k:
-            thd += kick_rate[j_kick]
-            j_kick += 1
-        last = k == n_periods
-        s_k = t0
-        jit = 0.0
-        if rng is not None:  # (compile-time branch: see the docstring)
-            if jitter > 0.0 and not last:
-                jit = jitter * uniform(rng)
-                s_k = t0 + jit
-        t_end = (k + 1) * T
-        t = t0
-        j = 0  # index of the substep-grid point at or before t
-        on_grid = True
-        sampled = False
-        row_pending = False
-        while True:
-            if not sampled and s_k <= t:
-                xm, xdm, thm, thdm, xd_seen = x, xd, th, thd, xd
-                if rng is not None:
-                    if digital:
-                        xm, xdm, thm, thdm, xd_seen = measure(x, xd, th, thd, T, dg, rng,
-                                                              hist, sw)
-                F_cmd = control_law(kind, xm, xdm, thm, thdm, cp, z, zdot)
-                if not math.isfinite(F_cmd):
-                    # never clip a NaN into a full-scale force: the run ends here
-                    status = STATUS_DIVERGED
-                    reason = REASON_NONFINITE_FORCE
-                    done = True
-                    break
-                F_ctrl = F_cmd
-                if gp is not None:
-                    if gp[GP_ON] != 0.0:
-                        guard_check_truth(x, xd, th, thd, xd_seen, xdm, gp, acc)
-                        F_cmd = guard_filter(F_cmd, s_k, xm, xdm, thm, gp, gw, acc)
-                if immediate:
-                    # no delay, no jitter: the command acts now (the common case skips the
-                    # queue, which would otherwise sit on the loop's critical path)
-                    u = F_cmd
-                else:
-                    if q_len == n_q:  # cannot happen with jitter < T; keep the newest
-                        q_head = (q_head + 1) % n_q
-                        q_len -= 1
-                    q_t[(q_head + q_len) % n_q] = ((k + delay_periods) * T + delay_frac) + jit
-                    q_f[(q_head + q_len) % n_q] = F_cmd
-                    q_len += 1
-                if record:
-                    t_out[k] = s_k
-                    s_out[k, 0] = x
-                    s_out[k, 1] = xd
-                    s_out[k, 2] = th
-                    s_out[k, 3] = thd
-                    if tel_out is not None:
-                        control_telemetry(kind, x, xd, th, thd, cp, z, p, tel_out[k])
-                    dig_out[k, 0] = F_ctrl
-                    dig_out[k, 1] = xm
-                    dig_out[k, 2] = xdm
-                    dig_out[k, 3] = thm
-                    dig_out[k, 4] = thdm
-                    dig_out[k, 5] = F_cmd
-                    row_pending = True
-                rows = k + 1
-                if not last:
-                    for i in range(nz):
-                        z[i] += T * zdot[i]
-                sampled = True
-            while q_len > 0 and q_t[q_head] <= t:
-                u = q_f[q_head]
-                q_head = (q_head + 1) % n_q
-                q_len -= 1
-            if last:
-                f_app = u
-                if rng is not None:
-                    if digital:
-                        f_app = drive_step(f_drive, u, 0.0, dg)
-                metrics_update(acc, t, x, xd, th, f_app)
-                if row_pending:
-                    f_out[k] = f_app
-                break
-            if t >= t_end:
-                break
-            # the end of this segment: next grid point, or an earlier event
-            t_next = t_end if j + 1 >= substeps else t0 + (j + 1) * h
-            next_on_grid = True
-            if not sampled and s_k < t_next:
-                t_next = s_k
-                next_on_grid = False
-            if q_len > 0 and q_t[q_head] < t_next:
-                t_next = q_t[q_head]
-                next_on_grid = False
-            dt = h if (on_grid and next_on_grid) else t_next - t
-            f_app = u
-            if rng is not None:
-                if digital:
-                    f_app = drive_step(f_drive, u, dt, dg)
-            f_drive = f_app
-            metrics_update(acc, t, x, xd, th, f_app)
-            if row_pending:
-                f_out[k] = f_app
-                row_pending = False
-            x, xd, th, thd = rk4_step_c(x, xd, th, thd, f_app, pc, dt)
-            if gp is not None:
-                if gp[GP_ON] != 0.0:
-                    guard_check_swing(th, thd, gp, acc)
-            t = t_next
-            if next_on_grid:
-                j += 1
-            on_grid = next_on_grid
-            reason = _stop_reason(x, xd, th, thd, stop, max_swing)
-            if reason != REASON_NONE:
-                status = STATUS_DIVERGED
-                done = True
-                if reason != REASON_NONFINITE_STATE:
-                    # the last state is finite: it belongs to the record and the metrics
-                    metrics_update(acc, t, x, xd, th, f_app)
-                    if record and k + 1 <= n_periods:
-                        t_out[k + 1] = t
-                        s_out[k + 1, 0] = x
-                        s_out[k + 1, 1] = xd
-                        s_out[k + 1, 2] = th
-                        s_out[k + 1, 3] = thd
-                        f_out[k + 1] = f_app
-                        if tel_out is not None:
-                            control_telemetry(kind, x, xd, th, thd, cp, z, p,
-                                              tel_out[k + 1])
-                        for c in range(N_DIGITAL_CHANNELS):
-                            dig_out[k + 1, c] = np.nan
-                        rows = k + 2
-                break
-        if done or last:
-            break
-    return status, reason, rows
-
-
-@parallel_kernel
-def run_sampled_batch(P, kind, CP, Z, S0, T, substeps, n_periods, stop, max_swing,
-                      KICK_PERIOD, KICK_RATE, DG, RNG, GP, ACC, STATUS):
-    """:func:`run_sampled` for many samples in parallel (no trajectories, metrics only).
-
-    Row i of ``P``, ``CP``, ``Z``, ``S0``, ``KICK_*``, ``DG``, ``RNG``, ``GP``, ``ACC`` is
-    sample i (kick rows are padded with periods past the horizon); ``STATUS[i] = (status,
-    reason, rows)``.  Each sample runs exactly the single-run kernel, so its metrics are
-    bit-identical to a single run's.
-    """
-    n = P.shape[0]
-    dummy_t = np.zeros(1)
-    dummy_s = np.zeros((1, 4))
-    dummy_dig = np.zeros((1, N_DIGITAL_CHANNELS))
-    for i in prange(n):
-        st, rs, rows = run_sampled(P[i], kind, CP[i], Z[i], S0[i], T, substeps, n_periods,
-                                   stop[i], max_swing, KICK_PERIOD[i], KICK_RATE[i], DG[i],
-                                   RNG[i],
-                                   GP[i], False, dummy_t, dummy_s, dummy_t, None,
-                                   dummy_dig, ACC[i])
-        STATUS[i, 0] = st
-        STATUS[i, 1] = rs
-        STATUS[i, 2] = rows
-
-
-@kernel
-def closed_loop_rhs(y, p, kind, cp, nz, out):
-    """Right side of the continuous closed loop, ``y = [state(4), z(nz), q]``.
-
-    Writes dy/dt into ``out`` and returns the force.  ``q`` integrates the law's
-    certificate rate (the right side of (17) for the adaptive law), so that V(t) - V(0)
-    can be compared with it.
-    """
-    x = y[0]
-    xd = y[1]
-    th = y[2]
-    thd = y[3]
-    z = y[4:4 + nz]
-    zdot = out[4:4 + nz]
-    F = control_law(kind, x, xd, th, thd, cp, z, zdot)
-    xdd, thdd = accelerations(x, xd, th, thd, F, p)
-    out[0] = xd
-    out[1] = xdd
-    out[2] = thd
-    out[3] = thdd
-    out[4 + nz] = certificate_rate(kind, x, xd, th, thd, cp, p)
-    return F
-
-
-@kernel
-def closed_loop_forces(Y, p, kind, cp, nz, F):
-    """The law's force at each row of ``Y`` (rows of the continuous state) into ``F``."""
-    scratch = np.empty(Y.shape[1])
-    for i in range(Y.shape[0]):
-        F[i] = closed_loop_rhs(Y[i], p, kind, cp, nz, scratch)
 
 
 @kernel
@@ -428,23 +122,13 @@ def feed_points(ts, Y, F, stop, max_swing, acc):
         for j in range(y.shape[0]):
             if not math.isfinite(y[j]):
                 return i, REASON_NONFINITE_STATE
-        r = _stop_reason(y[0], y[1], y[2], y[3], stop, max_swing)
+        r = stop_reason(y[0], y[1], y[2], y[3], stop, max_swing)
         if not math.isfinite(F[i]):
             return i, REASON_NONFINITE_FORCE
         metrics_update(acc, ts[i], y[0], y[1], y[2], F[i])
         if r != REASON_NONE:
             return i + 1, r
     return ts.shape[0], REASON_NONE
-
-
-@kernel
-def telemetry_rows(Y, kind, cp, nz, p, out):
-    """Telemetry of law ``kind`` at each row of ``Y`` (continuous state) into ``out``."""
-    z_empty = np.zeros(1)
-    for i in range(Y.shape[0]):
-        y = Y[i]
-        z = y[4:4 + nz] if nz > 0 else z_empty
-        control_telemetry(kind, y[0], y[1], y[2], y[3], cp, z, p, out[i])
 
 
 @dataclass
@@ -622,7 +306,8 @@ def check_record_size(settings: SimulationSettings, record: bool) -> None:
     from .errors import InputError
 
     if record:
-        gib = points * 8 * (1 + N_STATES + 1 + N_TELEMETRY_MAX + N_DIGITAL_CHANNELS) / 2**30
+        # the widest built-in telemetry row (the adaptive law's 9 channels)
+        gib = points * 8 * (1 + N_STATES + 1 + 9 + N_DIGITAL_CHANNELS) / 2**30
         raise InputError(
             f"simulation.t_final / simulation.control_period = {points - 1:,} periods: "
             f"recording {points:,} points needs {gib:.3g} GiB (limit {limit:,} points); "
@@ -789,8 +474,6 @@ def _internal0(controller: Controller) -> np.ndarray:
     if not np.all(np.isfinite(z)):
         raise InputError(f"controller '{controller.name}' ({type(controller).__name__})."
                          f"initial_internal() = {short_repr(z)}: must be finite")
-    if controller.kind_id is not None and z.size > N_INTERNAL_MAX:
-        raise InputError("internal state too large for the compiled loop")
     return z
 
 
@@ -803,7 +486,9 @@ class PackedRun:
     """
 
     p: np.ndarray
-    kind: int
+    #: The law module (a controller class, or e.g. the attack laws): its generated loop
+    #: runs this run (``law.loops()``).
+    law: type
     cp: np.ndarray
     z0: np.ndarray
     s0: np.ndarray
@@ -823,7 +508,7 @@ class PackedRun:
     @property
     def group_key(self) -> tuple:
         """Runs with the same key can share one batch call."""
-        return (self.kind, self.T, self.substeps, self.n_periods, self.max_swing,
+        return (self.law, self.cp.shape[0], self.T, self.substeps, self.n_periods, self.max_swing,
                 self.z0.shape[0])
 
 
@@ -831,21 +516,24 @@ def pack_run(controller: Controller, plant: PlantParams, friction: FrictionParam
              rail: RailParams, initial: InitialParams, settings: SimulationSettings,
              disturbances=(), drive=None, sensors=None, timing=None,
              guard=None) -> PackedRun:
-    """Pack a sampled run of a built-in controller for the compiled loop.
+    """Pack a sampled run of a compiled controller (built-in or a user's
+    :class:`~antiswing.CompiledController`) for its generated loop.
 
     ``drive``, ``sensors``, ``timing`` (:mod:`antiswing.digital`) default to ideal; the
     PRNG state comes from ``settings.seed``; ``guard`` is a packed guard array or None.
     """
-    if controller.kind_id is None:
-        raise InputError(f"controller '{controller.name}': only built-in controllers run in "
-                         "the compiled loop (batches, campaigns)")
+    if not controller.is_compiled():
+        raise InputError(f"controller '{controller.name}' ({type(controller).__name__}) is a "
+                         "Python controller: only compiled laws (the built-ins and "
+                         "antiswing.CompiledController subclasses) run in the compiled batch "
+                         "path")
     controller, rail = bind_controller(controller, rail, None, plant, friction)
     T = settings.control_period
     _, kick_period, kick_rate = _kick_schedule(disturbances, plant, T)
     z0 = _internal0(controller)
     p = pack_plant(plant, friction)
     return PackedRun(
-        p=p, kind=int(controller.kind_id),
+        p=p, law=type(controller),
         cp=np.asarray(controller.packed, dtype=float), z0=z0 if z0.size else np.zeros(1),
         s0=initial_state(rail, initial), T=T, substeps=stable_substeps(p, T, settings.substeps),
         n_periods=settings.n_periods, stop=rail.stop,
@@ -898,7 +586,7 @@ def run_packed(runs: list[PackedRun]) -> tuple[np.ndarray, np.ndarray]:
         threads = numba.get_num_threads()
         numba.set_num_threads(max(1, min(threads, len(idx))))
         try:
-            run_sampled_batch(P, r0.kind, CP, Z, S0, r0.T, r0.substeps, r0.n_periods, stop,
+            r0.law.loops().run_sampled_batch(P, CP, Z, S0, r0.T, r0.substeps, r0.n_periods, stop,
                               r0.max_swing, KP, KR, DG, RNG, GP, acc, st)
         finally:
             numba.set_num_threads(threads)
@@ -917,17 +605,17 @@ def _simulate_sampled(controller, plant, friction, rail, initial, settings, dist
     metrics_init.py_func(acc, rail.limit, rail.target)
     rows = n + 1 if record else 1
     names = controller.telemetry_names
-    if controller.kind_id is not None:
+    if controller.is_compiled():
         pr = pack_run(controller, plant, friction, rail, initial, settings, disturbances,
                       drive, sensors, timing, guard)
         z = pr.z0.copy()
         t_out = np.zeros(rows)
         s_out = np.zeros((rows, N_STATES))
         f_out = np.zeros(rows)
-        tel = np.zeros((rows, N_TELEMETRY_MAX))
+        tel = np.zeros((rows, max(1, len(names))))
         dig = np.zeros((rows, N_DIGITAL_CHANNELS))
-        status, reason, done = run_sampled(
-            pr.p, pr.kind, pr.cp, z, pr.s0, T, pr.substeps, n, pr.stop, pr.max_swing,
+        status, reason, done = pr.law.loops().run_sampled(
+            pr.p, pr.cp, z, pr.s0, T, pr.substeps, n, pr.stop, pr.max_swing,
             pr.kick_period, pr.kick_rate, pr.dg,
             pr.rng.copy() if pr.dg[DG_ON] != 0.0 else None,  # None: ideal loop (see kernel)
             pr.gp if pr.gp[GP_ON] != 0.0 else None, record, t_out, s_out, f_out,
@@ -1078,7 +766,7 @@ def _python_sampled_loop(controller, p, s0, z0, T, substeps, n, stop, max_swing,
         for j in range(substeps):
             x, xd, th, thd = rk4_step(x, xd, th, thd, F, p, h)
             t_end = t + (j + 1) * h
-            reason = _stop_reason(x, xd, th, thd, stop, max_swing)
+            reason = stop_reason(x, xd, th, thd, stop, max_swing)
             if reason != REASON_NONE:
                 break
             if j < substeps - 1:
@@ -1225,7 +913,7 @@ def _python_digital_loop(controller, p, s0, z0, T, substeps, n_periods, stop, ma
             if next_on_grid:
                 j += 1
             on_grid = next_on_grid
-            reason = _stop_reason(x, xd, th, thd, stop, max_swing)
+            reason = stop_reason(x, xd, th, thd, stop, max_swing)
             if reason != REASON_NONE:
                 status = STATUS_DIVERGED
                 done = True
@@ -1261,9 +949,9 @@ def _simulate_continuous(controller, p, s0, plant, rail, settings, disturbances,
                          f"mode; use mode = 'sampled'{fix}")
     z0 = _internal0(controller)
     nz = z0.size
-    builtin = controller.kind_id is not None
-    kind = controller.kind_id if builtin else -1
+    builtin = controller.is_compiled()
     cp = controller.packed if builtin else None
+    loops = controller.loops() if builtin else None
 
     bad_force = []  # times at which the law gave a non-finite force inside the solver
     bad_rate = []  # ... a non-finite internal rate (Python laws)
@@ -1271,7 +959,7 @@ def _simulate_continuous(controller, p, s0, plant, rail, settings, disturbances,
     def fun(t, y):
         out = np.empty_like(y)
         if builtin:
-            F = closed_loop_rhs(y, p, kind, cp, nz, out)
+            F = loops.closed_loop_rhs(t, y, p, cp, nz, out)
             if not math.isfinite(F):
                 bad_force.append(t)
         else:
@@ -1289,7 +977,7 @@ def _simulate_continuous(controller, p, s0, plant, rail, settings, disturbances,
     def forces(ts, Y):
         F = np.empty(Y.shape[0])
         if builtin:
-            closed_loop_forces(Y, p, kind, cp, nz, F)
+            loops.closed_loop_forces(np.asarray(ts, dtype=float), Y, p, cp, nz, F)
         else:
             for i, yy in enumerate(Y):
                 with np.errstate(all="ignore"):
@@ -1297,7 +985,8 @@ def _simulate_continuous(controller, p, s0, plant, rail, settings, disturbances,
         return F
 
     names = list(controller.telemetry_names)
-    has_cert = builtin and controller.name == "adaptive"
+    # a law with a stability certificate (the adaptive law's (17)) gets its integral
+    has_cert = builtin and controller.certificate_kernel is not no_certificate
     if has_cert:
         names.append("certificate_integral")
     T_out = settings.control_period
@@ -1408,8 +1097,8 @@ def _simulate_continuous(controller, p, s0, plant, rail, settings, disturbances,
         time = np.concatenate(t_l)
         n_tel = len(controller.telemetry_names)
         if builtin:
-            tel = np.zeros((len(time), N_TELEMETRY_MAX))
-            telemetry_rows(Y, kind, cp, nz, p, tel)
+            tel = np.zeros((len(time), max(1, n_tel)))
+            loops.telemetry_rows(time, Y, cp, nz, p, tel)
             tel = tel[:, :n_tel]
         else:
             z_empty = np.zeros(0)

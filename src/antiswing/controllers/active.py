@@ -48,7 +48,7 @@ def active_constraint_term(x, e_x, chi, exponent):
 
 
 @kernel
-def active_law(x, xdot, theta, thetadot, cp):
+def active_law(t, x, xdot, theta, thetadot, cp, z, zdot):
     """Force of (45) [N]."""
     e_x = x - cp[C_XF]
     F = (-cp[C_K1] * e_x - cp[C_K2] * xdot
@@ -59,7 +59,7 @@ def active_law(x, xdot, theta, thetadot, cp):
 
 
 @kernel
-def active_telemetry(x, xdot, theta, thetadot, cp, out):
+def active_telemetry(t, x, xdot, theta, thetadot, cp, z, p, out):
     """The rail term of (45) on its own."""
     out[0] = active_constraint_term(x, x - cp[C_XF], cp[C_CHI], cp[C_EXP])
 
@@ -108,7 +108,8 @@ class ActiveController(BuiltinController):
     """
 
     name = "active"
-    kind_id = 2
+    law_kernel = staticmethod(active_law)
+    telemetry_kernel = staticmethod(active_telemetry)
     gains_model = ActiveGains
     telemetry_names = ("constraint_term",)
     telemetry_units = ("N",)

@@ -64,7 +64,7 @@ def rail_term(x, e_x, chi, k_e):
 
 
 @kernel
-def adaptive_law(x, xdot, theta, thetadot, cp, omega_hat, omega_hat_rate):
+def adaptive_law(t, x, xdot, theta, thetadot, cp, omega_hat, omega_hat_rate):
     """Force of (11) [N]; writes d(omega_hat)/dt of (12) into ``omega_hat_rate``."""
     kp = cp[A_KP]
     kappa = cp[A_KAPPA]
@@ -131,7 +131,7 @@ def lyapunov_rate(x, xdot, theta, thetadot, cp, p):
 
 
 @kernel
-def adaptive_telemetry(x, xdot, theta, thetadot, cp, omega_hat, p, out):
+def adaptive_telemetry(t, x, xdot, theta, thetadot, cp, omega_hat, p, out):
     """omega_hat (6), the rail term of (11), E_s (9) and V (16)."""
     for i in range(6):
         out[i] = omega_hat[i]
@@ -212,7 +212,9 @@ class AdaptiveController(BuiltinController):
                          **self._gain_overrides(given, gains))
 
     name = "adaptive"
-    kind_id = 1
+    law_kernel = staticmethod(adaptive_law)
+    telemetry_kernel = staticmethod(adaptive_telemetry)
+    certificate_kernel = staticmethod(lyapunov_rate)
     gains_model = AdaptiveGains
     internal_names = tuple(f"omega_hat_{n}" for n in OMEGA_NAMES)
     telemetry_names = internal_names + ("rail_term", "shaped_energy", "lyapunov")

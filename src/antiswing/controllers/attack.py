@@ -2,7 +2,7 @@
 
 Not controllers anyone should use: each one tries to push the trolley over a rail limit
 past the guard (docs/GUARD.md, "Under attack").  They are compiled into the same sampled
-loop as the built-in laws (kind :data:`antiswing.controllers.dispatch.KIND_ATTACK`), so
+loop as the built-in laws (the law module :class:`AttackLaw`), so
 hundreds of thousands of attacks run through exactly the code a guarded run uses.  The
 law's clock is its internal state ``z[0]`` (dz0/dt = 1, advanced by the loop like any
 internal state, so ``z[0] = k T`` at sample k); ``z[1]`` holds a relay's state.
@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 
 from .._jit import kernel
+from .base import LawModule
 
 A_MODE = 0
 A_AMP = 1
@@ -51,8 +52,11 @@ def _hash01(n, seed):
 
 
 @kernel
-def attack_law(x, xdot, theta, thetadot, cp, z, zdot):
-    """Force [N] of the adversarial law selected by ``cp[A_MODE]``; dz/dt into ``zdot``."""
+def attack_law(t_sample, x, xdot, theta, thetadot, cp, z, zdot):
+    """Force [N] of the adversarial law selected by ``cp[A_MODE]``; dz/dt into ``zdot``.
+
+    It keeps its own clock in ``z[0]`` (integrated like any internal state), so that its
+    timing is the loop's forward-Euler clock; ``t_sample`` is not used."""
     t = z[0]
     zdot[0] = 1.0
     if z.shape[0] > 1:
@@ -110,6 +114,13 @@ N_GENES = 24
 RATES = (0.1, 0.05, 0.02, 0.01, 0.005, 0.002, 0.001)  # control periods [s], 10 Hz-1 kHz
 RATE_CDF = (0.2, 0.35, 0.55, 0.75, 0.9, 0.97)
 ENCODERS = (0.0, 1e-5, 1e-4, 1e-3)  # [m per count]
+
+
+class AttackLaw(LawModule):
+    """The adversarial laws as a law module of the generated loop (no Python controller)."""
+
+    name = "attack"
+    law_kernel = staticmethod(attack_law)
 
 
 def _pick(g, options):
@@ -214,11 +225,11 @@ def pack_attack(base, family: str, genes, t_final: float = 2.0):
 
     import numpy as np
 
-    from .dispatch import KIND_ATTACK, N_CP
+    from .base import BuiltinController
 
     over, cpv = attack_overrides(family, genes, t_final)
     pr = base.with_overrides(over).packed("pd")
-    cp = np.zeros(N_CP)
+    cp = np.zeros(BuiltinController.N_CP)
     for name, value in cpv.items():
         cp[globals()["A_" + name.upper()]] = value
-    return dataclasses.replace(pr, kind=KIND_ATTACK, cp=cp, z0=np.zeros(2))
+    return dataclasses.replace(pr, law=AttackLaw, cp=cp, z0=np.zeros(2))

@@ -11,9 +11,12 @@ A controller is a force law with (possibly empty) internal state ``z``::
 * in continuous mode ``z`` is part of the ODE state and ``law`` is called inside it.
 * ``internal`` is public; ``reset()`` restores its initial value.
 
-User controllers subclass :class:`Controller` and implement ``law`` (and optionally
-``initial_internal``, ``telemetry``); the engine then runs a Python loop, slower than the
-compiled loop of the built-ins but with the same semantics.
+A compiled law (every built-in, and a user's :class:`~antiswing.CompiledController`) also
+has kernels (``law_kernel``, ``telemetry_kernel``, ``certificate_kernel``) in the convention
+of :mod:`antiswing.loop`; the engine runs it in a loop generated for it
+(:func:`antiswing.laws.loops_for`).  A plain :class:`Controller` subclass implements ``law``
+in Python (and optionally ``initial_internal``, ``telemetry``); the engine then drives it
+from Python, slower than a compiled law but with the same semantics.
 """
 
 from __future__ import annotations
@@ -25,8 +28,60 @@ from typing import ClassVar
 
 import numpy as np
 
+from .._jit import kernel
 from ..errors import InputError
 from ..params import ModelParams, RailParams, as_model, build
+
+
+@kernel
+def no_telemetry(t, x, xdot, theta, thetadot, cp, z, p, out):
+    """Telemetry kernel of a law without telemetry."""
+
+
+@kernel
+def no_certificate(x, xdot, theta, thetadot, cp, p):
+    """Certificate rate of a law without a stability certificate [W]: 0."""
+    return 0.0
+
+
+class LawModule:
+    """What a compiled law provides to the generated loop (:mod:`antiswing.loop`).
+
+    ``law_kernel`` is None for a law written in Python; otherwise the three kernels are
+    numba dispatchers in the loop's convention (held as ``staticmethod`` so that an
+    instance does not bind them).
+    """
+
+    law_kernel: ClassVar = None
+    telemetry_kernel: ClassVar = staticmethod(no_telemetry)
+    certificate_kernel: ClassVar = staticmethod(no_certificate)
+
+    @classmethod
+    def is_compiled(cls) -> bool:
+        """Whether the law runs in a generated compiled loop."""
+        return cls.law_kernel is not None
+
+    @classmethod
+    def law_functions(cls) -> tuple:
+        """The kernels a generated loop calls (their code is part of its cache key)."""
+        return (cls.law_kernel, cls.telemetry_kernel, cls.certificate_kernel)
+
+    @classmethod
+    def loop_binding(cls, key: str) -> str:
+        """Source lines binding ``LAW``, ``LAW_TELEMETRY``, ``LAW_CERTIFICATE`` in the
+        loop generated for this law (``key`` finds the class in the registry)."""
+        return (f"from antiswing.laws import lookup as _lookup\n"
+                f"_C = _lookup({key!r})\n"
+                "LAW = _C.law_kernel\n"
+                "LAW_TELEMETRY = _C.telemetry_kernel\n"
+                "LAW_CERTIFICATE = _C.certificate_kernel\n")
+
+    @classmethod
+    def loops(cls):
+        """The loop module generated for this law (compiled on first use, then cached)."""
+        from ..laws import loops_for
+
+        return loops_for(cls)
 
 
 def _as_model(value, cls, name):
@@ -49,12 +104,10 @@ def _signature_defaults(cls) -> dict:
     return {n: p.default for n, p in inspect.signature(cls.__init__).parameters.items()}
 
 
-class Controller:
+class Controller(LawModule):
     """Base of every controller (see the module docstring for the protocol)."""
 
     name: ClassVar[str] = "custom"
-    #: Built-in laws have an integer id understood by the compiled loop; None otherwise.
-    kind_id: ClassVar[int | None] = None
     internal_names: ClassVar[tuple[str, ...]] = ()
     telemetry_names: ClassVar[tuple[str, ...]] = ()
     telemetry_units: ClassVar[tuple[str, ...]] = ()
@@ -189,24 +242,23 @@ class BuiltinController(Controller):
         raise NotImplementedError
 
     def law(self, t, state, internal):
-        from .dispatch import control_law
-
+        """The compiled law called from Python (the Controller protocol)."""
         rate = np.zeros(len(internal))
         z = np.asarray(internal, dtype=float)
         if z.size == 0:
             z = np.zeros(1)  # numba wants a typed array even when unused
             rate = np.zeros(1)
-        force = control_law(self.kind_id, float(state[0]), float(state[1]), float(state[2]),
-                            float(state[3]), self.packed, z, rate)
+        force = self.law_kernel(float(t), float(state[0]), float(state[1]), float(state[2]),
+                                float(state[3]), self.packed, z, rate)
         return float(force), rate[: len(internal)]
 
     def telemetry(self, t, state, internal, plant):
-        from .dispatch import N_TELEMETRY_MAX, control_telemetry
-
-        out = np.zeros(N_TELEMETRY_MAX)
+        """The compiled telemetry kernel called from Python."""
+        out = np.zeros(max(1, len(self.telemetry_names)))
         z = np.asarray(internal, dtype=float) if len(internal) else np.zeros(1)
-        control_telemetry(self.kind_id, float(state[0]), float(state[1]), float(state[2]),
-                          float(state[3]), self.packed, z, plant, out)
+        self.telemetry_kernel(float(t), float(state[0]), float(state[1]), float(state[2]),
+                              float(state[3]), self.packed,
+                              z, np.asarray(plant, dtype=float), out)
         return out[: len(self.telemetry_names)]
 
     def __repr__(self) -> str:

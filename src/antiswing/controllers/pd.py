@@ -19,8 +19,8 @@ D_XF = 2
 
 
 @kernel
-def pd_law(x, xdot, theta, thetadot, cp):
-    """Force [N] of the PD baseline."""
+def pd_law(t, x, xdot, theta, thetadot, cp, z, zdot):
+    """Force [N] of the PD baseline (the loop convention of :mod:`antiswing.loop`)."""
     return -cp[D_KP] * (x - cp[D_XF]) - cp[D_KD] * xdot
 
 
@@ -50,7 +50,7 @@ class PDController(BuiltinController):
     """
 
     name = "pd"
-    kind_id = 0
+    law_kernel = staticmethod(pd_law)
     gains_model = PDGains
 
     def __init__(self, k_p: float = 10.0, k_d: float = 20.0, *,

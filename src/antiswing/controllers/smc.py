@@ -48,7 +48,7 @@ def sliding_variable(x, xdot, theta, thetadot, cp):
 
 
 @kernel
-def smc_law(x, xdot, theta, thetadot, cp):
+def smc_law(t, x, xdot, theta, thetadot, cp, z, zdot):
     """Force of the SMC law of [36] [N] (model parameters in ``cp``)."""
     M = cp[S_M]
     m = cp[S_m]
@@ -68,7 +68,7 @@ def smc_law(x, xdot, theta, thetadot, cp):
 
 
 @kernel
-def smc_telemetry(x, xdot, theta, thetadot, cp, out):
+def smc_telemetry(t, x, xdot, theta, thetadot, cp, z, p, out):
     """The sliding variable r."""
     out[0] = sliding_variable(x, xdot, theta, thetadot, cp)
 
@@ -111,7 +111,8 @@ class SMCController(BuiltinController):
     """
 
     name = "smc"
-    kind_id = 3
+    law_kernel = staticmethod(smc_law)
+    telemetry_kernel = staticmethod(smc_telemetry)
     gains_model = SMCGains
     telemetry_names = ("sliding_variable",)
     telemetry_units = ("m/s",)

@@ -1,0 +1,40 @@
+"""Status and stop-reason codes of a run, and the stop test every loop applies.
+
+Shared by the generated sampled loops (:mod:`antiswing.loop`), the continuous mode and the
+result objects of :mod:`antiswing.engine`.
+"""
+
+from __future__ import annotations
+
+import math
+
+from ._jit import kernel
+
+STATUS_OK = 0
+STATUS_DIVERGED = 1
+STATUS_SOLVER_FAILED = 2
+STATUS_NAMES = ("ok", "diverged", "solver_failed")
+
+REASON_NONE = 0
+REASON_NONFINITE_STATE = 1
+REASON_HARD_STOP = 2
+REASON_SWING_LIMIT = 3
+REASON_NONFINITE_FORCE = 4
+REASON_NONFINITE_RATE = 5
+REASON_NONFINITE_RHS = 6
+REASON_TEXT = ("", "non-finite state", "|x| reached the hard stop",
+               "|theta| reached max_swing_deg", "non-finite control force",
+               "non-finite internal rate dz/dt of the controller",
+               "non-finite state derivative (the model overflows at these values)")
+
+
+@kernel
+def stop_reason(x, xdot, theta, thetadot, stop, max_swing):
+    if not (math.isfinite(x) and math.isfinite(xdot) and math.isfinite(theta)
+            and math.isfinite(thetadot)):
+        return REASON_NONFINITE_STATE
+    if abs(x) >= stop:
+        return REASON_HARD_STOP
+    if abs(theta) >= max_swing:
+        return REASON_SWING_LIMIT
+    return REASON_NONE
