@@ -31,15 +31,31 @@ _LAZY = {
     "simulate_scenario": ".scenario", "bundled_scenarios": ".scenario",
     "plot": ".plotting", "run_campaign": ".api_campaign", "Campaign": ".api_campaign",
     "linearize": ".interop", "as_nlsys": ".interop",
+    "CompiledController": ".controllers.compiled", "gain": ".controllers.compiled",
+    "CTX_TARGET": ".controllers.compiled",
+    "CTX_LIMIT": ".controllers.compiled",
+    "CTX_DISTANCE": ".controllers.compiled",
+    "CTX_TROLLEY_MASS": ".controllers.compiled",
+    "CTX_PAYLOAD_MASS": ".controllers.compiled",
+    "CTX_ROPE_LENGTH": ".controllers.compiled",
+    "CTX_GRAVITY": ".controllers.compiled",
+    "CTX_PIVOT_DAMPING": ".controllers.compiled",
+    "CTX_SMOOTHING": ".controllers.compiled",
+    "N_CTX": ".controllers.compiled",
+    "resolve_controller": ".laws",
 }
 
 __all__ = [
-    "CONTROLLERS", "ActiveController", "AdaptiveController", "Campaign", "Controller",
+    "CONTROLLERS", "ActiveController", "AdaptiveController", "Campaign", "CompiledController",
+    "Controller", *(
+        "CTX_TARGET", "CTX_LIMIT", "CTX_DISTANCE", "CTX_TROLLEY_MASS", "CTX_PAYLOAD_MASS",
+        "CTX_ROPE_LENGTH", "CTX_GRAVITY", "CTX_PIVOT_DAMPING", "CTX_SMOOTHING", "N_CTX"),
     "Disturbance", "FrictionParams", "InitialParams", "InputError", "ModelParams",
     "PDController", "PlantParams", "RailParams", "SMCController", "Scenario",
     "SimulationResult", "SimulationSettings", "as_nlsys", "bundled_scenarios",
     "closed_loop_eigenvalues", "linearize", "load_scenario", "lqr_gains", "plot",
-    "run_campaign", "simulate", "simulate_scenario", "__version__",
+    "gain", "resolve_controller", "run_campaign", "simulate", "simulate_scenario",
+    "__version__",
 ]
 
 if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names load on first use
@@ -53,6 +69,7 @@ if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names load on f
         closed_loop_eigenvalues,
         lqr_gains,
     )
+    from .controllers.compiled import CompiledController, gain  # noqa: F401
     from .engine import SimulationResult, simulate  # noqa: F401
     from .errors import InputError  # noqa: F401
     from .params import (  # noqa: F401

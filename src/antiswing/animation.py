@@ -451,7 +451,9 @@ def parse_controllers(text: str) -> list[str]:
         raise InputError("--controllers: give at least one of " + ", ".join(known))
     for k in kinds:
         if k not in known:
-            raise InputError(f"--controllers: {k!r} is not one of {', '.join(known)}")
+            from .laws import resolve_controller
+
+            resolve_controller(k)  # a user's law (FILE.py:Class, module:Class) or one line
     if len(set(kinds)) != len(kinds):
         raise InputError(f"--controllers = {text!r}: a controller is listed twice")
     return kinds

@@ -125,7 +125,7 @@ class CampaignSpec:
         the frozen ``model.*`` keys): with ``--seed`` and the varied values they re-create
         a row with ``antiswing simulate``.
     controllers : tuple of str
-        Controller kinds, in report order.
+        Controller names (their labels in every table), in report order.
     vary : tuple of VarySpec
     sampler : {"lhs", "sobol"}
     seed : int
@@ -142,6 +142,15 @@ class CampaignSpec:
     sampler: str
     seed: int
     n: int
+    #: What each controller was given as (``--controllers``): a built-in name, or a
+    #: reference to a user's compiled law (``FILE.py:Class`` with an absolute path,
+    #: ``package.module:Class``, an entry-point name); empty means ``controllers``.
+    refs: tuple = ()
+
+    @property
+    def controller_refs(self) -> tuple:
+        """The reference of each controller, in the order of ``controllers``."""
+        return self.refs or self.controllers
 
     @property
     def keys(self) -> tuple[str, ...]:
@@ -158,6 +167,8 @@ class CampaignSpec:
             "scenario": self.base.to_dict(),
             "fixed": [[k, v] for k, v in self.fixed],
             "controllers": list(self.controllers),
+            **({"controller_refs": list(self.refs)} if self.refs != self.controllers
+               and self.refs else {}),
             "vary": [v.to_json() for v in self.vary],
             "sampler": self.sampler,
             "seed": self.seed,
@@ -301,16 +312,18 @@ def build_spec(scenario, n: int, controllers="adaptive,active,smc", vary=(),
     if not names or any(not c for c in names):
         raise InputError(f"--controllers = {controllers!r}: a comma-separated list of "
                          f"{', '.join(CONTROLLERS)}")
+    labels, refs = [], []
     for c in names:
         if c in ("shaper", "mpc", "planner"):
             raise InputError(f"--controllers: {c!r} is a Python baseline (docs/BASELINES.md); "
                              "it runs in simulate and animate, not yet in campaigns (one of "
-                             f"{', '.join(CONTROLLERS)})")
-        if c not in CONTROLLERS:
-            raise InputError(f"--controllers: {c!r} is not a controller (one of "
-                             f"{', '.join(CONTROLLERS)})")
-    if len(set(names)) != len(names):
+                             f"{', '.join(CONTROLLERS)}, or your own compiled law)")
+        label, ref = _campaign_controller(c)
+        labels.append(label)
+        refs.append(ref)
+    if len(set(labels)) != len(labels):
         raise InputError(f"--controllers = {controllers!r}: a controller is listed twice")
+    names = labels
     if n * len(names) > MAX_RUNS:
         raise InputError(f"--n = {n}: {n * len(names):,} runs ({n} samples x {len(names)} "
                          f"controllers) exceed the limit of {MAX_RUNS:,} runs per campaign "
@@ -348,7 +361,30 @@ def build_spec(scenario, n: int, controllers="adaptive,active,smc", vary=(),
         seed = int(base.simulation.seed)
     return CampaignSpec(source=str(scenario), base=base, fixed=tuple(fixed.items()),
                         controllers=tuple(names), vary=vary_specs, sampler=sampler,
-                        seed=int(seed), n=int(n))
+                        seed=int(seed), n=int(n),
+                        refs=tuple(refs) if tuple(refs) != tuple(names) else ())
+
+
+def _campaign_controller(ref: str) -> tuple[str, str]:
+    """(label, reference) of one ``--controllers`` entry: a built-in is its own name; a
+    user's law is labelled by its ``name`` and referenced so that a worker process (or
+    ``--resume`` from another folder) finds it again (file paths made absolute)."""
+    from pathlib import Path
+
+    from .controllers import CONTROLLERS
+    from .laws import resolve_controller
+
+    if ref in CONTROLLERS:
+        return ref, ref
+    cls = resolve_controller(ref)
+    if not cls.is_compiled():
+        raise InputError(f"--controllers: {ref!r} ({cls.__qualname__}) is a Python "
+                         "controller; campaigns run compiled laws (the built-ins and "
+                         "antiswing.CompiledController subclasses); run it with simulate")
+    target, sep, attr = ref.rpartition(":")
+    if sep and target.endswith(".py"):
+        ref = f"{Path(target).resolve()}:{attr}"
+    return cls.name, ref
 
 
 # ----------------------------------------------------------------------------- design
@@ -560,7 +596,7 @@ def _tasks(spec: CampaignSpec, design: Design, chunk: int, indices) -> list[Chun
     for c in indices:
         lo, hi = c * chunk, min((c + 1) * chunk, spec.n)
         out.append(ChunkTask(index=c, first=lo, base=spec.base,
-                             controllers=spec.controllers, keys=design.keys,
+                             controllers=spec.controller_refs, keys=design.keys,
                              integer=design.integer, values=design.values[lo:hi].copy(),
                              seeds=design.seeds[lo:hi].copy()))
     return out
@@ -1274,7 +1310,7 @@ def validate_samples(spec: CampaignSpec, design: Design, record: bool = False) -
         ov = design.overrides(i)
         try:
             scen = scenario_of(i, ov)
-            for kind in spec.controllers:
+            for kind in spec.controller_refs:
                 scen.make_controller(kind)
             scen.packed_guard()
             if record:

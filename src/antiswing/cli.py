@@ -115,7 +115,8 @@ def cmd_simulate(args) -> int:
     from .scenario import load_scenario
 
     scen = load_scenario(args.scenario, overrides_from_args(args))
-    kind = args.controller or scen.controller.kind
+    controller = scen.make_controller(args.controller)  # a bad reference: one line, exit 2
+    kind = controller.name
     stage = None
     if args.out is not None:
         from .outdir import StagedDir, check_target
@@ -126,7 +127,7 @@ def cmd_simulate(args) -> int:
         stage = StagedDir(out, "--out", owned=owned, overwrite=args.overwrite)
     with stage or _nothing():
         # trajectories are kept only when they are written (--json alone needs the metrics)
-        result = scen.simulate(kind, record=stage is not None)
+        result = scen.simulate(record=stage is not None, controller=controller)
         summary = {"scenario": scen.name, **result.summary()}
         if stage is not None:
             from .io import atomic_write_text
@@ -278,13 +279,14 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("simulate", help="run one scenario and print its metrics")
     s.add_argument("scenario", help="bundled scenario name (see `antiswing scenarios`) or path "
                    "to a TOML file")
-    s.add_argument("--controller",
-                   choices=["adaptive", "active", "smc", "pd", "shaper", "mpc", "planner"],
-                   help="control law: adaptive (11)-(12), active (45), smc [36], pd, or a "
+    s.add_argument("--controller", metavar="NAME|FILE.py:Class|module:Class",
+                   help="control law: adaptive (11)-(12), active (45), smc [36], pd, a "
                    "baseline of docs/BASELINES.md (shaper: ZVD input shaping, mpc: linear "
                    "MPC with a hard rail bound, planner: tracked minimum-time plan; the last "
-                   "two need the [plan] extra); default: the scenario's controller.kind "
-                   "(adaptive in exp1)")
+                   "two need the [plan] extra), an installed controller's name, or your own "
+                   "(FILE.py:Class or package.module:Class: an antiswing.CompiledController "
+                   "or Controller subclass; its gains by --set controller.<name>.<gain>=V); "
+                   "default: the scenario's controller.kind (adaptive in exp1)")
     s.add_argument("--mode", choices=["sampled", "continuous"],
                    help="sampled: digital loop, force held over each control period; "
                    "continuous: controller inside the ODE; default: the scenario's "
@@ -346,7 +348,8 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("scenario", help="bundled scenario name or path to a TOML file")
     a.add_argument("--controllers", default="adaptive,active,smc", metavar="LIST",
                    help="comma-separated controllers, one crane each (adaptive, active, smc, "
-                   "pd); default: %(default)s")
+                   "pd, a baseline, or your own FILE.py:Class / module:Class); default: "
+                   "%(default)s")
     a.add_argument("--mode", choices=["sampled", "continuous"],
                    help="simulation mode; default: the scenario's simulation.mode")
     common(a)
@@ -364,8 +367,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="number of samples (plants), each run under every controller "
                    "(samples x controllers at most 1,000,000); required")
     c.add_argument("--controllers", default="adaptive,active,smc", metavar="LIST",
-                   help="comma-separated controllers (adaptive, active, smc, pd); default: "
-                   "%(default)s")
+                   help="comma-separated controllers (adaptive, active, smc, pd, or your own "
+                   "compiled law FILE.py:Class / module:Class / an installed name); "
+                   "default: %(default)s")
     c.add_argument("--vary", nargs="+", action="extend", default=[],
                    metavar="SECTION.KEY=LO:HI",
                    help="varied scenario keys and their ranges, in the key's unit (e.g. "

@@ -23,12 +23,13 @@ range (:class:`antiswing.errors.InputError`, one line).
 
 from __future__ import annotations
 
+import difflib
 import tomllib
 from importlib import resources
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
-from pydantic import BaseModel, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from .controllers import CONTROLLERS
 from .controllers.active import ActiveGains
@@ -49,6 +50,7 @@ from .params import (
     PlantParams,
     RailParams,
     SimulationSettings,
+    build,
     check_initial,
     format_validation_error,
 )
@@ -86,10 +88,26 @@ class PlannerSection(PlanBounds):
 BASELINES = ("shaper", "mpc", "planner")
 
 
-class ControllerSection(Frozen):
-    """``[controller]``: the default kind and the gains of every kind."""
+def _is_name(text: str) -> bool:
+    """A controller name: letters, digits, '-' and '_' (it keys [controller.<name>])."""
+    return bool(text) and len(text) <= 64 and all(ch.isalnum() or ch in "-_" for ch in text)
 
-    kind: Literal["pd", "adaptive", "active", "smc", "shaper", "mpc", "planner"] = "adaptive"
+
+class ControllerSection(Frozen):
+    """``[controller]``: the default kind and the gains of every kind.
+
+    ``kind`` is a built-in name, a baseline, a controller registered by an installed
+    package (entry-point group ``antiswing.controllers``), ``package.module:Class`` or
+    ``FILE.py:Class`` (a relative path is taken from the scenario file's folder).  The
+    gains of your own controller named ``my-pd`` go in ``[controller.my-pd]`` and are
+    validated by its gains model when it runs; a section whose name is close to a built-in
+    one (``[controller.adaptve]``) is refused as a likely typo.
+    """
+
+    model_config = ConfigDict(frozen=True, extra="allow", allow_inf_nan=False,
+                              validate_default=True)
+
+    kind: str = "adaptive"
     pd: PDGains = PDGains()
     adaptive: AdaptiveGains = AdaptiveGains()
     active: ActiveGains = ActiveGains()
@@ -97,6 +115,30 @@ class ControllerSection(Frozen):
     shaper: ShaperGains = ShaperGains()
     mpc: MPCGains = MPCGains()
     planner: PlannerSection = PlannerSection()
+
+    @model_validator(mode="after")
+    def _user_sections(self) -> ControllerSection:
+        kind = self.kind
+        builtin = (*type(self).model_fields.keys() - {"kind"},)
+        if not (kind in builtin or ":" in kind or _is_name(kind)):
+            raise ValueError(f"controller.kind = {kind!r}: must be one of "
+                             f"{', '.join(sorted(builtin))}, the name of an installed "
+                             "controller, package.module:Class or FILE.py:Class")
+        for name, value in (self.model_extra or {}).items():
+            close = difflib.get_close_matches(name, builtin, n=1, cutoff=0.75)
+            if close or not _is_name(name):
+                hint = f" (did you mean '{close[0]}'?)" if close else ""
+                raise ValueError(f"unknown key 'controller.{name}'{hint}: the sections are "
+                                 f"{', '.join(sorted(builtin))}, or [controller.<name>] for "
+                                 "your own controller of that name")
+            if not isinstance(value, dict):
+                raise ValueError(f"controller.{name} = {short_repr(value)}: must be a table "
+                                 f"of the gains of controller '{name}'")
+        return self
+
+    def gains_of(self, name: str) -> dict:
+        """The raw ``[controller.<name>]`` table of a user controller (empty if absent)."""
+        return dict((self.model_extra or {}).get(name, {}))
 
 
 class Scenario(Frozen):
@@ -147,17 +189,38 @@ class Scenario(Frozen):
         """The nominal model the controllers see."""
         return self.model.resolve(self.plant, self.friction)
 
-    def make_controller(self, kind: str | None = None):
-        """The built-in controller ``kind`` (default ``controller.kind``) with this
-        scenario's gains, nominal model and rail."""
+    def make_controller(self, kind=None):
+        """The controller ``kind`` (default ``controller.kind``) with this scenario's
+        gains, nominal model and rail.
+
+        ``kind`` is a built-in or baseline name, an installed controller's name,
+        ``package.module:Class``, ``FILE.py:Class`` or a controller class
+        (:func:`antiswing.laws.resolve_controller`).  A compiled controller takes its gains
+        from ``[controller.<its name>]``; a Python :class:`~antiswing.Controller` subclass
+        is called with that table as keyword arguments.
+        """
         kind = kind or self.controller.kind
-        if kind in BASELINES:
+        if isinstance(kind, str) and kind in BASELINES:
             return self._baseline(kind)
-        if kind not in CONTROLLERS:
-            raise InputError(f"controller kind = {short_repr(kind)}: must be one of "
-                             f"{', '.join((*CONTROLLERS, *BASELINES))}")
-        return CONTROLLERS[kind](model=self.model_params, rail=self.rail,
-                                 gains=getattr(self.controller, kind))
+        if isinstance(kind, str) and kind in CONTROLLERS:
+            return CONTROLLERS[kind](model=self.model_params, rail=self.rail,
+                                     gains=getattr(self.controller, kind))
+        from .controllers.base import BuiltinController
+        from .laws import resolve_controller
+
+        cls = resolve_controller(kind)
+        table = self.controller.gains_of(cls.name)
+        if issubclass(cls, BuiltinController):
+            return cls(model=self.model_params, rail=self.rail,
+                       gains=build(cls.gains_model, table, f"controller.{cls.name}"))
+        try:
+            return cls(**table)
+        except InputError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - the user's constructor: one line
+            raise InputError(f"controller '{cls.name}' ({cls.__qualname__}): cannot be built "
+                             f"from [controller.{cls.name}] = {short_repr(table)}: "
+                             f"{type(exc).__name__}: {short_repr(str(exc))}") from None
 
     def _baseline(self, kind: str):
         """A baseline of docs/BASELINES.md with this scenario's model, rail and start."""
@@ -295,6 +358,7 @@ def load_scenario(name_or_path: str | Path, overrides: dict[str, Any] | None = N
             raise InputError(f"scenario file '{path}': cannot be read ({exc})") from None
         data = _read_toml(text, f"scenario file '{path}'")
         data.setdefault("name", path.stem)
+        _anchor_file_reference(data, path.resolve().parent)
     else:
         names = ", ".join(bundled_scenarios())
         raise InputError(f"scenario '{name}' is neither a bundled scenario ({names}) nor an "
@@ -302,6 +366,17 @@ def load_scenario(name_or_path: str | Path, overrides: dict[str, Any] | None = N
     for key, value in _check_overrides(overrides).items():
         set_dotted(data, key, value)
     return scenario_from_dict(data)
+
+
+def _anchor_file_reference(data: dict[str, Any], folder: Path) -> None:
+    """A relative ``controller.kind = "laws.py:MyPD"`` is taken from the scenario file's
+    folder (made absolute here, before validation)."""
+    section = data.get("controller")
+    kind = section.get("kind") if isinstance(section, dict) else None
+    if isinstance(kind, str) and ":" in kind:
+        target, _, attr = kind.rpartition(":")
+        if target.endswith(".py") and not Path(target).is_absolute():
+            section["kind"] = f"{folder / target}:{attr}"
 
 
 def _check_overrides(overrides) -> dict[str, Any]:

@@ -76,13 +76,14 @@ def gain(default: float, *, gt=None, ge=None, lt=None, le=None, unit: str = "",
 
 
 def _compile(func, what: str):
-    from .._jit import kernel
+    # Not cached on disk by itself: numba's cache of a function is keyed on its file, and
+    # the same file imported under two module names (``--controller FILE.py:Class`` and a
+    # plain import) would load a cache entry that refers to the other name.  The loop
+    # generated for the law is cached (its copy of the law is compiled into it), so only a
+    # call of the kernel from Python compiles it, in a fraction of a second.
+    from numba import njit
 
     try:
-        return kernel(func)
-    except RuntimeError:  # "cannot cache function ...: no locator" (a notebook, a REPL)
-        from numba import njit
-
         return njit(error_model="numpy", nogil=True)(func)
     except Exception as exc:  # noqa: BLE001 - the user's function: one line
         raise InputError(f"{what}: cannot be compiled: {type(exc).__name__}: "
