@@ -314,3 +314,86 @@ def test_ctx_holds_the_rail_and_the_nominal_model(my_pd):
     np.testing.assert_array_equal(c.packed, np.r_[c.gains.k_p, c.gains.k_d, ctx])
     pr = pack_run(c, scen.plant, scen.friction, scen.rail, scen.initial, scen.simulation)
     assert pr.law is type(c)
+
+
+# ------------------------------------------------------------------ open loop (kind open-loop)
+
+def test_open_loop_law_is_piecewise_constant():
+    c = asw.OpenLoopController([0.5, 1.0, 2.0], [3.0, -4.0, 5.0])
+    z = np.zeros(0)
+    assert [c.law(t, np.zeros(4), z)[0] for t in (0.0, 0.4999, 0.5, 0.99, 1.0, 1.5, 2.0, 99.0)] \
+        == [0.0, 0.0, 3.0, 3.0, -4.0, -4.0, 5.0, 5.0]
+
+
+def test_open_loop_replay_of_a_closed_loop_run_reproduces_it_bit_for_bit():
+    """The forces the pd law applied at each sample, given back as an open-loop table
+    (breakpoints k T), drive the same plant through the same trajectory, bit for bit:
+    the same kernel and the same loop, only the law differs."""
+    scen = asw.load_scenario("exp1", {"simulation.t_final": 2.0})
+    closed = scen.simulate("pd")
+    T = scen.simulation.control_period
+    times = [k * T for k in range(len(closed.time))]
+    replay = scen.simulate(controller=asw.OpenLoopController(times, closed.force))
+    _same(replay, closed)
+
+
+def test_open_loop_from_toml_runs_in_simulate_and_campaign(tmp_path):
+    f = tmp_path / "push.toml"
+    f.write_text(textwrap.dedent("""
+        [simulation]
+        t_final = 1.0
+        [controller]
+        kind = "open-loop"
+        [[open_loop]]
+        time = 0.0
+        force = 5.0
+        [[open_loop]]
+        time = 0.5
+        force = -5.0
+        """))
+    r = asw.simulate_scenario(f)
+    assert r.controller == "open-loop"
+    assert r.force[0] == 5.0 and r.force[-1] == -5.0
+    assert r.metrics["max_abs_force"] == 5.0
+    camp = asw.run_campaign(f, n=3, out=tmp_path / "c", controllers="open-loop,pd",
+                            vary={"plant.payload_mass": (0.5, 3.0)}, figures=False)
+    df = camp.to_pandas()
+    row = df[(df.controller == "open-loop") & (df["sample"] == 0)].iloc[0]
+    single = asw.load_scenario(f, {"plant.payload_mass": float(row["plant.payload_mass"]),
+                                   "simulation.seed": int(row["seed"])}).simulate(record=False)
+    assert row["final_error"] == single.metrics["final_error"]
+
+
+@pytest.mark.parametrize("overrides, message", [
+    ({"controller.kind": "open-loop"}, r"needs \[\[open_loop\]\] breakpoints"),
+])
+def test_open_loop_bad_input(overrides, message):
+    with pytest.raises(InputError, match=message):
+        asw.load_scenario("exp1", overrides)
+
+
+def test_open_loop_bad_tables(tmp_path):
+    f = tmp_path / "bad.toml"
+    f.write_text("[[open_loop]]\ntime = 1.0\nforce = 1.0\n[[open_loop]]\ntime = 1.0\n"
+                 "force = 2.0\n")
+    with pytest.raises(InputError, match=r"open_loop\.time = \[1\.0, 1\.0\]: .*strictly "
+                                         r"increasing"):
+        asw.load_scenario(f)
+    with pytest.raises(InputError, match=r"must be >= 0 and strictly increasing"):
+        asw.OpenLoopController([0.0, -1.0], [1.0, 2.0])
+    with pytest.raises(InputError, match=r"same length"):
+        asw.OpenLoopController([0.0, 1.0], [1.0])
+
+
+def test_python_controller_in_a_campaign_equals_the_compiled_law(tmp_path):
+    """A Python controller runs in a campaign through worker processes; with the same law
+    as the built-in pd, its rows equal the compiled pd's, bit for bit."""
+    camp = asw.run_campaign("exp1", n=3, out=tmp_path / "c",
+                            controllers=f"pd,{PY_EXAMPLE}:PythonPD",
+                            vary={"plant.payload_mass": (0.5, 3.0)}, t_final=1.0,
+                            figures=False)
+    df = camp.to_pandas()
+    a = df[df.controller == "pd"].drop(columns=["controller"]).reset_index(drop=True)
+    b = df[df.controller == "python-pd"].drop(columns=["controller"]).reset_index(drop=True)
+    assert len(b) == 3
+    assert a.equals(b)

@@ -42,7 +42,7 @@ _LAZY = {
     "CTX_PIVOT_DAMPING": ".controllers.compiled",
     "CTX_SMOOTHING": ".controllers.compiled",
     "N_CTX": ".controllers.compiled",
-    "resolve_controller": ".laws",
+    "resolve_controller": ".laws", "OpenLoopController": ".controllers.open_loop",
 }
 
 __all__ = [
@@ -51,6 +51,7 @@ __all__ = [
         "CTX_TARGET", "CTX_LIMIT", "CTX_DISTANCE", "CTX_TROLLEY_MASS", "CTX_PAYLOAD_MASS",
         "CTX_ROPE_LENGTH", "CTX_GRAVITY", "CTX_PIVOT_DAMPING", "CTX_SMOOTHING", "N_CTX"),
     "Disturbance", "FrictionParams", "InitialParams", "InputError", "ModelParams",
+    "OpenLoopController",
     "PDController", "PlantParams", "RailParams", "SMCController", "Scenario",
     "SimulationResult", "SimulationSettings", "as_nlsys", "bundled_scenarios",
     "closed_loop_eigenvalues", "linearize", "load_scenario", "lqr_gains", "plot",

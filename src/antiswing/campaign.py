@@ -37,6 +37,7 @@ freezes it to the base scenario's resolved value before varying the plant.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import io
 import itertools
@@ -374,13 +375,9 @@ def _campaign_controller(ref: str) -> tuple[str, str]:
     from .controllers import CONTROLLERS
     from .laws import resolve_controller
 
-    if ref in CONTROLLERS:
+    if ref in CONTROLLERS or ref == "open-loop":
         return ref, ref
     cls = resolve_controller(ref)
-    if not cls.is_compiled():
-        raise InputError(f"--controllers: {ref!r} ({cls.__qualname__}) is a Python "
-                         "controller; campaigns run compiled laws (the built-ins and "
-                         "antiswing.CompiledController subclasses); run it with simulate")
     target, sep, attr = ref.rpartition(":")
     if sep and target.endswith(".py"):
         ref = f"{Path(target).resolve()}:{attr}"
@@ -561,13 +558,81 @@ def pack_chunk(task: ChunkTask) -> list:
     bit.
     """
     scenario_of = _Overrider(task.base)
+    python = _python_refs(task.controllers)
     runs = []
     for j in range(task.size):
         ov = sample_overrides(task.keys, task.integer, task.values[j], task.seeds[j])
         scen = scenario_of(task.first + j, ov)
         for kind in task.controllers:
-            runs.append(scen.packed(kind))
+            runs.append(PythonRun(scen, kind) if kind in python else scen.packed(kind))
     return runs
+
+
+@dataclass(frozen=True)
+class PythonRun:
+    """One run of a Python controller (no compiled law): the sample's scenario and the
+    controller's reference; run by :func:`antiswing.engine.simulate`'s Python loop, in a
+    worker process, with the same scenario (and seed) as the compiled runs beside it."""
+
+    scenario: Any
+    ref: str
+
+
+def _python_refs(refs) -> frozenset:
+    """The references among ``refs`` that name Python (not compiled) controllers."""
+    from .controllers import CONTROLLERS
+    from .laws import resolve_controller
+
+    return frozenset(r for r in refs if r not in CONTROLLERS and r != "open-loop"
+                     and not resolve_controller(r).is_compiled())
+
+
+def python_run(run: PythonRun):
+    """(accumulator, (status, reason, instants)) of a :class:`PythonRun` (metrics only):
+    the same accumulator and codes as a compiled run's row."""
+    from .engine import STATUS_NAMES
+
+    scen = run.scenario
+    r = scen.simulate(controller=scen.make_controller(run.ref), record=False)
+    return (r.info["accumulator"],
+            (STATUS_NAMES.index(r.status), r.info["reason"], r.info["instants"]))
+
+
+def run_mixed(runs: list, pool=None) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`antiswing.engine.run_packed` over the compiled runs of ``runs`` and
+    :func:`python_run` over its :class:`PythonRun` (in ``pool``, an executor, when given),
+    assembled in the order of ``runs``."""
+    from .engine import run_packed
+    from .metrics import N_METRICS
+
+    compiled = [i for i, r in enumerate(runs) if not isinstance(r, PythonRun)]
+    python = [i for i, r in enumerate(runs) if isinstance(r, PythonRun)]
+    if not python:
+        return run_packed(runs)
+    ACC = np.zeros((len(runs), N_METRICS))
+    STATUS = np.zeros((len(runs), 3), dtype=np.int64)
+    if compiled:
+        acc, st = run_packed([runs[i] for i in compiled])
+        ACC[compiled] = acc
+        STATUS[compiled] = st
+    items = [runs[i] for i in python]
+    results = pool.map(python_run, items) if pool is not None else map(python_run, items)
+    for i, (acc, st) in zip(python, results, strict=True):
+        ACC[i] = acc
+        STATUS[i] = st
+    return ACC, STATUS
+
+
+def _python_pool(refs):
+    """Worker processes for the Python controllers of a campaign (None if it has none)."""
+    if not _python_refs(refs):
+        return None
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
+    return ProcessPoolExecutor(max_workers=os.cpu_count() or 1,
+                               mp_context=multiprocessing.get_context(method))
 
 
 def execute_chunk(task: ChunkTask) -> dict:
@@ -580,12 +645,10 @@ def execute_chunk(task: ChunkTask) -> dict:
         from :func:`antiswing.engine.run_packed`, rows sample-major; ``pack_s`` and
         ``run_s`` [s] wall times; ``host``.
     """
-    from .engine import run_packed
-
     t0 = time.perf_counter()
     runs = pack_chunk(task)
     t1 = time.perf_counter()
-    acc, status = run_packed(runs)
+    acc, status = run_mixed(runs)  # Python controllers run inline on the worker
     t2 = time.perf_counter()
     return {"index": task.index, "acc": acc, "status": status, "pack_s": t1 - t0,
             "run_s": t2 - t1, "host": socket.gethostname()}
@@ -604,8 +667,8 @@ def _tasks(spec: CampaignSpec, design: Design, chunk: int, indices) -> list[Chun
 
 def _run_local(tasks, on_result) -> None:
     """Run chunks in this process: the next chunk is packed in a thread while the compiled
-    kernel (which releases the GIL and uses every core) runs the current one."""
-    from .engine import run_packed
+    kernel (which releases the GIL and uses every core) runs the current one; the runs of
+    Python controllers go to worker processes (one per core)."""
 
     def pack(task):
         t0 = time.perf_counter()
@@ -613,13 +676,15 @@ def _run_local(tasks, on_result) -> None:
         return runs, time.perf_counter() - t0
 
     host = socket.gethostname()
-    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="antiswing-pack") as pool:
+    workers = _python_pool(tasks[0].controllers) if tasks else None
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="antiswing-pack") as pool, \
+            (workers or contextlib.nullcontext()):
         pending = pool.submit(pack, tasks[0]) if tasks else None
         for j, task in enumerate(tasks):
             runs, pack_s = pending.result()
             pending = pool.submit(pack, tasks[j + 1]) if j + 1 < len(tasks) else None
             t0 = time.perf_counter()
-            acc, status = run_packed(runs)
+            acc, status = run_mixed(runs, workers)
             run_s = time.perf_counter() - t0
             del runs
             on_result(task, {"index": task.index, "acc": acc, "status": status,
@@ -1522,7 +1587,12 @@ def _execute(spec, design, out, tasks, done, n_chunks, chunk_size, client, dask,
     bar = _progress(spec, progress)
 
     with bar:
-        tid = bar.add_task("campaign", total=spec.n,
+        python = sorted(label for label, ref in zip(spec.controllers, spec.controller_refs,
+                                                    strict=True)
+                        if ref in _python_refs(spec.controller_refs))
+        # a Python controller is ~25x slower per run than a compiled law: say so
+        label = "campaign" + (f" ({', '.join(python)}: Python, slower)" if python else "")
+        tid = bar.add_task(label, total=spec.n,
                            completed=sum(rows_of(c) for c in done) // nc)
 
         def on_result(task: ChunkTask, res: dict) -> None:

@@ -426,7 +426,18 @@ def bind_controller(controller, rail, model, plant: PlantParams, friction: Frict
     rail = None if rail is None else _arg(rail, RailParams, "rail")
     model = None if model is None else _arg(model, ModelParams, "model")
     if not isinstance(controller, BuiltinController):
-        return controller, rail if rail is not None else RailParams()
+        rail = rail if rail is not None else RailParams()
+        bind = getattr(controller, "bind", None)
+        if bind is not None:  # a Python controller that takes the run's rail and model
+            if model is None:
+                model = ModelParams(**plant.model_dump(), smoothing=friction.smoothing)
+            bound = bind(rail=rail, model=model)
+            if not isinstance(bound, Controller):
+                raise InputError(f"controller '{controller.name}' "
+                                 f"({type(controller).__name__}).bind(rail, model) returned "
+                                 f"{short_repr(bound)}: it must return a Controller")
+            controller = bound
+        return controller, rail
     new_rail = new_model = None
     if controller.rail_given:
         if rail is not None and rail != controller.rail:
@@ -664,6 +675,7 @@ def _simulate_sampled(controller, plant, friction, rail, initial, settings, dist
         status=STATUS_NAMES[status], message=_status_message(status, reason, t_stop),
         mode="sampled", controller=controller.name, rail=rail,
         info={"internal_final": z_final, "accumulator": acc, "periods": int(n),
+              "reason": int(reason), "instants": int(done),
               "telemetry_units": _telemetry_units(controller)})
 
 

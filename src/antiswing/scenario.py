@@ -141,6 +141,13 @@ class ControllerSection(Frozen):
         return dict((self.model_extra or {}).get(name, {}))
 
 
+class OpenLoopPoint(Frozen):
+    """One ``[[open_loop]]`` breakpoint: the force from ``time`` to the next breakpoint."""
+
+    time: float = Field(ge=0, description="[s]")
+    force: float = Field(description="[N]")
+
+
 class Scenario(Frozen):
     """A complete, validated simulation scenario."""
 
@@ -158,10 +165,18 @@ class Scenario(Frozen):
     sensors: SensorParams = SensorParams()
     timing: TimingParams = TimingParams()
     guard: GuardParams = GuardParams()
+    open_loop: tuple[OpenLoopPoint, ...] = ()
 
     @model_validator(mode="after")
     def _consistent(self) -> Scenario:
         check_initial(self.rail, self.initial)
+        times = [p.time for p in self.open_loop]
+        if any(b <= a for a, b in zip(times, times[1:], strict=False)):
+            raise ValueError(f"open_loop.time = {short_repr(times)}: the breakpoints must be "
+                             "strictly increasing")
+        if self.controller.kind == "open-loop" and not self.open_loop:
+            raise ValueError("controller.kind = 'open-loop' needs [[open_loop]] breakpoints "
+                             "(time = ..., force = ...)")
         T = self.simulation.control_period
         if not self.timing.jitter < T:
             raise ValueError(f"timing.jitter = {self.timing.jitter!r}: must be < "
@@ -200,6 +215,15 @@ class Scenario(Frozen):
         is called with that table as keyword arguments.
         """
         kind = kind or self.controller.kind
+        if isinstance(kind, str) and kind == "open-loop":
+            from .controllers.open_loop import OpenLoopController
+
+            if not self.open_loop:
+                raise InputError("controller 'open-loop': the scenario has no [[open_loop]] "
+                                 "breakpoints (time = ..., force = ...)")
+            return OpenLoopController([p.time for p in self.open_loop],
+                                      [p.force for p in self.open_loop],
+                                      model=self.model_params, rail=self.rail)
         if isinstance(kind, str) and kind in BASELINES:
             return self._baseline(kind)
         if isinstance(kind, str) and kind in CONTROLLERS:

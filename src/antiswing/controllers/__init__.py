@@ -4,6 +4,8 @@ baseline, and the protocol for your own."""
 from .active import ActiveController, ActiveGains, closed_loop_eigenvalues, lqr_gains
 from .adaptive import AdaptiveController, AdaptiveGains
 from .base import BuiltinController, Controller
+from .compiled import CompiledController, gain
+from .open_loop import OpenLoopController
 from .pd import PDController, PDGains
 from .smc import SMCController, SMCGains
 
@@ -17,6 +19,7 @@ CONTROLLERS = {
 
 __all__ = [
     "CONTROLLERS", "ActiveController", "ActiveGains", "AdaptiveController", "AdaptiveGains",
-    "BuiltinController", "Controller", "PDController", "PDGains", "SMCController", "SMCGains",
-    "closed_loop_eigenvalues", "lqr_gains",
+    "BuiltinController", "CompiledController", "Controller", "OpenLoopController",
+    "PDController", "PDGains", "SMCController", "SMCGains",
+    "closed_loop_eigenvalues", "gain", "lqr_gains",
 ]

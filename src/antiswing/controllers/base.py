@@ -137,6 +137,12 @@ class Controller(LawModule):
         """Telemetry row (``telemetry_names``); ``plant`` is the packed true plant."""
         return np.zeros(len(self.telemetry_names))
 
+    # A Python controller that needs the run's rail (its target x_f, limit chi) or nominal
+    # model defines ``bind(self, rail, model) -> Controller`` (a configured copy): the
+    # engine calls it before the run with the scenario's RailParams and ModelParams, the
+    # same source of truth the compiled laws get.  (Not defined here: a controller without
+    # it is run as it is.)
+
     def step(self, t: float, state, dt: float) -> float:
         """One sampled-mode call: F from the current internal state, then advance it."""
         force, rate = self.law(t, np.asarray(state, dtype=float), self.internal)
