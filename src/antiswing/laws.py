@@ -16,6 +16,7 @@ Nothing lists the laws: a law is a class with kernels, wherever it is defined.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib
 import importlib.util
@@ -38,6 +39,8 @@ _REGISTRY: dict[str, type] = {}
 #: key -> the generated loop module.
 _LOOPS: dict[str, object] = {}
 _PACKAGE_HASH: list[str] = []
+#: (reference, base folder) -> the class it resolved to, in this process.
+_RESOLVED: dict = {}
 _FALLBACK_DIR: list[Path] = []
 
 _BEGIN = "# LAW-BINDING-BEGIN"
@@ -182,7 +185,10 @@ def _load_file_module(path: Path, ref: str):
     return mod
 
 
+@functools.lru_cache(maxsize=1)
 def _entry_points() -> dict:
+    """The installed controllers (scanned once per process: a scan reads every
+    distribution's metadata, ~10 ms, and a campaign resolves its controllers per sample)."""
     from importlib.metadata import entry_points
 
     try:
@@ -222,6 +228,17 @@ def resolve_controller(ref, base_dir: Path | None = None) -> type:
     from .controllers import CONTROLLERS
     from .controllers.base import Controller
 
+    if isinstance(ref, str):
+        hit = _RESOLVED.get((ref, base_dir))
+        if hit is not None:  # a campaign resolves its controllers once per sample
+            return hit
+    cls = _resolve(ref, base_dir, CONTROLLERS, Controller)
+    if isinstance(ref, str):
+        _RESOLVED[(ref, base_dir)] = cls
+    return cls
+
+
+def _resolve(ref, base_dir, CONTROLLERS, Controller):
     if isinstance(ref, type):
         cls = ref
         label = cls.__qualname__
@@ -234,8 +251,8 @@ def resolve_controller(ref, base_dir: Path | None = None) -> type:
         label = ref
         if ref in CONTROLLERS:
             return CONTROLLERS[ref]
-        eps = _entry_points()
         if ":" not in ref:
+            eps = _entry_points()
             if ref in eps:
                 try:
                     cls = eps[ref].load()
