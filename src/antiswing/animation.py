@@ -474,7 +474,9 @@ def animate_cli(args) -> int:
     ----------
     args : argparse.Namespace
         ``scenario``, ``controllers`` (comma-separated), ``mode``, ``t_final``, ``seed``,
-        ``set`` (overrides), ``fps`` [1/s] and ``out`` (FILE.gif or FILE.mp4).
+        ``set`` (overrides), ``guard`` and ``guard_force_limit`` [N] (the guard's rule:
+        :func:`antiswing.guard.guard_overrides`), ``fps`` [1/s] and ``out`` (FILE.gif or
+        FILE.mp4).
 
     Returns
     -------
@@ -496,13 +498,17 @@ def animate_cli(args) -> int:
     kinds = parse_controllers(args.controllers)
     scen = load_scenario(args.scenario, overrides_from_args(args))
     fr = scen.friction
+    from .guard import guard_label
+
+    guarded = guard_label(scen)  # a guarded run says so with its force bound
     # the temporary file beside --out is created before the runs: an unwritable place is
     # refused before anything is computed
     with StagedFile(out, "--out", overwrite=overwrite) as staged:
         results = [scen.simulate(k) for k in kinds]
         info = _render(results, staged.path, fps,
                        f"{scen.name}, {scen.simulation.mode} mode, "
-                       f"f_r0 = {fr.static:g} N, k_r = {fr.quadratic:g} N s²/m²")
+                       f"f_r0 = {fr.static:g} N, k_r = {fr.quadratic:g} N s²/m²"
+                       + (f", {guarded}" if guarded else ""))
         staged.commit()
     print(f"wrote {out} ({info['frames']} frames at {fps:g} fps, {info['width']}x"
           f"{info['height']} px, {info['seconds']:.1f} s)")

@@ -326,7 +326,16 @@ def build_spec(scenario, n: int, controllers="adaptive,active,smc", vary=(),
         fixed["simulation.t_final"] = float(t_final)
     if mode is not None:
         fixed["simulation.mode"] = mode
-    base = load_scenario(scenario, fixed)
+    # a guarded campaign that varies a force limit needs none of its own: every sample sets
+    # it, and the base stands in with the range's low end (the guard's rule needs a bound)
+    probe = dict(fixed)
+    if fixed.get("guard.enabled") is True:
+        for item in vary:
+            key, lo = ((item.key, float(item.low)) if isinstance(item, VarySpec)
+                       else parse_vary_item(str(item))[:2])
+            if key in ("drive.force_limit", "guard.force_limit") and key not in fixed:
+                probe[key] = lo
+    base = load_scenario(scenario, probe)
     if base.simulation.mode != "sampled":
         raise InputError(f"scenario '{base.name}' has simulation.mode = "
                          f"'{base.simulation.mode}': campaigns run the compiled sampled loop "
@@ -335,8 +344,8 @@ def build_spec(scenario, n: int, controllers="adaptive,active,smc", vary=(),
     varied = {v.key for v in vary_specs}
     for key in fixed:
         if key in varied:
-            raise InputError(f"--vary {key}: the key is also fixed by --set/--t-final/--mode; "
-                             "drop one of them")
+            raise InputError(f"--vary {key}: the key is also fixed by --set/--t-final/--mode"
+                             "/--guard-force-limit; drop one of them")
     # freeze the nominal model: a [model] key left to default would follow the varied plant
     model = base.model_params.model_dump()
     freeze = {f"model.{k}": v for k, v in model.items()
@@ -847,6 +856,37 @@ def repeats_note(spec: CampaignSpec) -> str | None:
             "Wilson interval counts repeats, not independent plants")
 
 
+def campaign_guard(spec: CampaignSpec, design: Design) -> dict | None:
+    """The rail guard of a campaign's runs, as every guarded output states it
+    (:func:`antiswing.guard.guard_info`), or None when the guard is off.
+
+    With a force limit varied (``--vary drive.force_limit=...``) each sample has its own
+    bound: ``force_limit`` is then the smallest and ``force_limit_max`` the largest, and
+    the label names the range.
+    """
+    from .guard import guard_info
+
+    info = guard_info(spec.base)
+    if info is None:
+        return None
+    varied = [k for k in ("drive.force_limit", "guard.force_limit") if k in design.keys]
+    if not varied:
+        return info
+
+    def column(key, fixed):
+        if key in design.keys:
+            return design.values[:, design.keys.index(key)].astype(float)
+        return np.full(design.n, np.nan if fixed is None else float(fixed))
+
+    # F_b per sample: the smaller of the two limits that are set (antiswing.guard.force_bound)
+    f_b = np.fmin(column("drive.force_limit", spec.base.drive.force_limit),
+                  column("guard.force_limit", spec.base.guard.force_limit))
+    lo, hi = float(f_b.min()), float(f_b.max())
+    return {"enabled": True, "force_limit": lo, "force_limit_max": hi,
+            "label": f"guard on, |F| <= F_b, F_b = {lo:g} ... {hi:g} N per sample "
+                     f"({' and '.join(varied)} varied)"}
+
+
 def summarize_campaign(spec: CampaignSpec, design: Design, table) -> dict:
     """Statistics of a finished campaign (the content of ``summary.json``).
 
@@ -927,6 +967,7 @@ def summarize_campaign(spec: CampaignSpec, design: Design, table) -> dict:
             "periods_per_run": spec.periods_per_run,
             "design_sha256": design.sha256,
             "note": repeats_note(spec),
+            "guard": campaign_guard(spec, design),
         },
         "controllers": per,
         "paired": pairs,
@@ -1001,6 +1042,8 @@ def summary_markdown(summary: dict) -> str:
               f"{c['control_period']:g} s.", ""]
     if c.get("note"):
         lines += [c["note"][0].upper() + c["note"][1:], ""]
+    if c.get("guard"):
+        lines += [f"Every run with the rail guard: {c['guard']['label']}.", ""]
     lines += ["## Rail violations (|x| >= chi at some point)", "",
               "| controller | violated | rate | 95% CI (Wilson) | ok | diverged | "
               "solver_failed |", "|---|---:|---:|---|---:|---:|---:|"]
@@ -1096,8 +1139,9 @@ def _robust_limits(values: np.ndarray):
     return a, b, int(np.sum((values < a) | (values > b)))
 
 
-def plot_ecdfs(spec: CampaignSpec, table, path: Path) -> None:
-    """ECDFs of the main metrics and of rail_margin, one curve per controller.
+def plot_ecdfs(spec: CampaignSpec, table, path: Path, guard: str | None = None) -> None:
+    """ECDFs of the main metrics and of rail_margin, one curve per controller (``guard``:
+    the guard's label for the title, :func:`campaign_guard`).
 
     A run where a metric does not exist (never settled, ...) counts in the denominator,
     so such a curve ends below 1; the legend gives that share.
@@ -1143,7 +1187,8 @@ def plot_ecdfs(spec: CampaignSpec, table, path: Path) -> None:
         # "best" scans every vertex: affordable up to a few thousand samples
         ax.legend(fontsize=8, loc="best" if n <= 5000 else "lower right")
     fig.suptitle(f"{spec.base.name}: {n} paired samples"
-                 + (f", varied {', '.join(spec.keys)}" if spec.keys else ""), fontsize=11)
+                 + (f", varied {', '.join(spec.keys)}" if spec.keys else "")
+                 + (f"; {guard}" if guard else ""), fontsize=11)
     fig.tight_layout()
     _save(fig, path)
     plt.close(fig)
@@ -1205,7 +1250,9 @@ def plot_violation_map(spec: CampaignSpec, design: Design, table, summary: dict,
         axes[0, 0].set_ylabel("rail_margin = min(upper, lower) [mm]" + note)
         what = f"{kx} and the worst rail margin"
     axes[0, 0].legend(fontsize=8, loc="best" if n <= 5000 else "lower right", markerscale=2)
-    fig.suptitle(f"{spec.base.name}: rail violations over {what}", fontsize=10)
+    guard = summary["campaign"].get("guard")
+    fig.suptitle(f"{spec.base.name}: rail violations over {what}"
+                 + (f"; {guard['label']}" if guard else ""), fontsize=10)
     fig.tight_layout()
     _save(fig, path)
     plt.close(fig)
@@ -1522,8 +1569,11 @@ def _execute(spec, design, out, tasks, done, n_chunks, chunk_size, client, dask,
     if not np.array_equal(table.column("sample").to_numpy(), expect):
         raise RuntimeError("campaign chunks do not add up to the design (a chunk is missing "
                            "or duplicated)")
+    guard = campaign_guard(spec, design)
     table = table.replace_schema_metadata({"antiswing.format": FORMAT,
-                                           "antiswing.design": sha})
+                                           "antiswing.design": sha,
+                                           "antiswing.guard": guard["label"] if guard
+                                           else "off"})
     atomic_write_bytes(out / "results.parquet", _parquet_bytes(table))
     atomic_write_bytes(out / "results.csv", _csv_bytes(table.replace_schema_metadata(None)))
     pool.release_unused()
@@ -1533,7 +1583,8 @@ def _execute(spec, design, out, tasks, done, n_chunks, chunk_size, client, dask,
     atomic_write_text(out / "summary.md", summary_markdown(summary))
     t_fig = time.perf_counter()
     if figures:
-        plot_ecdfs(spec, table, out / "figures" / "ecdf.png")
+        plot_ecdfs(spec, table, out / "figures" / "ecdf.png",
+                   guard=guard["label"] if guard else None)
         plot_violation_map(spec, design, table, summary, out / "figures" / "violation_map.png")
     fig_s = time.perf_counter() - t_fig
     worst = keep_worst_runs(spec, design, table, out, keep_worst) if keep_worst else []
@@ -1636,8 +1687,11 @@ def campaign_cli(args) -> int:
     for item in args.set or ():
         k, v = parse_assignment(item)
         overrides[k] = v
-    if getattr(args, "guard", False):  # as `antiswing simulate --guard`
-        overrides["guard.enabled"] = True
+    # --guard [--guard-force-limit N]: the guard's one rule, as in every command
+    from .guard import guard_overrides
+
+    overrides.update(guard_overrides(bool(getattr(args, "guard", False)),
+                                     getattr(args, "guard_force_limit", None), overrides))
     spec = build_spec(args.scenario, n=args.n, controllers=args.controllers,
                       vary=args.vary or (), sampler=args.sampler, seed=args.seed,
                       overrides=overrides, t_final=args.t_final,
@@ -1660,7 +1714,8 @@ def campaign_cli(args) -> int:
     if s["campaign"].get("note"):
         print(f"antiswing: {s['campaign']['note']}")
     print(f"{spec.n} samples x {len(spec.controllers)} controllers "
-          f"({res.run['wall_s']:.1f} s, {res.run['chunks']['resumed']} chunks resumed)")
+          f"({res.run['wall_s']:.1f} s, {res.run['chunks']['resumed']} chunks resumed)"
+          + (f", {s['campaign']['guard']['label']}" if s["campaign"].get("guard") else ""))
     for name, d in s["controllers"].items():
         v = d["violation"]
         print(f"  {name:10s} left the rail in {v['count']:6d}/{d['runs']} runs: "

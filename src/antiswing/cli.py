@@ -112,6 +112,7 @@ def json_dumps(obj) -> str:
 
 
 def cmd_simulate(args) -> int:
+    from .guard import guard_info, guard_label
     from .scenario import load_scenario
 
     scen = load_scenario(args.scenario, overrides_from_args(args))
@@ -127,7 +128,8 @@ def cmd_simulate(args) -> int:
     with stage or _nothing():
         # trajectories are kept only when they are written (--json alone needs the metrics)
         result = scen.simulate(kind, record=stage is not None)
-        summary = {"scenario": scen.name, **result.summary()}
+        # a guarded run says so with its force bound (antiswing.guard.guard_info)
+        summary = {"scenario": scen.name, **result.summary(), "guard": guard_info(scen)}
         if stage is not None:
             from .io import atomic_write_text
 
@@ -138,11 +140,14 @@ def cmd_simulate(args) -> int:
     if args.json:
         print(json_dumps(summary))
     else:
-        print_metrics(summary, f"{scen.name} / {kind} / {result.mode}")
+        label = guard_label(scen)
+        print_metrics({k: v for k, v in summary.items() if k != "guard"},
+                      f"{scen.name} / {kind} / {result.mode}" + (f"\n{label}" if label else ""))
         from .params import initial_state
 
         x_start = float(initial_state(scen.rail, scen.initial)[0])
-        print(arrival_line(result.metrics, x_start, result.rail.target))
+        print(arrival_line(result.metrics, x_start, result.rail.target)
+              + (f"; {label}" if label else ""))
         if stage is not None:
             print(f"wrote {Path(args.out) / stem}.png, .csv and .json")
     return EXIT_OK if result.status == "ok" else EXIT_FAILED
@@ -223,7 +228,8 @@ def cmd_reproduce(args) -> int:
     from .reproduce import run_reproduce
 
     return run_reproduce(out=args.out, mode=args.mode, t_final=args.t_final,
-                         guard=args.guard, overwrite=args.overwrite)
+                         guard=args.guard, guard_force_limit=args.guard_force_limit,
+                         overwrite=args.overwrite)
 
 
 def cmd_animate(args) -> int:
@@ -270,6 +276,18 @@ def build_parser() -> argparse.ArgumentParser:
         if seed:
             sp.add_argument("--seed", type=_seed, metavar="N", help=seed_help)
 
+    def guard(sp, what="the run", guard_help=None):
+        # the same two options, with the same rule (antiswing.guard), in every command
+        sp.add_argument("--guard", action="store_true",
+                        help=guard_help or f"run {what} with the rail guard (sampled mode; "
+                        "docs/GUARD.md); it needs a drive force limit: the scenario's "
+                        "[drive] force_limit or --guard-force-limit, else refused; "
+                        "default: off")
+        sp.add_argument("--guard-force-limit", type=_positive_float("--guard-force-limit"),
+                        metavar="N", help="drive force limit of the guarded run [N] (the "
+                        "same as --set drive.force_limit=N; only with --guard); default: "
+                        "the scenario's [drive] force_limit (none in the bundled scenarios)")
+
     def overwrite(sp, what="the outputs of an earlier run in DIR"):
         sp.add_argument("--overwrite", action="store_true",
                         help=f"replace {what} (the files this command writes; other files "
@@ -290,9 +308,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "continuous: controller inside the ODE; default: the scenario's "
                    "simulation.mode (sampled)")
     common(s)
-    s.add_argument("--guard", action="store_true",
-                   help="enable the rail guard ([guard] in the scenario; sampled mode); "
-                   "default: off")
+    guard(s)
     s.add_argument("--out", metavar="DIR", help="also write a PNG, the CSV and a JSON "
                    "summary into DIR (created); default: write nothing")
     overwrite(s, "earlier SCENARIO_CONTROLLER_MODE.{png,csv,json} files in DIR")
@@ -336,9 +352,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="simulation mode of the runs; default: %(default)s")
     r.add_argument("--t-final", type=_positive_float("--t-final"), metavar="S",
                    help="simulated horizon [s]; default: each scenario's (15 s)")
-    r.add_argument("--guard", action="store_true",
-                   help="sampled runs with the rail guard (50 N drive limit where unset); "
-                   "default: off")
+    guard(r, "the sampled runs (continuous mode has no digital loop to guard)")
     overwrite(r)
     r.set_defaults(func=cmd_reproduce)
 
@@ -353,6 +367,7 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--fps", type=_positive_float("--fps"), default=25.0, metavar="FPS",
                    help="frames per second of the animation [1/s] (simulated time runs in "
                    "real time); default: %(default)g")
+    guard(a, "every controller")
     a.add_argument("--out", required=True, metavar="FILE.gif|FILE.mp4",
                    help="animation file (.mp4 needs ffmpeg: the [video] extra); required")
     overwrite(a, "an existing FILE")
@@ -396,8 +411,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--chunk", type=int, default=None, metavar="SAMPLES",
                    help="samples per checkpoint chunk; default: automatic (about 2.5e7 "
                    "controller periods per chunk, at most 5000 samples)")
-    c.add_argument("--guard", action="store_true", help="run every sample with the rail "
-                   "guard; default: off")
+    guard(c, "every sample")
     c.set_defaults(func=cmd_campaign)
 
     st = sub.add_parser("study", help="studies built on paired campaigns")
@@ -412,8 +426,9 @@ def build_parser() -> argparse.ArgumentParser:
     dg.add_argument("--factors", metavar="LIST",
                     help="comma-separated subset of: rate, force_limit, encoder, delay, "
                     "jitter, friction; default: all of them")
-    dg.add_argument("--guard", action="store_true", help="also run every level with the "
-                    "rail guard; default: off")
+    guard(dg, guard_help="also run every level with the rail guard, both arms on the same "
+          "drive; it needs a drive force limit: the scenario's [drive] force_limit or "
+          "--guard-force-limit (used where a level sets none), else refused; default: off")
     common(dg, seed_help="campaign seed, the same for every level (paired levels), "
            "integer >= 0; default: 0")
     overwrite(dg, "an earlier study in DIR")

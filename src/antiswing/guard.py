@@ -132,6 +132,120 @@ class GuardParams(Frozen):
         return self
 
 
+# ---------------------------------------------------------------- switching the guard on
+#
+# The one rule of every command (simulate, animate, campaign, study, reproduce) and of
+# the Python API: the guard needs a force limit, and there is no hidden default.
+#
+# * ``--guard`` switches it on (``guard.enabled = true``).
+# * Its braking force F_b is the drive's ``force_limit`` (or ``guard.force_limit`` when
+#   the drive is unlimited; the smaller when both are set): :func:`force_bound`.
+# * ``--guard-force-limit N`` [N] sets the drive's force limit of the guarded run, exactly
+#   as ``--set drive.force_limit=N`` (bit-identical runs); it needs ``--guard``.
+# * A guarded scenario without either limit is refused with one line that names the fix
+#   (:func:`missing_bound_message`), before anything runs or is written.
+# * Every output of a guarded run says so with its bound: :func:`guard_label`.
+
+#: The option that gives the guard its force limit, the same in every command.
+FORCE_LIMIT_OPTION = "--guard-force-limit"
+
+
+def force_bound(guard: GuardParams, drive) -> float | None:
+    """The guard's braking force F_b [N], or None when it has none (it cannot run).
+
+    F_b is ``drive.force_limit``; ``guard.force_limit`` when the drive is unlimited (the
+    guard then clips every command to +-F_b); the smaller of the two when both are set.
+    """
+    limits = [f for f in (guard.force_limit, drive.force_limit) if f is not None]
+    return min(limits) if limits else None
+
+
+def missing_bound_message(name: str | None = None) -> str:
+    """The one line that refuses a guarded scenario without a force limit (names the fix)."""
+    what = f"scenario '{name}'" if name else "the scenario"
+    return (f"--guard (guard.enabled): the rail guard needs a drive force limit and {what} "
+            f"has none; give one with {FORCE_LIMIT_OPTION} N [N], e.g. {FORCE_LIMIT_OPTION} "
+            "50 (or --set drive.force_limit=50; in a TOML file [drive] force_limit = 50)")
+
+
+def guard_overrides(guard: bool, force_limit: float | None = None,
+                    overrides: dict | None = None) -> dict:
+    """The scenario overrides that ``--guard [--guard-force-limit N]`` stand for.
+
+    Every command turns its guard options into scenario overrides here (and nowhere
+    else), so the rule is the same everywhere (see the comment above).
+
+    Parameters
+    ----------
+    guard : bool
+        ``--guard``: switch the rail guard on.
+    force_limit : float, optional
+        ``--guard-force-limit`` [N]: the drive's force limit of the guarded run (the same
+        as the override ``drive.force_limit``); only with ``guard``.  Default: the
+        scenario's own ``[drive] force_limit`` (a scenario without one is refused when it
+        is loaded: :func:`missing_bound_message`).
+    overrides : dict, optional
+        The command's other overrides (``--set``): a different ``drive.force_limit``
+        there is a conflict.
+
+    Returns
+    -------
+    dict
+        ``{}`` without the guard; else ``guard.enabled`` and, with ``force_limit``,
+        ``drive.force_limit``.
+
+    Raises
+    ------
+    InputError
+        A force limit that is not a finite number > 0, one without ``guard``, or one
+        that contradicts ``--set drive.force_limit``.
+    """
+    from .errors import InputError, short_repr
+
+    if force_limit is not None:
+        ok = (not isinstance(force_limit, bool)
+              and isinstance(force_limit, (int, float, np.integer, np.floating))
+              and math.isfinite(force_limit) and force_limit > 0)
+        if not ok:
+            raise InputError(f"{FORCE_LIMIT_OPTION} = {short_repr(force_limit)}: must be a "
+                             "finite force > 0 [N]")
+        if not guard:
+            raise InputError(f"{FORCE_LIMIT_OPTION} {float(force_limit):g}: only with --guard "
+                             "(it is the guarded run's drive force limit; without the guard "
+                             f"use --set drive.force_limit={float(force_limit):g})")
+    if not guard:
+        return {}
+    out: dict = {"guard.enabled": True}
+    if force_limit is not None:
+        f = float(force_limit)
+        given = (overrides or {}).get("drive.force_limit")
+        if given is not None and given != f:
+            raise InputError(f"{FORCE_LIMIT_OPTION} {f:g} and --set drive.force_limit="
+                             f"{short_repr(given)}: two drive force limits; give one of them")
+        out["drive.force_limit"] = f
+    return out
+
+
+def guard_info(scenario) -> dict | None:
+    """What an output records about the guard of ``scenario``: ``{"enabled": True,
+    "force_limit": F_b [N], "label": "guard on, |F| <= F_b N"}``, or None when it is off."""
+    if not scenario.guard.enabled:
+        return None
+    f_b = force_bound(scenario.guard, scenario.drive)
+    return {"enabled": True, "force_limit": f_b, "label": bound_label(f_b)}
+
+
+def bound_label(f_b: float) -> str:
+    """``"guard on, |F| <= 50 N"``: the words every guarded output uses."""
+    return f"guard on, |F| <= {f_b:g} N"
+
+
+def guard_label(scenario) -> str | None:
+    """:func:`bound_label` of a guarded ``scenario``, None when its guard is off."""
+    info = guard_info(scenario)
+    return None if info is None else info["label"]
+
+
 def pack_guard(guard: GuardParams, plant, drive, sensors, timing, rail,
                control_period: float) -> np.ndarray | None:
     """Packed guard parameters for the compiled loop, or None when the guard is off.
@@ -143,12 +257,9 @@ def pack_guard(guard: GuardParams, plant, drive, sensors, timing, rail,
 
     if not guard.enabled:
         return None
-    f_b = guard.force_limit if guard.force_limit is not None else drive.force_limit
+    f_b = force_bound(guard, drive)
     if f_b is None:
-        raise InputError("guard.force_limit: needed when drive.force_limit is unset (the "
-                         "guard must know the largest force it and the drive can apply)")
-    if drive.force_limit is not None:
-        f_b = min(f_b, drive.force_limit)
+        raise InputError(missing_bound_message())
     T = control_period
     th_b = math.radians(guard.swing_bound_deg)
     w_b = math.radians(guard.swing_rate_bound_deg_s)

@@ -159,7 +159,8 @@ def _label(r, with_metrics: bool = True) -> str:
 
 
 def scenario_caption(r) -> str:
-    """One line: scenario, mode, friction, pivot damping and (sampled) control period."""
+    """One line: scenario, mode, friction, pivot damping and (sampled) control period and
+    guard (``guard on, |F| <= F_b N``)."""
     sc = r.scenario
     if sc is None:
         return f"{r.mode} mode"
@@ -168,6 +169,11 @@ def scenario_caption(r) -> str:
            f"N s²/m², ε = {fr.smoothing:g} m/s, d = {sc.plant.pivot_damping:g} N m s")
     if r.mode == "sampled":
         cap += f"; T = {1e3 * sc.simulation.control_period:g} ms ZOH"
+        from .guard import guard_label
+
+        label = guard_label(sc)  # a guarded run says so with its force bound
+        if label:
+            cap += f"; {label}"
     return cap
 
 

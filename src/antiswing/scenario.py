@@ -39,7 +39,7 @@ from .controllers.shaping import ShaperGains
 from .controllers.smc import SMCGains
 from .digital import DriveParams, SensorParams, TimingParams
 from .errors import InputError, short_repr
-from .guard import GuardParams
+from .guard import GuardParams, force_bound, missing_bound_message
 from .params import (
     Disturbance,
     FrictionParams,
@@ -128,10 +128,8 @@ class Scenario(Frozen):
                                                      or self.guard.enabled):
             raise ValueError("simulation.mode = 'continuous': [drive], [sensors], [timing] and "
                              "[guard] exist only in sampled mode")
-        if self.guard.enabled and self.guard.force_limit is None \
-                and self.drive.force_limit is None:
-            raise ValueError("guard.force_limit: needed when drive.force_limit is unset (the "
-                             "guard must know the largest force it and the drive can apply)")
+        if self.guard.enabled and force_bound(self.guard, self.drive) is None:
+            raise ValueError(missing_bound_message(self.name))  # the guard's one rule
         return self
 
     @property

@@ -5,7 +5,8 @@ from __future__ import annotations
 
 
 def overrides_from_args(args) -> dict:
-    """Scenario overrides from ``--set``, ``--mode``, ``--t-final``, ``--seed``, ``--guard``."""
+    """Scenario overrides from ``--set``, ``--mode``, ``--t-final``, ``--seed``, ``--guard``
+    and ``--guard-force-limit``."""
     from .scenario import parse_assignment
 
     out = {}
@@ -18,6 +19,9 @@ def overrides_from_args(args) -> dict:
         out["simulation.t_final"] = args.t_final
     if getattr(args, "seed", None) is not None:
         out["simulation.seed"] = args.seed
-    if getattr(args, "guard", False):
-        out["guard.enabled"] = True
+    # --guard [--guard-force-limit N]: the guard's one rule (antiswing.guard)
+    from .guard import guard_overrides
+
+    out.update(guard_overrides(bool(getattr(args, "guard", False)),
+                               getattr(args, "guard_force_limit", None), out))
     return out
