@@ -136,21 +136,29 @@ def reproduction_cases(modes=MODES) -> list[Case]:
     return cases
 
 
-#: What ``--guard`` adds to every sampled run (continuous mode has no digital loop to guard):
-#: the rail guard, with a 50 N drive limit where the scenario sets none.
-GUARD_OVERRIDES = {"guard.enabled": True, "drive.force_limit": 50.0}
+def case_scenario(case: Case, t_final: float | None = None, guard: bool = False,
+                  guard_force_limit: float | None = None):
+    """The validated scenario of one :class:`Case`.
 
-
-def run_case(case: Case, t_final: float | None = None, guard: bool = False):
-    """Simulate one :class:`Case` (trajectories recorded) and return its SimulationResult.
-
-    With ``guard``, sampled runs get :data:`GUARD_OVERRIDES`."""
+    With ``guard``, a sampled run gets the rail guard under the rule of every command
+    (:func:`antiswing.guard.guard_overrides`): it needs a drive force limit, and the
+    paper's scenarios have none, so ``guard_force_limit`` [N] must give one (else
+    :class:`InputError`, one line naming the fix).  Continuous mode has no digital loop to
+    guard: its runs stay unguarded."""
+    from .guard import guard_overrides
     from .scenario import load_scenario
 
     over = case.overrides(t_final)
     if guard and case.mode == "sampled":
-        over.update(GUARD_OVERRIDES)
-    return load_scenario(case.scenario, over).simulate(case.controller)
+        over.update(guard_overrides(True, guard_force_limit, over))
+    return load_scenario(case.scenario, over)
+
+
+def run_case(case: Case, t_final: float | None = None, guard: bool = False,
+             guard_force_limit: float | None = None):
+    """Simulate one :class:`Case` (trajectories recorded) and return its SimulationResult
+    (the guard as in :func:`case_scenario`)."""
+    return case_scenario(case, t_final, guard, guard_force_limit).simulate(case.controller)
 
 
 # ---------------------------------------------------------------- tables
@@ -167,11 +175,14 @@ CSV_COLUMNS = (
     ("settling_time", "settling_time_s"), ("arrival_time", "arrival_time_s"),
     ("final_error", "final_error_m"), ("residual_swing_deg", "residual_swing_deg"),
     ("max_abs_force", "max_abs_force_N"), ("status", "status"),
+    ("guard_force_limit", "guard_force_limit_N"),  # empty: the run had no guard
 )
 
 
 def table_row(case: Case, result) -> dict[str, Any]:
     """One row of Table 1 (SI units; ``None`` where a quantity does not exist)."""
+    from .guard import guard_info
+
     m = result.metrics
     paper = PAPER_TABLE1.get(case.controller) if case.experiment == "1" else None
     sc = result.scenario
@@ -182,7 +193,11 @@ def table_row(case: Case, result) -> dict[str, Any]:
         "paper_max_x": paper["max_x"] if paper else None,
         "paper_max_abs_theta_deg": paper["max_abs_theta_deg"] if paper else None,
         "status": result.status,
+        "guard_force_limit": None,
     }
+    info = guard_info(sc) if sc is not None else None
+    if info is not None:  # the guard's force bound F_b [N] of a guarded run
+        row["guard_force_limit"] = info["force_limit"]
     for key in ("max_x", "max_abs_theta_deg", "upper_margin", "lower_margin", "violated",
                 "time_outside", "settling_time", "arrival_time", "final_error",
                 "residual_swing_deg", "max_abs_force"):
@@ -236,8 +251,11 @@ def markdown_rows(rows: list[dict[str, Any]], label=None) -> list[str]:
     out = [MD_HEADER, MD_RULE]
     for r in rows:
         status = "" if r["status"] == "ok" else f" ({r['status']})"
+        mode = r["mode"]
+        if r.get("guard_force_limit") is not None:
+            mode += f", guard ≤ {r['guard_force_limit']:g} N"
         out.append(
-            f"| {label(r)}{status} | {r['mode']} | {_f(r['paper_max_x'], '.3f')} "
+            f"| {label(r)}{status} | {mode} | {_f(r['paper_max_x'], '.3f')} "
             f"| {_f(r['max_x'], '.4f')} | {_f(r['paper_max_abs_theta_deg'], '.1f')} "
             f"| {_f(r['max_abs_theta_deg'], '.2f')} | {_length(r['upper_margin'])} "
             f"| {_length(r['lower_margin'])} | {_f(r['violated'], '')} "
@@ -247,14 +265,27 @@ def markdown_rows(rows: list[dict[str, Any]], label=None) -> list[str]:
     return out
 
 
-def table_markdown(rows: list[dict[str, Any]], t_final: float | None = None) -> str:
-    """table1.md: Experiment 1 beside the paper's Table 1, then Experiment 2, per variant."""
+def guard_sentence(guard: str | None) -> str | None:
+    """The note under the title of a guarded reproduction (None without the guard)."""
+    if not guard:
+        return None
+    return (f"Sampled runs with the rail guard: {guard} (`--guard --guard-force-limit N`; "
+            "the paper's runs had none); continuous runs without it (no digital loop to "
+            "guard).")
+
+
+def table_markdown(rows: list[dict[str, Any]], t_final: float | None = None,
+                   guard: str | None = None) -> str:
+    """table1.md: Experiment 1 beside the paper's Table 1, then Experiment 2, per variant
+    (``guard``: the guarded runs' label, stated under the title)."""
     horizon = f"{t_final:g} s" if t_final is not None else "15 s (the scenarios' horizon)"
+    note = guard_sentence(guard)
     lines = [
-        f"# {TABLE_TITLE}",
+        f"# {TABLE_TITLE}" + (f" (sampled runs: {guard})" if guard else ""),
         "",
         TABLE_REASON,
         "",
+        *([note, ""] if note else []),
         "Paper: Sun, Fang & Chen, Table 1 (hardware experiments on the testbed).  Ours: "
         f"this model, horizon {horizon}.  Metrics as in README (`--json` keys): margins "
         "negative when the trolley left the rail; settling = start of the final stretch "
@@ -362,18 +393,21 @@ def _overlay(results: list, variant: str, mode: str, out: Path) -> str:
 # ---------------------------------------------------------------- index of the outputs
 
 def output_index(cases: list[Case], figures: dict[Case, list[str]],
-                 overlays: list[str]) -> list[dict[str, Any]]:
+                 overlays: list[str], guard: str | None = None) -> list[dict[str, Any]]:
     """One entry per output file: ``{"file", "what", "paper"}`` (the paper's figure or
-    table it corresponds to, or None for what the paper does not show)."""
+    table it corresponds to, or None for what the paper does not show); ``guard``: the
+    label of the guarded (sampled) runs, named in their entries."""
     names = dict(EXPERIMENT_2)
-    out = [{"file": "table1.md", "what": f"{TABLE_TITLE}, and Experiment 2",
-            "paper": "Table 1"},
+    out = [{"file": "table1.md", "what": f"{TABLE_TITLE}, and Experiment 2"
+            + (f" (sampled runs: {guard})" if guard else ""), "paper": "Table 1"},
            {"file": "table1.csv", "what": "the same table as CSV (units in the header)",
             "paper": "Table 1"}]
     for case in cases:
         what = (f"Experiment 1, {METHOD_NAMES[case.controller]}" if case.experiment == "1"
                 else f"Experiment 2, {names[case.scenario]}")
         what += f", {case.mode} mode"
+        if guard and case.mode == "sampled":
+            what += f", {guard}"
         if case.variant != "default":
             what += f" [{VARIANT_NOTES[case.variant]}]"
         fig = PAPER_FIGURES.get((case.scenario, case.controller))
@@ -391,20 +425,24 @@ def output_index(cases: list[Case], figures: dict[Case, list[str]],
                     "what": f"every channel of the run (time, state, force, telemetry): {what}",
                     "paper": f"data of {fig}"})
     for name in overlays:
-        out.append({"file": name, "what": "Experiment 1, the three methods on the same axes",
-                    "paper": "Figs. 2-4 overlaid"})
+        guarded = f" ({guard})" if guard and name.endswith("_sampled.png") else ""
+        out.append({"file": name, "what": "Experiment 1, the three methods on the same axes"
+                    + guarded, "paper": "Figs. 2-4 overlaid"})
     out.append({"file": "summary.json", "what": "every number, the settings and this index",
                 "paper": None})
     out.append({"file": "index.md", "what": "this index", "paper": None})
     return out
 
 
-def index_markdown(index: list[dict[str, Any]]) -> str:
-    """index.md: the output files, what each is and the paper's figure it corresponds to."""
-    lines = ["# Outputs of `antiswing reproduce`", "",
+def index_markdown(index: list[dict[str, Any]], guard: str | None = None) -> str:
+    """index.md: the output files, what each is and the paper's figure it corresponds to
+    (``guard``: the guarded runs' label, stated under the title)."""
+    note = guard_sentence(guard)
+    lines = ["# Outputs of `antiswing reproduce`", "", *([note, ""] if note else []),
              "| file | what | in the paper |", "|---|---|---|"]
     for e in index:
-        lines.append(f"| `{e['file']}` | {e['what']} | {e['paper'] or '—'} |")
+        what = e["what"].replace("|", "\\|")  # "|F|" inside a table cell
+        lines.append(f"| `{e['file']}` | {what} | {e['paper'] or '—'} |")
     return "\n".join(lines) + "\n"
 
 
@@ -417,8 +455,9 @@ def _run_label(r: dict[str, Any]) -> str:
     return f"{scen} {r['method']}"
 
 
-def terminal_tables(rows: list[dict[str, Any]]) -> list:
-    """rich Tables for the terminal, one per mode (paper → ours where the paper has a value)."""
+def terminal_tables(rows: list[dict[str, Any]], guard: str | None = None) -> list:
+    """rich Tables for the terminal, one per mode (paper → ours where the paper has a value;
+    ``guard``: the guarded sampled runs' label, in the sampled table's title)."""
     from rich import box
     from rich.markup import escape
     from rich.table import Table
@@ -428,7 +467,8 @@ def terminal_tables(rows: list[dict[str, Any]]) -> list:
         sel = [r for r in rows if r["mode"] == mode]
         if not sel:
             continue
-        t = Table(title=f"{TABLE_TITLE}, {mode} mode (paper → ours)\n"
+        guarded = f", {guard}" if guard and mode == "sampled" else ""
+        t = Table(title=f"{TABLE_TITLE}, {mode} mode{guarded} (paper → ours)\n"
                   f"[dim]{escape(TABLE_REASON)}[/]", box=box.SIMPLE_HEAD,
                   padding=(0, 1), title_justify="left")
         for col in ("run", "max x [m]", "max|θ| [°]", "χ − max x", "off rail", "settled [s]",
@@ -464,7 +504,8 @@ def output_names(modes) -> dict[str, str]:
 
 
 def run_reproduce(out, mode: str = "both", t_final: float | None = None,
-                  guard: bool = False, overwrite: bool = False) -> int:
+                  guard: bool = False, overwrite: bool = False,
+                  guard_force_limit: float | None = None) -> int:
     """Run the reproduction and write every file into ``out``.
 
     Parameters
@@ -476,7 +517,13 @@ def run_reproduce(out, mode: str = "both", t_final: float | None = None,
     t_final : float, optional
         Horizon [s] of every run (default: the scenarios' 15 s).
     guard : bool
-        Run the sampled cases with the rail guard (:data:`GUARD_OVERRIDES`).
+        Run the sampled cases with the rail guard, under the rule of every command
+        (:func:`antiswing.guard.guard_overrides`): it needs a drive force limit, which the
+        paper's scenarios do not set, so ``guard_force_limit`` must give one (else
+        refused, nothing written).  Continuous mode has no digital loop to guard
+        (``mode="continuous"`` with ``guard`` is refused).
+    guard_force_limit : float, optional
+        ``--guard-force-limit`` [N]: the drive force limit of the guarded runs.
     overwrite : bool
         Replace the files of an earlier reproduction in ``out`` (otherwise such a folder
         is refused before anything runs; other files in it are never touched).  The
@@ -497,25 +544,48 @@ def run_reproduce(out, mode: str = "both", t_final: float | None = None,
         raise InputError(f"--mode = {mode!r}: must be one of both, sampled, continuous")
     if t_final is not None and not (math.isfinite(t_final) and t_final > 0):
         raise InputError(f"--t-final = {t_final!r}: must be finite and > 0")
+    from .guard import guard_label, guard_overrides
     from .outdir import StagedDir, check_target
 
+    guard_overrides(guard, guard_force_limit)  # --guard-force-limit: a force, with --guard
+    if guard and mode == "continuous":
+        raise InputError("--guard: reproduce --mode continuous has no sampled run to guard "
+                         "(the guard exists only in the digital loop); use --mode sampled "
+                         "or both")
     modes = MODES if mode == "both" else (mode,)
     owned = output_names(modes)
     target = check_target(out, "--out", owned=owned, overwrite=overwrite)
     from .engine import check_record_size
-    from .scenario import load_scenario
 
-    for case in reproduction_cases(modes):  # every run fits in memory, before any runs
-        over = case.overrides(t_final)
-        check_record_size(load_scenario(case.scenario, over).simulation, True)
+    labels = []
+    for case in reproduction_cases(modes):  # every run valid and fits, before any runs
+        scen = case_scenario(case, t_final, guard, guard_force_limit)
+        check_record_size(scen.simulation, True)
+        label = guard_label(scen)
+        if label and label not in labels:
+            labels.append(label)
+    # what every guarded output says (the sampled runs' bound)
+    guard_note = "; ".join(labels) or None
     with StagedDir(target, "--out", owned=owned, overwrite=overwrite) as stage:
-        code = _reproduce_into(stage.path, modes, t_final, guard)
+        code = _reproduce_into(stage.path, modes, t_final, guard, guard_force_limit,
+                               guard_note)
         stage.commit()
     Console().print(f"wrote {len(owned)} files to {target}")
     return code
 
 
-def _reproduce_into(out: Path, modes, t_final, guard) -> int:
+def _guard_settings(rows, guard_note) -> dict | None:
+    """summary.json's ``settings.guard``: which runs were guarded and the bound F_b [N]
+    (smallest and largest over the guarded runs), or None without the guard."""
+    bounds = [r["guard_force_limit"] for r in rows if r["guard_force_limit"] is not None]
+    if not bounds:
+        return None
+    return {"enabled": True, "modes": ["sampled"], "force_limit": min(bounds),
+            "force_limit_max": max(bounds), "label": guard_note}
+
+
+def _reproduce_into(out: Path, modes, t_final, guard, guard_force_limit=None,
+                    guard_note=None) -> int:
     """The body of :func:`run_reproduce`: run every case and write into ``out``."""
     from rich.console import Console
     from rich.progress import (
@@ -543,7 +613,7 @@ def _reproduce_into(out: Path, modes, t_final, guard) -> int:
         task = progress.add_task("reproduce", total=len(cases) + n_overlays)
         for case in cases:
             progress.update(task, description=f"{case.stem:38s}")
-            res = run_case(case, t_final, guard)
+            res = run_case(case, t_final, guard, guard_force_limit)
             results[case] = res
             figs = _figures(case, res, out)
             res.to_npz(out / "trajectories" / f"{case.stem}.npz")
@@ -573,15 +643,15 @@ def _reproduce_into(out: Path, modes, t_final, guard) -> int:
                 progress.advance(task)
     rows = [table_row(c, results[c]) for c in cases]
     atomic_write_text(out / "table1.csv", table_csv(rows))
-    atomic_write_text(out / "table1.md", table_markdown(rows, t_final))
-    index = output_index(cases, figures, overlays)
-    atomic_write_text(out / "index.md", index_markdown(index))
+    atomic_write_text(out / "table1.md", table_markdown(rows, t_final, guard_note))
+    index = output_index(cases, figures, overlays, guard_note)
+    atomic_write_text(out / "index.md", index_markdown(index, guard_note))
     files = ["table1.csv", "table1.md", *files, "index.md", "summary.json"]
     summary = {
         "paper": {"table1": PAPER_TABLE1, "methods": METHOD_NAMES,
                   "source": "Sun, Fang & Chen, Table 1 (hardware experiments)"},
         "settings": {"modes": list(modes), "t_final": t_final,
-                     "guard": GUARD_OVERRIDES if guard else None,
+                     "guard": _guard_settings(rows, guard_note),
                      "variants": {k: {"overrides": v, "note": VARIANT_NOTES[k]}
                                   for k, v in VARIANTS.items()}},
         "table1": rows,
@@ -594,7 +664,7 @@ def _reproduce_into(out: Path, modes, t_final, guard) -> int:
     console = Console()
     if not console.is_terminal:  # piped or captured: room for the whole table
         console = Console(width=120)
-    for table in terminal_tables(rows):
+    for table in terminal_tables(rows, guard_note):
         console.print(table)
     failed = [r["key"] for r in runs if r["status"] != "ok"]
     if failed:

@@ -59,9 +59,6 @@ REPORTED = ("settling_time", "max_abs_theta_deg", "final_error", "max_abs_force"
             "worst_excursion", "crossing_speed")
 #: Metrics of the guard's price (paired differences guard - no guard).
 PRICE = ("settling_time", "max_abs_theta_deg", "abs_final_error", "max_abs_force")
-#: What both arms of a guarded study get where a level sets no drive limit: the guard
-#: needs one, and the unguarded arm must have the same drive for the pairing to be fair.
-GUARD_DRIVE_LIMIT = 50.0
 
 
 def mechanism_numbers(scenario) -> dict:
@@ -195,7 +192,7 @@ def parse_factors(text) -> list[str]:
 def run_study(scenario: str, out, n: int = 200, seed: int = 0, t_final: float | None = None,
               guard: bool = False, baseline_friction: float = 0.5, factors=None,
               overrides: dict | None = None, progress: bool = True,
-              overwrite: bool = False) -> dict:
+              overwrite: bool = False, guard_force_limit: float | None = None) -> dict:
     """Run the digital study and write ``study.json``, ``study.md`` and the figures.
 
     Parameters
@@ -211,9 +208,15 @@ def run_study(scenario: str, out, n: int = 200, seed: int = 0, t_final: float | 
     t_final : float, optional
         Horizon [s].
     guard : bool
-        Run every level twice, without and with the rail guard (both arms with F_max =
-        :data:`GUARD_DRIVE_LIMIT` where the level sets none), and report the guard's
-        violations and its paired price.
+        Run every level twice, without and with the rail guard, and report the guard's
+        violations and its paired price.  The rule of every command
+        (:func:`antiswing.guard.guard_overrides`): the guard needs a drive force limit,
+        the scenario's ``[drive] force_limit`` or ``guard_force_limit``; without either
+        the study is refused (nothing written).  Both arms run on the same drive: that
+        limit wherever a level sets none (the ``force_limit`` levels set their own).
+    guard_force_limit : float, optional
+        ``--guard-force-limit`` [N]: the drive force limit of the study's base scenario
+        (as ``drive.force_limit`` in ``overrides``); only with ``guard``.
     overwrite : bool
         Replace an earlier study in ``out`` (otherwise refused).
 
@@ -222,6 +225,7 @@ def run_study(scenario: str, out, n: int = 200, seed: int = 0, t_final: float | 
     place when it is complete (:mod:`antiswing.outdir`).
     """
     from .campaign import build_spec, make_design, validate_samples
+    from .guard import guard_info, guard_overrides
     from .outdir import StagedDir, check_target
     from .scenario import load_scenario
 
@@ -231,19 +235,25 @@ def run_study(scenario: str, out, n: int = 200, seed: int = 0, t_final: float | 
                             else factors)
     target = check_target(out, "--out", owned=OWNED, overwrite=overwrite)
     base_over = {"friction.static": baseline_friction, **(overrides or {})}
+    # --guard [--guard-force-limit N]: the guard's one rule; the force limit goes into the
+    # base, so both arms of every level run on the same drive (a fair pairing)
+    guard_on = guard_overrides(guard, guard_force_limit, base_over)
+    base_over.update({k: v for k, v in guard_on.items() if k != "guard.enabled"})
     base = load_scenario(scenario, base_over)
+    guarded_base = None
+    if guard:  # refused here, with the fix named, when the base has no force limit
+        guarded_base = guard_info(load_scenario(scenario, {**base_over, **guard_on}))
     # every level's campaign, validated (each sample) before anything is written
     plans = {}
     for factor in factors:
         for lev_label, _value, over in FACTORS[factor][2]:
             level_over = {**base_over, **over}
-            if guard:
-                level_over.setdefault("drive.force_limit", GUARD_DRIVE_LIMIT)
             arms = [build_spec(scenario, n=n, controllers=CONTROLLERS, vary=VARY, seed=seed,
                                overrides=level_over, t_final=t_final)]
             if guard:
                 arms.append(build_spec(scenario, n=n, controllers=CONTROLLERS, vary=VARY,
                                        seed=seed,
+                                       # the level's own drive limit stays (in level_over)
                                        overrides={**level_over, "guard.enabled": True},
                                        t_final=t_final))
             for spec in arms:
@@ -251,18 +261,21 @@ def run_study(scenario: str, out, n: int = 200, seed: int = 0, t_final: float | 
             plans[factor, lev_label] = arms
     with StagedDir(target, "--out", owned=OWNED, overwrite=overwrite) as stage:
         results = _study_into(stage.path, base, base_over, plans, factors, n, seed, t_final,
-                              guard, progress)
+                              guard, progress, guarded_base)
         stage.commit()
     return results
 
 
 def _study_into(out: Path, base, base_over, plans, factors, n, seed, t_final, guard,
-                progress) -> dict:
+                progress, guarded_base=None) -> dict:
     """The body of :func:`run_study`: run the planned campaigns and write into ``out``."""
     from .campaign import run_campaign
+    from .guard import guard_info
 
     results: dict = {"scenario": base.name, "samples_per_level": n, "seed": seed,
-                     "baseline": base_over, "guard": guard, "vary": list(VARY),
+                     "baseline": base_over, "guard": guard,
+                     # the guard's bound where a level sets no force limit (None: no guard)
+                     "guard_base": guarded_base, "vary": list(VARY),
                      "t_final": t_final or base.simulation.t_final,
                      "mechanisms": mechanism_numbers(base), "factors": {}}
     # one overall bar over every campaign of the study (factor, level, i/N), instead of
@@ -281,12 +294,17 @@ def _study_into(out: Path, base, base_over, plans, factors, n, seed, t_final, gu
                                    progress=False, figures=False, validate=False)
                 bar.advance(tid)
                 row = {"level": lev_label, "value": value, "overrides": over,
+                       "factor": factor,
+                       # the drive limit both arms ran with [N] (None: unlimited)
+                       "drive_force_limit": spec.base.drive.force_limit,
                        "controllers": _level_summary(res.table, res.summary)}
                 if guard:
                     gspec = plans[factor, lev_label][1]
                     gres = run_campaign(gspec, folder / "guarded", progress=False,
                                         figures=False, validate=False)
                     bar.advance(tid)
+                    # the guarded arm's bound F_b, as every guarded output states it
+                    row["guard"] = guard_info(gspec.base)
                     row["guarded"] = _level_summary(gres.table, gres.summary)
                     row["price"] = guard_price(res.table, gres.table, seed)
                 rows.append(row)
@@ -326,8 +344,7 @@ def study_markdown(results: dict) -> str:
              f"{results['samples_per_level']} paired samples per level (payload mass and rope "
              f"length by Latin hypercube, seed {results['seed']}), horizon "
              f"{results['t_final']:g} s, baseline {results['baseline']}"
-             + (", every level also run with the rail guard" if results["guard"] else "")
-             + ".", "",
+             + _guard_sentence(results) + ".", "",
              "Violation: share of runs with |x| >= chi at some integration node, with the "
              "95 % Wilson interval. Settled: share of runs that settle (4 mm, 0.5 deg) "
              "before the horizon; medians over the runs that ended `ok` and where the metric "
@@ -343,7 +360,7 @@ def study_markdown(results: dict) -> str:
                 lo, hi = c["violation_ci95"]
                 div = c["status"].get("diverged", 0) + c["status"].get("solver_failed", 0)
                 lines.append(
-                    f"| {row['level']} | {name} | {100 * c['violation_rate']:.1f} % "
+                    f"| {_level_text(row)} | {name} | {100 * c['violation_rate']:.1f} % "
                     f"[{100 * lo:.1f}, {100 * hi:.1f}] | {div} | "
                     f"{100 * c['settled_fraction']:.0f} % | {_f(c.get('settling_time_median'))}"
                     f" | {_f(c.get('max_abs_theta_deg_median'))} | "
@@ -355,14 +372,34 @@ def study_markdown(results: dict) -> str:
     return "\n".join(lines)
 
 
+def _level_text(row: dict) -> str:
+    """A level's label; the force_limit sweep's "none" names the drive limit it ran with
+    when the base has one (a guarded study: the guard's force limit)."""
+    dfl = row.get("drive_force_limit")
+    if row.get("factor") == "force_limit" and row["value"] is None and dfl is not None:
+        return f"{row['level']} (base: {dfl:g} N)"
+    return row["level"]
+
+
+def _guard_sentence(results: dict) -> str:
+    """How the study used the guard, with its force bound (empty without the guard)."""
+    if not results["guard"]:
+        return ""
+    info = results.get("guard_base")
+    bound = (f" ({info['label']} where a level sets no drive force limit, both arms on the "
+             "same drive; a force_limit level's own F_max otherwise)") if info else ""
+    return ", every level also run with the rail guard" + bound
+
+
 def _guard_markdown(d: dict) -> list[str]:
     lines = ["With the rail guard (paired with the table above: same plants, same seeds, same "
              "drive): violations, and the price as mean paired differences guarded - "
              "unguarded with 95 % bootstrap intervals (over samples where both runs have the "
              "metric).", "",
-             "| level | controller | violated guarded [95% CI] | outside assumptions | "
-             "settled guarded | d settling [s] | d max swing [deg] | d abs final error [mm] "
-             "| d max abs F [N] |", "|---|---|---|---|---|---|---|---|---|"]
+             "| level | guard bound F_b [N] | controller | violated guarded [95% CI] | "
+             "outside assumptions | settled guarded | d settling [s] | d max swing [deg] | "
+             "d abs final error [mm] | d max abs F [N] |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
 
     def ci(p, scale=1.0):
         if p["mean"] is None:
@@ -373,11 +410,13 @@ def _guard_markdown(d: dict) -> list[str]:
                 f"{scale * p['ci'][1]:+.3g}]")
 
     for row in d["levels"]:
+        info = row.get("guard")
+        bound = f"≤ {info['force_limit']:g}" if info else "-"
         for name, c in row["guarded"].items():
             lo, hi = c["violation_ci95"]
             pr = row["price"][name]
             lines.append(
-                f"| {row['level']} | {name} | {100 * c['violation_rate']:.1f} % "
+                f"| {_level_text(row)} | {bound} | {name} | {100 * c['violation_rate']:.1f} % "
                 f"[{100 * lo:.1f}, {100 * hi:.1f}] | {c.get('guard_outside', 0)} | "
                 f"{100 * c['settled_fraction']:.0f} % | {ci(pr['settling_time'])} | "
                 f"{ci(pr['max_abs_theta_deg'])} | {ci(pr['abs_final_error'], 1e3)} | "
@@ -494,7 +533,10 @@ def study_figure(results: dict, factor: str):
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
     fig.suptitle(f"{results['scenario']}: {d['label']}"
-                 + (" (dashed: with the rail guard)" if results["guard"] else "")
+                 + (" (dashed: with the rail guard"
+                    + (f", {results['guard_base']['label']} where a level sets no limit"
+                       if results.get("guard_base") else "") + ")"
+                    if results["guard"] else "")
                  + f", {results['samples_per_level']} paired samples per level, 95 % "
                  "Wilson intervals", fontsize=10)
     fig.tight_layout()
@@ -503,7 +545,7 @@ def study_figure(results: dict, factor: str):
 
 def study_cli(args) -> int:
     """``antiswing study digital SCENARIO [--out DIR] [--n N] [--seed S] [--t-final S]
-    [--guard] [--factors a,b] [--set k=v ...]``."""
+    [--guard [--guard-force-limit N]] [--factors a,b] [--set k=v ...]``."""
     from .scenario import parse_assignment
 
     overrides = {}
@@ -512,6 +554,7 @@ def study_cli(args) -> int:
         overrides[k] = v
     res = run_study(args.scenario, args.out, n=args.n, seed=args.seed or 0,
                     t_final=args.t_final, guard=args.guard,
+                    guard_force_limit=getattr(args, "guard_force_limit", None),
                     factors=parse_factors(getattr(args, "factors", None)),
                     overrides=overrides, overwrite=getattr(args, "overwrite", False))
     print(study_markdown(res))
