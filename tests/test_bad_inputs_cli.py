@@ -89,6 +89,16 @@ def ws(tmp_path, monkeypatch):
 
 
 T = ["--t-final", "0.1"]
+#: Every command that has --guard, with --guard as the third-to-last argument (before
+#: --out DIR): the bundled scenarios have no drive force limit.
+GUARDED = [
+    ["simulate", "exp1", *T, "--guard", "--out", "new"],
+    ["animate", "exp1", *T, "--guard", "--out", "a.gif"],
+    ["campaign", "exp1", "--n", "2", *T, "--guard", "--out", "c"],
+    ["study", "digital", "exp1", "--n", "2", *T, "--factors", "friction", "--guard",
+     "--out", "s"],
+    ["reproduce", "--mode", "sampled", *T, "--guard", "--out", "r"],
+]
 PROC = "/proc/antiswing-no-such-dir/out"  # under a filesystem where nothing can be created
 
 CORPUS = [
@@ -178,6 +188,22 @@ CORPUS = [
     (["study", "digital", "exp1", "--n", "2", *T, "--factors", "friction", "--out",
       "prior-study"], ["--out", "prior-study", "study.json", "--overwrite"]),
     (["study", "digital", "exp1", "--n", "1", "--out", "s"], ["--n", "1"]),
+    # --guard: one rule in every command (antiswing.guard): a force limit or a refusal
+    *[(argv, ["--guard", "scenario 'exp1' has none", "--guard-force-limit N [N]"])
+      for argv in GUARDED],
+    *[([*argv, "--guard-force-limit", "50"],
+       ["--guard-force-limit 50: only with --guard", "--set drive.force_limit=50"])
+      for argv in (a[:-3] + a[-2:] for a in GUARDED)],
+    *[([*argv, "--guard-force-limit", bad], ["--guard-force-limit", f"'{bad}'", "> 0"])
+      for argv in GUARDED for bad in ("0", "nan")],
+    (["simulate", "exp1", *T, "--guard", "--guard-force-limit", "50", "--set",
+      "drive.force_limit=30", "--out", "new"],
+     ["--guard-force-limit 50", "drive.force_limit=30", "two drive force limits"]),
+    (["campaign", "exp1", "--n", "2", *T, "--guard", "--guard-force-limit", "50", "--vary",
+      "drive.force_limit=20:60", "--out", "c"], ["--vary drive.force_limit",
+                                                 "--guard-force-limit"]),
+    (["reproduce", "--mode", "continuous", *T, "--guard", "--guard-force-limit", "50",
+      "--out", "r"], ["--guard", "--mode continuous", "no sampled run to guard"]),
 ]
 
 

@@ -176,7 +176,7 @@ def test_guard_cli_flag_needs_a_force_limit(capsys):
 
     assert main(["simulate", "exp1", "--guard"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "guard.force_limit" in err[0]
+    assert len(err) == 1 and "--guard-force-limit N [N]" in err[0]  # names the fix
 
 
 # --- issue 11: the guard under attack -----------------------------------------------------

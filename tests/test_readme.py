@@ -28,7 +28,7 @@ def test_every_json_key_of_simulate_is_documented():
     from antiswing.metrics import METRIC_KEYS
 
     readme = (ROOT / "README.md").read_text()
-    for key in (*METRIC_KEYS, "status", "message", "scenario", "controller", "mode"):
+    for key in (*METRIC_KEYS, "status", "message", "scenario", "controller", "mode", "guard"):
         assert f"`{key}`" in readme, key
 
 

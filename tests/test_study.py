@@ -125,13 +125,18 @@ def test_study_with_the_guard_pairs_both_arms(tmp_path):
     from antiswing.study import run_study
 
     res = run_study("exp1", tmp_path, n=2, t_final=1.0, guard=True, factors=["friction"],
-                    progress=False)
+                    progress=False, guard_force_limit=50.0)
     level = res["factors"]["friction"]["levels"][0]
     assert set(level["guarded"]) == {"adaptive", "active", "smc"}
     price = level["price"]["smc"]["max_abs_theta_deg"]
     assert price["pairs"] == 2 and price["mean"] is not None
     # both arms ran on the same drive: the guarded arm has a force limit, so does the other
     assert level["overrides"] == {"friction.static": 0.0}
+    assert level["drive_force_limit"] == 50.0 and level["guard"]["force_limit"] == 50.0
+    unguarded = json.loads((tmp_path / "campaigns" / "friction" / "0_N" / "unguarded"
+                            / "summary.json").read_text())
+    assert unguarded["campaign"]["fixed"]["drive.force_limit"] == 50.0
+    assert unguarded["campaign"]["guard"] is None
     assert (tmp_path / "campaigns" / "friction" / "0_N" / "guarded" / "summary.json").exists()
 
 
