@@ -189,8 +189,9 @@ CORPUS = [
       "prior-study"], ["--out", "prior-study", "study.json", "--overwrite"]),
     (["study", "digital", "exp1", "--n", "1", "--out", "s"], ["--n", "1"]),
     # --guard: one rule in every command (antiswing.guard): a force limit or a refusal
-    *[(argv, ["--guard", "scenario 'exp1' has none", "--guard-force-limit N [N]"])
-      for argv in GUARDED],
+    *[(argv, ["--guard", "scenario 'exp1' has none", "--guard-force-limit N [N]",
+              "--set drive.force_limit=50" if argv[0] != "reproduce" else
+              "the paper's scenarios set none"]) for argv in GUARDED],
     *[([*argv, "--guard-force-limit", "50"],
        ["--guard-force-limit 50: only with --guard", "--set drive.force_limit=50"])
       for argv in (a[:-3] + a[-2:] for a in GUARDED)],

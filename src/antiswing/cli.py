@@ -276,7 +276,7 @@ def build_parser() -> argparse.ArgumentParser:
         if seed:
             sp.add_argument("--seed", type=_seed, metavar="N", help=seed_help)
 
-    def guard(sp, what="the run", guard_help=None):
+    def guard(sp, what="the run", guard_help=None, limit_default=None):
         # the same two options, with the same rule (antiswing.guard), in every command
         sp.add_argument("--guard", action="store_true",
                         help=guard_help or f"run {what} with the rail guard (sampled mode; "
@@ -285,8 +285,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "default: off")
         sp.add_argument("--guard-force-limit", type=_positive_float("--guard-force-limit"),
                         metavar="N", help="drive force limit of the guarded run [N] (the "
-                        "same as --set drive.force_limit=N; only with --guard); default: "
-                        "the scenario's [drive] force_limit (none in the bundled scenarios)")
+                        "scenario's drive.force_limit, as --set drive.force_limit=N would set "
+                        "it; only with --guard); default: "
+                        + (limit_default or "the scenario's [drive] force_limit (none in the "
+                           "bundled scenarios)"))
 
     def overwrite(sp, what="the outputs of an earlier run in DIR"):
         sp.add_argument("--overwrite", action="store_true",
@@ -352,7 +354,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="simulation mode of the runs; default: %(default)s")
     r.add_argument("--t-final", type=_positive_float("--t-final"), metavar="S",
                    help="simulated horizon [s]; default: each scenario's (15 s)")
-    guard(r, "the sampled runs (continuous mode has no digital loop to guard)")
+    guard(r, guard_help="run the sampled runs with the rail guard (continuous mode has no "
+          "digital loop to guard; docs/GUARD.md); it needs --guard-force-limit, since the "
+          "paper's scenarios set no drive force limit, else refused; default: off",
+          limit_default="none (the paper's scenarios have no drive force limit)")
     overwrite(r)
     r.set_defaults(func=cmd_reproduce)
 

@@ -160,12 +160,15 @@ def force_bound(guard: GuardParams, drive) -> float | None:
     return min(limits) if limits else None
 
 
-def missing_bound_message(name: str | None = None) -> str:
-    """The one line that refuses a guarded scenario without a force limit (names the fix)."""
+def missing_bound_message(name: str | None = None, has_set: bool = True) -> str:
+    """The one line that refuses a guarded scenario without a force limit (names the fix;
+    ``has_set``: the command also has ``--set``, which ``reproduce`` has not)."""
     what = f"scenario '{name}'" if name else "the scenario"
+    other = ("--set drive.force_limit=50; in a TOML file [drive] force_limit = 50" if has_set
+             else "the paper's scenarios set none")
     return (f"--guard (guard.enabled): the rail guard needs a drive force limit and {what} "
             f"has none; give one with {FORCE_LIMIT_OPTION} N [N], e.g. {FORCE_LIMIT_OPTION} "
-            "50 (or --set drive.force_limit=50; in a TOML file [drive] force_limit = 50)")
+            f"50 ({other})")
 
 
 def guard_overrides(guard: bool, force_limit: float | None = None,

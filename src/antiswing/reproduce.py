@@ -544,7 +544,7 @@ def run_reproduce(out, mode: str = "both", t_final: float | None = None,
         raise InputError(f"--mode = {mode!r}: must be one of both, sampled, continuous")
     if t_final is not None and not (math.isfinite(t_final) and t_final > 0):
         raise InputError(f"--t-final = {t_final!r}: must be finite and > 0")
-    from .guard import guard_label, guard_overrides
+    from .guard import guard_label, guard_overrides, missing_bound_message
     from .outdir import StagedDir, check_target
 
     guard_overrides(guard, guard_force_limit)  # --guard-force-limit: a force, with --guard
@@ -559,7 +559,12 @@ def run_reproduce(out, mode: str = "both", t_final: float | None = None,
 
     labels = []
     for case in reproduction_cases(modes):  # every run valid and fits, before any runs
-        scen = case_scenario(case, t_final, guard, guard_force_limit)
+        try:
+            scen = case_scenario(case, t_final, guard, guard_force_limit)
+        except InputError as exc:  # the guard's refusal, without --set (reproduce has none)
+            if str(exc) == missing_bound_message(case.scenario):
+                raise InputError(missing_bound_message(case.scenario, has_set=False)) from None
+            raise
         check_record_size(scen.simulation, True)
         label = guard_label(scen)
         if label and label not in labels:
