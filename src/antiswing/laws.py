@@ -198,10 +198,12 @@ def _entry_points() -> dict:
 
 
 def known_names() -> tuple[str, ...]:
-    """Controller names: the built-ins, then those of installed entry points."""
+    """Controller names: the built-ins, the baselines and open loop (which a scenario
+    builds), then those of installed entry points."""
     from .controllers import CONTROLLERS
 
-    return (*CONTROLLERS, *sorted(n for n in _entry_points() if n not in CONTROLLERS))
+    builtin = (*CONTROLLERS, "shaper", "mpc", "planner", "open-loop")
+    return (*builtin, *sorted(n for n in _entry_points() if n not in builtin))
 
 
 def resolve_controller(ref, base_dir: Path | None = None) -> type:
