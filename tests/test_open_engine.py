@@ -398,3 +398,15 @@ def test_python_controller_in_a_campaign_equals_the_compiled_law(tmp_path):
     b = df[df.controller == "python-pd"].drop(columns=["controller"]).reset_index(drop=True)
     assert len(b) == 3
     assert a.equals(b)
+
+
+def test_study_runs_a_user_law_beside_the_builtin(tmp_path):
+    """``study digital --controllers pd,FILE.py:MyPD``: every level pairs the user law with
+    the built-in it copies, and their summaries are identical (same rows, bit for bit)."""
+    from antiswing.study import run_study
+
+    res = run_study("exp1", tmp_path / "s", n=2, t_final=0.5, factors=["friction"],
+                    progress=False, controllers=f"pd,{EXAMPLE}:MyPD")
+    assert res["controllers"] == ["pd", "my-pd"]
+    for level in res["factors"]["friction"]["levels"]:
+        assert level["controllers"]["my-pd"] == level["controllers"]["pd"]

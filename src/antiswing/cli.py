@@ -435,6 +435,10 @@ def build_parser() -> argparse.ArgumentParser:
     dg.add_argument("--factors", metavar="LIST",
                     help="comma-separated subset of: rate, force_limit, encoder, delay, "
                     "jitter, friction; default: all of them")
+    dg.add_argument("--controllers", default="adaptive,active,smc", metavar="LIST",
+                    help="comma-separated controllers of every level's paired campaign "
+                    "(built-in names or your own FILE.py:Class / module:Class); default: "
+                    "%(default)s")
     guard(dg, guard_help="also run every level with the rail guard, both arms on the same "
           "drive; it needs a drive force limit: the scenario's [drive] force_limit or "
           "--guard-force-limit (used where a level sets none), else refused; default: off")

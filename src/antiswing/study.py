@@ -151,13 +151,13 @@ def _metric_by_sample(table, name: str, metric: str) -> np.ndarray:
     return out
 
 
-def guard_price(unguarded, guarded, seed: int) -> dict:
+def guard_price(unguarded, guarded, seed: int, controllers=CONTROLLERS) -> dict:
     """Paired differences (guarded - unguarded) of :data:`PRICE` per controller, with
     seeded bootstrap 95 % intervals, over the samples where both runs have the metric."""
     from .stats import paired_mean_difference
 
     out = {}
-    for j, name in enumerate(CONTROLLERS):
+    for j, name in enumerate(controllers):
         out[name] = {}
         for i, metric in enumerate(PRICE):
             rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(7, j, i)))
@@ -192,7 +192,8 @@ def parse_factors(text) -> list[str]:
 def run_study(scenario: str, out, n: int = 200, seed: int = 0, t_final: float | None = None,
               guard: bool = False, baseline_friction: float = 0.5, factors=None,
               overrides: dict | None = None, progress: bool = True,
-              overwrite: bool = False, guard_force_limit: float | None = None) -> dict:
+              overwrite: bool = False, guard_force_limit: float | None = None,
+              controllers=CONTROLLERS) -> dict:
     """Run the digital study and write ``study.json``, ``study.md`` and the figures.
 
     Parameters
@@ -219,6 +220,10 @@ def run_study(scenario: str, out, n: int = 200, seed: int = 0, t_final: float | 
         (as ``drive.force_limit`` in ``overrides``); only with ``guard``.
     overwrite : bool
         Replace an earlier study in ``out`` (otherwise refused).
+    controllers : str or sequence of str
+        The controllers of every level's paired campaign (default the paper's three):
+        built-in names or references to your own laws (``FILE.py:Class``, as
+        ``campaign --controllers``).
 
     Every level's campaign (each of its samples) is validated before anything is
     written; the study is written into a temporary folder beside ``out`` and moved into
@@ -248,10 +253,10 @@ def run_study(scenario: str, out, n: int = 200, seed: int = 0, t_final: float | 
     for factor in factors:
         for lev_label, _value, over in FACTORS[factor][2]:
             level_over = {**base_over, **over}
-            arms = [build_spec(scenario, n=n, controllers=CONTROLLERS, vary=VARY, seed=seed,
+            arms = [build_spec(scenario, n=n, controllers=controllers, vary=VARY, seed=seed,
                                overrides=level_over, t_final=t_final)]
             if guard:
-                arms.append(build_spec(scenario, n=n, controllers=CONTROLLERS, vary=VARY,
+                arms.append(build_spec(scenario, n=n, controllers=controllers, vary=VARY,
                                        seed=seed,
                                        # the level's own drive limit stays (in level_over)
                                        overrides={**level_over, "guard.enabled": True},
@@ -277,7 +282,8 @@ def _study_into(out: Path, base, base_over, plans, factors, n, seed, t_final, gu
                      # the guard's bound where a level sets no force limit (None: no guard)
                      "guard_base": guarded_base, "vary": list(VARY),
                      "t_final": t_final or base.simulation.t_final,
-                     "mechanisms": mechanism_numbers(base), "factors": {}}
+                     "mechanisms": mechanism_numbers(base), "factors": {},
+                     "controllers": list(next(iter(plans.values()))[0].controllers)}
     # one overall bar over every campaign of the study (factor, level, i/N), instead of
     # one unlabeled bar per campaign
     n_campaigns = sum(len(FACTORS[f][2]) for f in factors) * (2 if guard else 1)
@@ -306,7 +312,8 @@ def _study_into(out: Path, base, base_over, plans, factors, n, seed, t_final, gu
                     # the guarded arm's bound F_b, as every guarded output states it
                     row["guard"] = guard_info(gspec.base)
                     row["guarded"] = _level_summary(gres.table, gres.summary)
-                    row["price"] = guard_price(res.table, gres.table, seed)
+                    row["price"] = guard_price(res.table, gres.table, seed,
+                                               results["controllers"])
                 rows.append(row)
             results["factors"][factor] = {"label": label, "unit": unit, "levels": rows}
     atomic_write_text(out / "study.json", json.dumps(results, indent=2, allow_nan=False) + "\n")
@@ -496,7 +503,7 @@ def study_figure(results: dict, factor: str):
     labels = [r["level"] for r in levels]
     xs, scale, step = level_axis(levels)
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
-    for j, name in enumerate(CONTROLLERS):
+    for j, name in enumerate(results.get("controllers", CONTROLLERS)):
         rate = np.array([100 * r["controllers"][name]["violation_rate"] for r in levels])
         ci = np.array([[100 * v for v in r["controllers"][name]["violation_ci95"]]
                        for r in levels])
@@ -556,6 +563,7 @@ def study_cli(args) -> int:
                     t_final=args.t_final, guard=args.guard,
                     guard_force_limit=getattr(args, "guard_force_limit", None),
                     factors=parse_factors(getattr(args, "factors", None)),
+                    controllers=getattr(args, "controllers", None) or CONTROLLERS,
                     overrides=overrides, overwrite=getattr(args, "overwrite", False))
     print(study_markdown(res))
     print(f"wrote {args.out}/study.json, study.md, figures/ and campaigns/")
