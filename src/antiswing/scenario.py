@@ -121,7 +121,7 @@ class ControllerSection(Frozen):
         kind = self.kind
         builtin = (*type(self).model_fields.keys() - {"kind"},)
         if not (kind in builtin or ":" in kind or _is_name(kind)):
-            raise ValueError(f"controller.kind = {kind!r}: must be one of "
+            raise ValueError(f"controller.kind = {short_repr(kind)}: must be one of "
                              f"{', '.join(sorted(builtin))}, the name of an installed "
                              "controller, package.module:Class or FILE.py:Class")
         for name, value in (self.model_extra or {}).items():
