@@ -47,12 +47,17 @@ def test_gains_sections_are_validated():
         load_scenario("exp1", {"controller.planner.max_swing_deg": 0.0})
 
 
-def test_campaign_refuses_a_baseline_in_one_line(capsys, tmp_path):
-    code = main(["campaign", "exp1", "--n", "2", "--controllers", "adaptive,shaper",
-                 "--out", str(tmp_path / "c")])
-    assert code == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert err == ["antiswing: error: --controllers: 'shaper' is a Python baseline "
-                   "(docs/BASELINES.md); it runs in simulate and animate, not yet in "
-                   "campaigns (one of pd, adaptive, active, smc)"]
-    assert not (tmp_path / "c").exists()
+def test_a_baseline_runs_in_a_campaign_as_its_single_run(tmp_path):
+    """The shaper is a Python controller: in a campaign it runs in worker processes, and
+    each row equals a single run of the same sample (same scenario, same seed)."""
+    camp = asw.run_campaign("exp1", n=2, out=tmp_path / "c", controllers="adaptive,shaper",
+                            vary={"plant.payload_mass": (0.5, 3.0)}, t_final=1.0,
+                            figures=False)
+    df = camp.to_pandas()
+    row = df[df.controller == "shaper"].iloc[1]
+    single = load_scenario("exp1", {"simulation.t_final": 1.0,
+                                    "plant.payload_mass": float(row["plant.payload_mass"]),
+                                    "simulation.seed": int(row["seed"])}).simulate(
+        "shaper", record=False)
+    assert row["final_error"] == single.metrics["final_error"]
+    assert row["max_abs_theta_deg"] == single.metrics["max_abs_theta_deg"]

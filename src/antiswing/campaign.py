@@ -315,10 +315,6 @@ def build_spec(scenario, n: int, controllers="adaptive,active,smc", vary=(),
                          f"{', '.join(CONTROLLERS)}")
     labels, refs = [], []
     for c in names:
-        if c in ("shaper", "mpc", "planner"):
-            raise InputError(f"--controllers: {c!r} is a Python baseline (docs/BASELINES.md); "
-                             "it runs in simulate and animate, not yet in campaigns (one of "
-                             f"{', '.join(CONTROLLERS)}, or your own compiled law)")
         label, ref = _campaign_controller(c)
         labels.append(label)
         refs.append(ref)
@@ -384,7 +380,7 @@ def _campaign_controller(ref: str) -> tuple[str, str]:
     from .controllers import CONTROLLERS
     from .laws import resolve_controller
 
-    if ref in CONTROLLERS or ref == "open-loop":
+    if ref in CONTROLLERS or ref in ("open-loop", "shaper", "mpc", "planner"):
         return ref, ref
     cls = resolve_controller(ref)
     target, sep, attr = ref.rpartition(":")
@@ -592,8 +588,9 @@ def _python_refs(refs) -> frozenset:
     from .controllers import CONTROLLERS
     from .laws import resolve_controller
 
-    return frozenset(r for r in refs if r not in CONTROLLERS and r != "open-loop"
-                     and not resolve_controller(r).is_compiled())
+    # the baselines of docs/BASELINES.md are Python controllers the scenario builds
+    return frozenset(r for r in refs if r in ("shaper", "mpc", "planner") or (
+        r not in CONTROLLERS and r != "open-loop" and not resolve_controller(r).is_compiled()))
 
 
 def python_run(run: PythonRun):

@@ -84,7 +84,7 @@ class PlannerSection(PlanBounds):
 
 
 #: Controllers of docs/BASELINES.md: Python controllers, so they run in ``simulate`` and
-#: ``animate`` (not yet in campaigns, whose batch kernel runs the compiled laws only).
+#: ``animate``, and in campaigns through worker processes (slower than a compiled law).
 BASELINES = ("shaper", "mpc", "planner")
 
 
