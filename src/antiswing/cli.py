@@ -259,6 +259,12 @@ def cmd_study(args) -> int:
     return study_cli(args)
 
 
+def cmd_tune(args) -> int:
+    from .tune import tune_cli
+
+    return tune_cli(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="antiswing", description="Anti-swing control of overhead cranes with a "
                 "limited rail (Sun, Fang & Chen).")
@@ -446,6 +452,40 @@ def build_parser() -> argparse.ArgumentParser:
            "integer >= 0; default: 0")
     overwrite(dg, "an earlier study in DIR")
     dg.set_defaults(func=cmd_study)
+
+    tu = sub.add_parser("tune", help="robust tuning of a controller's gains over a paired "
+                        "campaign (CMA-ES; needs the [tune] extra)")
+    tu.add_argument("scenario", help="bundled scenario name or path to a TOML file")
+    tu.add_argument("--controller", required=True, metavar="NAME|FILE.py:Class",
+                    help="the controller to tune: a built-in (adaptive, active, smc, pd), a "
+                    "baseline, or your own (FILE.py:Class, package.module:Class)")
+    tu.add_argument("--vary", nargs="+", action="extend", default=[],
+                    metavar="SECTION.KEY=LO:HI",
+                    help="ranges of the plants the gains must hold for (e.g. "
+                    "plant.payload_mass=0.5:3 [kg]); default: none (one plant, noise seeds)")
+    tu.add_argument("--n", type=int, default=64, metavar="N",
+                    help="samples of the tuning design (common random numbers: every "
+                    "candidate runs on the same plants and seeds); default: %(default)s")
+    tu.add_argument("--budget", type=int, default=60, metavar="EVALS",
+                    help="candidate evaluations (campaigns of N runs); default: %(default)s")
+    tu.add_argument("--gains", metavar="LIST",
+                    help="comma-separated gains to tune; default: every float gain with a "
+                    "nonzero default")
+    tu.add_argument("--max-swing-deg", type=_positive_float("--max-swing-deg"), metavar="DEG",
+                    help="constraint on the campaign's peak swing [deg]; default: none")
+    tu.add_argument("--validation-n", type=int, default=200, metavar="N",
+                    help="samples of the held-out validation campaign (fresh design and "
+                    "seeds); default: %(default)s")
+    tu.add_argument("--range", type=_positive_float("--range"), default=10.0, metavar="F",
+                    help="search each gain within [g0/F, g0*F] (and its own bounds), F > 1; "
+                    "default: %(default)g")
+    tu.add_argument("--out", default="results/tune", metavar="DIR",
+                    help="output folder; default: %(default)s")
+    common(tu, seed_help="seed of the tuning design and of CMA-ES (validation: seed + 1), "
+           "integer >= 0; default: 0")
+    guard(tu, "every campaign")
+    overwrite(tu, "an earlier tuning in DIR")
+    tu.set_defaults(func=cmd_tune)
     return p
 
 

@@ -88,6 +88,13 @@ class PlannerSection(PlanBounds):
 BASELINES = ("shaper", "mpc", "planner")
 
 
+def _toml_key(key: str) -> str:
+    """A TOML key: bare when it can be (``my-pd`` is a bare key), quoted otherwise."""
+    import json
+
+    return key if key and all(ch.isalnum() or ch in "-_" for ch in key) else json.dumps(key)
+
+
 def _is_name(text: str) -> bool:
     """A controller name: letters, digits, '-' and '_' (it keys [controller.<name>])."""
     return bool(text) and len(text) <= 64 and all(ch.isalnum() or ch in "-_" for ch in text)
@@ -299,6 +306,35 @@ class Scenario(Frozen):
     def to_dict(self) -> dict[str, Any]:
         """Plain nested dict (TOML/JSON friendly; ``None`` values dropped)."""
         return _drop_none(self.model_dump(mode="json"))
+
+    def to_toml(self, header: str = "") -> str:
+        """This scenario as a TOML file that :func:`load_scenario` reads back to an equal
+        scenario (floats by their shortest round-trip repr); ``header`` becomes comment
+        lines at the top."""
+        from .campaign import toml_literal
+
+        data = self.to_dict()
+        lines = [f"# {ln}" if ln else "#" for ln in header.splitlines()]
+        top = {k: v for k, v in data.items() if not isinstance(v, (dict, list))}
+        lines += [f"{k} = {toml_literal(v)}" for k, v in top.items()]
+
+        def table(prefix: str, node: dict) -> None:
+            scalars = {k: v for k, v in node.items() if not isinstance(v, dict)}
+            if scalars:
+                lines.extend(["", f"[{prefix}]"])
+                lines.extend(f"{k} = {toml_literal(v)}" for k, v in scalars.items())
+            for k, v in node.items():
+                if isinstance(v, dict):
+                    table(f"{prefix}.{_toml_key(k)}", v)
+
+        for key, value in data.items():
+            if isinstance(value, dict):
+                table(_toml_key(key), value)
+            elif isinstance(value, list) and value and isinstance(value[0], dict):
+                for item in value:
+                    lines.extend(["", f"[[{key}]]"])
+                    lines.extend(f"{k} = {toml_literal(v)}" for k, v in item.items())
+        return "\n".join(lines) + "\n"
 
     def with_overrides(self, overrides: dict[str, Any]) -> Scenario:
         """A copy with dotted-key overrides applied, validated like a file."""

@@ -1,0 +1,119 @@
+"""``antiswing tune`` (issue 16, part 2): robust tuning over a paired campaign.
+
+Small designs and short horizons: the tests check the mechanics (common random numbers,
+the objective as the campaign computes it, determinism, the written scenario, one-line
+errors), not the quality of an optimum.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+import antiswing as asw
+from antiswing.cli import main
+from antiswing.controllers.adaptive import AdaptiveGains
+from antiswing.controllers.pd import PDGains
+from antiswing.controllers.smc import SMCGains
+from antiswing.errors import InputError
+from antiswing.tune import run_tune, tunable_gains
+
+pytest.importorskip("cma")
+
+SMALL = dict(n=4, budget=6, validation_n=4, t_final=3.0, vary=["plant.payload_mass=0.5:3"],
+             overrides={"friction.static": 0.0})
+
+
+def test_tunable_gains_are_the_float_gains_with_their_bounds():
+    assert [(g.name, g.default, g.lower) for g in tunable_gains(PDGains)] == [
+        ("k_p", 10.0, 0.0), ("k_d", 20.0, 0.0)]
+    # gamma and omega_hat0 are tuples, not searched by default
+    assert [g.name for g in tunable_gains(AdaptiveGains)] == ["k_p", "k_d", "k_theta", "kappa",
+                                                              "k_e"]
+    # switching is a choice, not a number
+    assert [g.name for g in tunable_gains(SMCGains)] == ["lambda_11", "lambda_21", "alpha_21",
+                                                         "k_s", "beta"]
+    with pytest.raises(InputError, match=r"--gains: 'k_x' is not a tunable gain of PDGains "
+                                         r"\(tunable: k_p, k_d\)"):
+        tunable_gains(PDGains, ["k_x"])
+
+
+@pytest.fixture(scope="module")
+def tuned(tmp_path_factory):
+    out = tmp_path_factory.mktemp("tune") / "t"
+    report = run_tune("exp1", "pd", out, seed=3, progress=False, **SMALL)
+    return out, report
+
+
+def test_the_best_is_the_best_evaluated_and_never_worse_than_the_start(tuned):
+    _, r = tuned
+    pen = [h["penalised"] for h in r["history"]]
+    assert len(pen) == r["evaluations"] <= 6
+    assert r["best"]["penalised"] == min(pen)
+    assert r["best"]["penalised"] <= r["start"]["penalised"]
+    assert r["start"]["gains"] == {"k_p": 10.0, "k_d": 20.0}
+
+
+def test_the_objective_is_the_campaigns_p90_settling_time(tuned, tmp_path):
+    """Independent check: the validation numbers of the report equal the p90 of an
+    ordinary campaign (same design: n, seed + 1, vary) of the tuned gains."""
+    _, r = tuned
+    over = {**SMALL["overrides"], **{f"controller.pd.{k}": v
+                                     for k, v in r["best"]["gains"].items()}}
+    camp = asw.run_campaign("exp1", n=4, out=tmp_path / "v", controllers="pd",
+                            vary={"plant.payload_mass": (0.5, 3.0)}, seed=4, overrides=over,
+                            t_final=3.0, figures=False)
+    df = camp.to_pandas()
+    settle = np.where(df["settling_time"].isna(),
+                      3.0 * (1.0 + df["final_error"].abs() / 0.6), df["settling_time"])
+    assert r["validation"]["tuned"]["objective"] == pytest.approx(np.quantile(settle, 0.9),
+                                                                  rel=1e-12)
+    assert r["validation"]["tuned"]["violations"] == int(df["violated"].sum())
+
+
+def test_same_seed_same_tuning(tuned, tmp_path):
+    _, r = tuned
+    again = run_tune("exp1", "pd", tmp_path / "again", seed=3, progress=False, **SMALL)
+    assert [h["gains"] for h in again["history"]] == [h["gains"] for h in r["history"]]
+    assert again["best"] == r["best"]
+
+
+def test_tuned_toml_holds_the_tuned_gains(tuned):
+    out, r = tuned
+    scen = asw.load_scenario(out / "tuned.toml")
+    assert scen.controller.kind == "pd"
+    for k, v in r["best"]["gains"].items():
+        assert getattr(scen.controller.pd, k) == v
+    doc = json.loads((out / "tune.json").read_text())
+    assert doc["best"]["gains"] == r["best"]["gains"]
+    assert (out / "convergence.png").stat().st_size > 1000
+
+
+def test_a_user_law_is_tuned_like_a_builtin(tmp_path):
+    """The compiled copy of pd tunes along the same path: the same candidates and the same
+    objective values (its runs are the built-in's bit for bit)."""
+    from pathlib import Path
+
+    ex = Path(__file__).resolve().parents[1] / "examples" / "compiled_pd.py"
+    a = run_tune("exp1", "pd", tmp_path / "a", seed=5, progress=False, **SMALL)
+    b = run_tune("exp1", f"{ex}:MyPD", tmp_path / "b", seed=5, progress=False, **SMALL)
+    assert [h["penalised"] for h in a["history"]] == [h["penalised"] for h in b["history"]]
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--gains", "k_x"], "--gains: 'k_x' is not a tunable gain of PDGains"),
+    (["--budget", "2"], "--budget = 2: must be an integer >= 4"),
+    (["--range", "1"], "--range = 1.0: must be a number > 1"),
+    (["--vary", "plant.payload_mass=3:0.5"], "--vary"),
+])
+def test_bad_tune_input_is_one_line_exit_2(tmp_path, capsys, args, message):
+    code = main(["tune", "exp1", "--controller", "pd", "--n", "2", "--out",
+                 str(tmp_path / "t"), *args])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert message in err
+    assert os.listdir(tmp_path) == []
