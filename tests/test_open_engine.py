@@ -34,6 +34,12 @@ def my_pd():
     return resolve_controller(f"{EXAMPLE}:MyPD")
 
 
+def _rows(camp, controller):
+    """The campaign rows of one controller, without the controller column."""
+    df = camp.to_pandas()
+    return df[df.controller == controller].drop(columns=["controller"]).reset_index(drop=True)
+
+
 def _same(a, b):
     assert a.status == b.status
     np.testing.assert_array_equal(a.time, b.time)
@@ -83,9 +89,7 @@ def test_campaign_rows_of_a_user_law_equal_the_builtin(tmp_path):
                             controllers=f"pd,{EXAMPLE}:MyPD",
                             vary={"plant.payload_mass": (0.5, 3.0)}, t_final=2.0,
                             figures=False)
-    df = camp.to_pandas()
-    a = df[df.controller == "pd"].drop(columns=["controller"]).reset_index(drop=True)
-    b = df[df.controller == "my-pd"].drop(columns=["controller"]).reset_index(drop=True)
+    a, b = _rows(camp, "pd"), _rows(camp, "my-pd")
     assert len(a) == 6
     assert a.equals(b)
 
@@ -393,9 +397,7 @@ def test_python_controller_in_a_campaign_equals_the_compiled_law(tmp_path):
                             controllers=f"pd,{PY_EXAMPLE}:PythonPD",
                             vary={"plant.payload_mass": (0.5, 3.0)}, t_final=1.0,
                             figures=False)
-    df = camp.to_pandas()
-    a = df[df.controller == "pd"].drop(columns=["controller"]).reset_index(drop=True)
-    b = df[df.controller == "python-pd"].drop(columns=["controller"]).reset_index(drop=True)
+    a, b = _rows(camp, "pd"), _rows(camp, "python-pd")
     assert len(b) == 3
     assert a.equals(b)
 
