@@ -8,7 +8,7 @@ encoder 1e-5 m, velocity by a 5 ms filtered difference, 1 kHz), then validated o
 design with fresh seeds.  Deterministic (seeds fixed); about 10-20 minutes on this machine.
 
 Usage: ``python docs/make_tuning.py [--n 32] [--budget 40] [--validation-n 100]
-[--out results/tuning]``; writes docs/TUNING.md's tables to stdout and the tuning folders
+[--max-swing-deg D] [--out results/tuning]``; writes docs/TUNING.md's tables to stdout and the tuning folders
 into ``--out``.
 """
 
@@ -31,6 +31,7 @@ def main() -> None:
     ap.add_argument("--budget", type=int, default=40)
     ap.add_argument("--validation-n", type=int, default=100)
     ap.add_argument("--out", type=Path, default=Path("results/tuning"))
+    ap.add_argument("--max-swing-deg", type=float, default=None)
     args = ap.parse_args()
     from antiswing.tune import run_tune
 
@@ -39,6 +40,7 @@ def main() -> None:
         t0 = time.perf_counter()
         r = run_tune("exp1", law, args.out / law, vary=VARY, n=args.n, budget=args.budget,
                      validation_n=args.validation_n, seed=2026, overrides=DRIVE,
+                     max_swing_deg=args.max_swing_deg,
                      overwrite=True, progress=False)
         rows[law] = r
         print(f"{law}: {time.perf_counter() - t0:.0f} s", flush=True)

@@ -139,8 +139,9 @@ class CampaignObjective:
         self.quantile = quantile
         self.t_final = float(base.simulation.t_final)
         self.distance = float(base.rail.distance)
-        self.periods = 0
-        self.run_s = 0.0
+        self.periods = 0  # controller periods run, after the first call
+        self.run_s = 0.0  # their kernel time [s]
+        self.calls = 0
 
     def __call__(self, gains: dict) -> Evaluation:
         import dataclasses
@@ -160,8 +161,11 @@ class CampaignObjective:
                               self.design.n, math.nan, math.nan, False, note)
         t0 = time.perf_counter()
         acc, status = run_mixed(runs)
-        self.run_s += time.perf_counter() - t0
-        self.periods += int(np.maximum(status[:, 2] - 1, 0).sum())
+        dt = time.perf_counter() - t0
+        if self.calls:  # the first call compiles (or loads) the law's batch loop
+            self.run_s += dt
+            self.periods += int(np.maximum(status[:, 2] - 1, 0).sum())
+        self.calls += 1
         ms = [summarize(a) for a in acc]
         # a run that never settles counts as the horizon, plus a slope in its final error
         # (|e| / p_d) so that the optimiser is led towards settling when no candidate
@@ -430,7 +434,7 @@ def tune_markdown(r: dict) -> str:
              + f". {r['samples']} samples (common random numbers), {r['evaluations']} "
                f"evaluations (CMA-ES), seed {r['seed']}; {r['wall_s']:.1f} s, "
                f"{(r['periods_per_s'] or 0) / 1e6:.1f} M controller periods/s in the "
-               "campaign kernel.", "",
+               "campaign kernel (after the first evaluation, which compiles).", "",
              "| gain | default | tuned |", "|---|---|---|"]
     for g in r["gains"]:
         lines.append(f"| {g['name']} | {g['default']:.6g} | {b['gains'][g['name']]:.6g} |")
