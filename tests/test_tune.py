@@ -75,8 +75,15 @@ def test_the_objective_is_the_campaigns_p90_settling_time(tuned, tmp_path):
 
 
 def test_same_seed_same_tuning(tuned, tmp_path):
+    """Deterministic from --seed, and the caller's global numpy state is left alone (cma
+    seeds the legacy global generator; its normal draws come from a seeded Generator)."""
     _, r = tuned
+    legacy = np.random.RandomState(0).get_state()  # a state to compare against
+    np.random.set_state(legacy)  # noqa: NPY002
     again = run_tune("exp1", "pd", tmp_path / "again", seed=3, progress=False, **SMALL)
+    after = np.random.get_state()  # noqa: NPY002
+    assert after[0] == legacy[0] and np.array_equal(after[1], legacy[1]) \
+        and after[2:] == legacy[2:]
     assert [h["gains"] for h in again["history"]] == [h["gains"] for h in r["history"]]
     assert again["best"] == r["best"]
 

@@ -306,36 +306,14 @@ def run_tune(scenario, controller: str, out, *, vary=(), n: int = 64, budget: in
     start = objective(g0)
     history = [start]
     x0 = np.clip(np.zeros(len(chosen)), lo_u, hi_u)
-    es = cma.CMAEvolutionStrategy(x0, 0.5, opts) if len(chosen) > 1 else None
-    best = start
-    bar = _progress(progress, budget)
-    with bar:
-        tid = bar.add_task("tune", total=budget)
-        bar.advance(tid)
-        if es is None:  # one gain: a bounded scalar search (CMA-ES needs >= 2 dimensions)
-            from scipy.optimize import minimize_scalar
-
-            def f1(u):
-                ev = objective(gains_of([u]))
-                history.append(ev)
-                bar.advance(tid)
-                return ev.penalised
-
-            minimize_scalar(f1, bounds=(lo_u[0], hi_u[0]), method="bounded",
-                            options={"maxiter": int(budget) - 1, "xatol": 1e-3})
-        else:
-            while len(history) < budget and not es.stop():
-                us = es.ask()
-                evs = []
-                for u in us:
-                    if len(history) >= budget:
-                        break
-                    evs.append(objective(gains_of(u)))
-                    history.append(evs[-1])
-                    bar.advance(tid)
-                if len(evs) < len(us):
-                    break
-                es.tell(us, [e.penalised for e in evs])
+    # cma seeds numpy's legacy global generator from its "seed" option (its normal draws
+    # come from our Generator through "randn"): the caller's global state is restored
+    global_state = np.random.get_state()  # noqa: NPY002 - restoring what cma changes
+    try:
+        es = cma.CMAEvolutionStrategy(x0, 0.5, opts) if len(chosen) > 1 else None
+        history = _search(es, objective, gains_of, lo_u, hi_u, budget, history, progress)
+    finally:
+        np.random.set_state(global_state)  # noqa: NPY002
     best = min(history, key=lambda e: e.penalised)
     tune_s = time.perf_counter() - t_start
 
@@ -374,6 +352,39 @@ def run_tune(scenario, controller: str, out, *, vary=(), n: int = 64, budget: in
         _plot(report, stage.path / "convergence.png")
         stage.commit()
     return report
+
+
+def _search(es, objective, gains_of, lo_u, hi_u, budget, history, progress):
+    """Run the optimiser until ``budget`` evaluations; returns the history."""
+    bar = _progress(progress, budget)
+    with bar:
+        tid = bar.add_task("tune", total=budget)
+        bar.advance(tid)
+        if es is None:  # one gain: a bounded scalar search (CMA-ES needs >= 2 dimensions)
+            from scipy.optimize import minimize_scalar
+
+            def f1(u):
+                ev = objective(gains_of([u]))
+                history.append(ev)
+                bar.advance(tid)
+                return ev.penalised
+
+            minimize_scalar(f1, bounds=(lo_u[0], hi_u[0]), method="bounded",
+                            options={"maxiter": int(budget) - 1, "xatol": 1e-3})
+        else:
+            while len(history) < budget and not es.stop():
+                us = es.ask()
+                evs = []
+                for u in us:
+                    if len(history) >= budget:
+                        break
+                    evs.append(objective(gains_of(u)))
+                    history.append(evs[-1])
+                    bar.advance(tid)
+                if len(evs) < len(us):
+                    break
+                es.tell(us, [e.penalised for e in evs])
+    return history
 
 
 def _nan(obj):
