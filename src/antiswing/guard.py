@@ -73,6 +73,8 @@ GP_LDRIVE = 24  # drive transition time from +F_b to -beta F_b [s]
 GP_NBACK = 25  # commands before the measurement that can still act after it [periods]
 GP_BETA = 26  # braking fraction beta credited under lag/slew [-]
 GP_FAILSAFE_KX = 27  # position gain of the fail-safe (towards the middle) [N/m]
+GP_OBS = 28  # 1.0: use the model-based velocity bound (_velocity_bound) [-]
+GP_OBS_N = 29  # longest observer window [samples]
 N_GUARD = 32
 #: Bisection steps for the closest safe force (F_b 2^-26: micro-newtons).
 BISECTIONS = 26
@@ -93,7 +95,12 @@ GW_C_VD = 10
 GW_HIST_MAX = 64
 GW_F0 = 11
 GW_T0 = GW_F0 + GW_HIST_MAX
-N_GUARD_WORK = GW_T0 + GW_HIST_MAX
+GW_Y0 = GW_T0 + GW_HIST_MAX  # encoder positions, by the index of the sample they were taken at
+N_GUARD_WORK = GW_Y0 + GW_HIST_MAX
+#: Samples since the last certificate after which its plan is re-based (kept within history).
+REBASE_AFTER = 32
+#: Longest observer window [samples].
+OBS_MAX = 40
 #: Flag bits raised by the guard and the simulator's checks (antiswing.metrics has the text).
 FLAG_START = 256
 FLAG_CONFLICT = 512
@@ -122,6 +129,9 @@ class GuardParams(Frozen):
     noise_sigmas: float = Field(4.0, gt=0, description="Gaussian noise bound, in sigmas")
     braking_fraction: float = Field(0.8, gt=0, lt=1, description="beta of the lag bound")
     margin: float = Field(0.0, ge=0, description="extra distance kept from chi [m]")
+    observer: bool = Field(
+        True, description="bound the velocity from the encoder positions and the forces "
+        "the guard applied (a model-based observer, docs/GUARD.md); false: only e_v")
 
     @model_validator(mode="after")
     def _ranges(self) -> GuardParams:
@@ -227,7 +237,52 @@ def pack_guard(guard: GuardParams, plant, drive, sensors, timing, rail,
     gp[GP_NS] = float(n_sens)
     gp[GP_DA] = drive.delay
     gp[GP_J] = timing.jitter
+    # the observer needs the applied force: exact without drive lag or slew, and the
+    # commands of its window in the kept history
+    gp[GP_OBS] = 1.0 if (guard.observer and l_drive == 0.0 and gp[GP_HIST] >= 0.0) else 0.0
+    gp[GP_OBS_N] = float(observer_window(gp))
     return gp
+
+
+def acceleration_width(gp: np.ndarray, friction: float) -> float:
+    """Largest width [m/s^2] of the interval the guard's model gives for the trolley's
+    acceleration under a known applied force |F| <= F_b, with |friction| <= ``friction``
+    [N]: ``max_F A(F) + A(friction - F)`` with A the acceleration bound of
+    :func:`_acceleration_bound` (convex in F, so the largest is at F = +-F_b)."""
+    f_b = gp[GP_FB]
+    return max(_acceleration_bound(f, gp) + _acceleration_bound(friction - f, gp)
+               for f in (-f_b, f_b))
+
+
+def observer_window(gp: np.ndarray) -> int:
+    """Longest window [samples] the observer tries: three times the window ``h*`` that
+    minimises its error bound ``4 e_x / h + W h / 2`` (W: :func:`acceleration_width`
+    without friction), at least 2 and at most :data:`OBS_MAX`."""
+    w = acceleration_width(gp, 0.0)
+    h_star = math.sqrt(8.0 * gp[GP_EX] / w) if w > 0 else 0.0
+    return int(min(OBS_MAX, max(2, math.ceil(3.0 * h_star / gp[GP_T]))))
+
+
+def observer_error_bound(gp: np.ndarray, friction: float, samples: int) -> float:
+    """A-priori bound [m/s] on how far the observer's upper bound on the velocity
+    (:func:`_velocity_bound`) can lie above the true velocity, with |friction| <=
+    ``friction`` [N] and ``samples`` >= 1 earlier measurements in its window, spaced by
+    at least T - J (docs/GUARD.md, "The observer"): for each window length h,
+    ``max(4 e_x / h + W h / 2, (W + a1) h)``; the smallest over the window lengths.
+    (The same holds for the lower bound, mirrored.)"""
+    w = acceleration_width(gp, friction)
+    a1 = gp[GP_A1]
+    h_min = gp[GP_T] - gp[GP_J]
+    best = np.inf
+    for n in range(1, samples + 1):
+        lo_h = n * h_min
+        hi_h = n * gp[GP_T] + gp[GP_J]
+        # the bound of a window of n samples for its worst length in [lo_h, hi_h]: both
+        # terms are convex in h, so the largest is at an end
+        worst = max(max(4.0 * gp[GP_EX] / h + 0.5 * w * h, (w + a1) * h)
+                    for h in (lo_h, hi_h))
+        best = min(best, worst)
+    return float(best)
 
 
 @kernel
@@ -393,17 +448,17 @@ def far_distance(gp: np.ndarray, speed: float) -> float:
 
 
 @kernel
-def _largest_safe(x_m, v_m, f_lo, f_hi, t, sign, gp, gw):
+def _largest_safe(x_m, v_m, f_lo, f_hi, t, sign, gp, gw, v_cap=np.inf):
     """Largest force in [f_lo, f_hi] whose margin towards ``sign`` is positive (mirrored
     coordinates), or NaN when even f_lo is not; the margin decreases with the force, so
-    bisection finds it."""
-    if guard_margin(x_m, v_m, f_lo, t, gp, gw, ACCEPT, sign) <= 0.0:
+    bisection finds it.  ``v_cap``: the observer's velocity bound."""
+    if guard_margin(x_m, v_m, f_lo, t, gp, gw, ACCEPT, sign, np.inf, v_cap) <= 0.0:
         return np.nan
-    if guard_margin(x_m, v_m, f_hi, t, gp, gw, ACCEPT, sign) > 0.0:
+    if guard_margin(x_m, v_m, f_hi, t, gp, gw, ACCEPT, sign, np.inf, v_cap) > 0.0:
         return f_hi
     for _ in range(BISECTIONS):
         mid = 0.5 * (f_lo + f_hi)
-        if guard_margin(x_m, v_m, mid, t, gp, gw, ACCEPT, sign) > 0.0:
+        if guard_margin(x_m, v_m, mid, t, gp, gw, ACCEPT, sign, np.inf, v_cap) > 0.0:
             f_lo = mid
         else:
             f_hi = mid
@@ -481,6 +536,106 @@ def _plan_state(x, v, sign, t_to, gw, gp):
 
 
 @kernel
+def _velocity_bound(sign, t, gw, gp):
+    """Upper bound [m/s] on ``sign`` times the true velocity at the instant the current
+    measurement was taken, from the encoder positions and the forces the guard applied
+    (the model-based observer, docs/GUARD.md "The observer"); inf when it has no window.
+
+    For an earlier measurement ``y_i`` (instant ``t_i``, ``h = t_m - t_i``) and ``A(r)``
+    the acceleration bound under the force in effect at ``r`` (:func:`_acceleration_bound`,
+    friction-free, mirrored), two bounds hold:
+
+    * ``U_i = (y_m - y_i + 2 e_x + int_{t_i}^{t_m} (r - t_i) A(r) dr) / h``, if the
+      velocity was >= 0 over [t_i, t_m] (friction then opposes: the true acceleration is
+      at most ``A``; integrate twice);
+    * ``B_i = max_{s in [t_i, t_m]} int_s^{t_m} A(r) dr`` (>= 0), if it was not: after the
+      last instant s* at which it was < 0 it is >= 0, so it is 0 at s* and grows by at
+      most ``int_{s*}^{t_m} A``.
+
+    So ``v(t_m) <= max(U_i, B_i)`` for every i, and the bound is the smallest of these
+    over the window.  Friction needs no bound (it is validated to oppose the motion).
+    Only without drive lag or slew (the applied force is then exactly the recorded
+    output) and while the window's commands are kept.
+    """
+    if gp[GP_OBS] == 0.0:
+        return np.inf
+    k = int(gw[GW_K])
+    m = k - int(gp[GP_NS])
+    if m < 1:
+        return np.inf
+    count = int(gw[GW_COUNT])
+    i_lo = max(max(m - int(gp[GP_OBS_N]), 0), k - count + int(gp[GP_NBACK]))
+    if i_lo > m - 1:
+        return np.inf
+    t_m = t if m == k else gw[GW_T0 + m % GW_HIST_MAX]
+    y_m = sign * gw[GW_Y0 + m % GW_HIST_MAX]
+    two_ex = 2.0 * gp[GP_EX]
+    d_a = gp[GP_DA]
+    best = np.inf
+    i0 = 0.0  # int_b^{t_m} A
+    j1 = 0.0  # int_b^{t_m} (r - t_m) A dr
+    b_max = 0.0  # max of int_s^{t_m} A over s in [b, t_m]
+    b = t_m  # the walk goes backwards in time from t_m; b is where it stands
+    i = m - 1
+    r = k - 1  # the command whose interval is examined
+    while i >= i_lo:
+        if r >= 0:
+            if r < k - count:
+                break  # (not kept: cannot happen with i_lo above)
+            a_start = gw[GW_T0 + r % GW_HIST_MAX] + d_a
+            f = sign * gw[GW_F0 + r % GW_HIST_MAX]
+        else:
+            a_start = -np.inf  # nothing commanded before the first command: 0 N
+            f = 0.0
+        if a_start >= b:
+            r -= 1
+            continue
+        acc = _acceleration_bound(f, gp)
+        while i >= i_lo:
+            t_i = gw[GW_T0 + i % GW_HIST_MAX]
+            if t_i < a_start:
+                break
+            i0_i = i0 + acc * (b - t_i)
+            j1_i = j1 + 0.5 * acc * ((b - t_m) ** 2 - (t_i - t_m) ** 2)
+            h = t_m - t_i
+            if h > 0.0:
+                u = (y_m - sign * gw[GW_Y0 + i % GW_HIST_MAX] + two_ex + j1_i + h * i0_i) / h
+                best = min(best, max(u, max(b_max, i0_i)))
+            i -= 1
+        if r < 0:
+            break
+        i0 += acc * (b - a_start)
+        j1 += 0.5 * acc * ((b - t_m) ** 2 - (a_start - t_m) ** 2)
+        b_max = max(b_max, i0)
+        b = a_start
+        r -= 1
+    return best
+
+
+@kernel
+def _rebase(xu, vu, xd, vd, t_m, gw, gp):
+    """Move the start of the continued certificate to the current measurement instant
+    ``t_m`` (its plan advanced there: ``xu, vu, xd, vd`` from :func:`_plan_state`) once it
+    is :data:`REBASE_AFTER` samples old, so that the plan stays within the kept history
+    however long the braking lasts.  Without drive dynamics the advanced plan is the same
+    integration split in two (exact); with them it is at least as large (a run of braking
+    commands is then only credited from the new start), so it remains an upper bound."""
+    k = int(gw[GW_K])
+    # the plan needs the commands from max(k_c - n_s, 0) - n_back on: re-base before
+    # they drop out of the GW_HIST_MAX kept (every sample when the pipeline is long)
+    if k - int(gw[GW_C_K]) < min(REBASE_AFTER, GW_HIST_MAX - int(gp[GP_HIST]) - 2):
+        return
+    if not (math.isfinite(xu) or math.isfinite(xd)):
+        return
+    gw[GW_C_T] = t_m
+    gw[GW_C_K] = float(k)
+    gw[GW_C_XU] = xu
+    gw[GW_C_VU] = vu
+    gw[GW_C_XD] = xd
+    gw[GW_C_VD] = vd
+
+
+@kernel
 def _record(gw, force, t):
     """Keep ``force`` (the guard's output at the sampling instant ``t``) in the history."""
     head = int(gw[GW_HEAD])
@@ -505,16 +660,17 @@ def _measurement_instant(t, gw, gp):
 
 
 @kernel
-def _certify(x_m, xdot_m, t, gp, gw):
+def _certify(x_m, xdot_m, t, gp, gw, v_up=np.inf, v_down=np.inf):
     """Keep the start bounds of the certificate of a command accepted now (both limits,
-    mirrored, inflated as for acceptance) and mark both plans as continued."""
+    mirrored, inflated as for acceptance, or the observer's bounds ``v_up``, ``v_down``
+    where smaller) and mark both plans as continued."""
     e_v = gp[GP_EV] + gp[GP_JREL] * (abs(xdot_m) + gp[GP_EV])
     gw[GW_C_T] = _measurement_instant(t, gw, gp)
     gw[GW_C_K] = gw[GW_K]
     gw[GW_C_XU] = x_m + ACCEPT * gp[GP_EX]
-    gw[GW_C_VU] = max(xdot_m + ACCEPT * e_v, 0.0)
+    gw[GW_C_VU] = max(min(xdot_m + ACCEPT * e_v, v_up), 0.0)
     gw[GW_C_XD] = -x_m + ACCEPT * gp[GP_EX]
-    gw[GW_C_VD] = max(-xdot_m + ACCEPT * e_v, 0.0)
+    gw[GW_C_VD] = max(min(-xdot_m + ACCEPT * e_v, v_down), 0.0)
     gw[GW_STRONG] = 1.0
     gw[GW_STRONG_DOWN] = 1.0
 
@@ -565,6 +721,8 @@ def guard_filter(command, t, x_m, xdot_m, theta_m, gp, gw, acc):
     """
     f_b = gp[GP_FB]
     acc[M_G_ON] = 1.0
+    # keep the encoder position by the index of the sample it was taken at (the observer)
+    gw[GW_Y0 + max(int(gw[GW_K]) - int(gp[GP_NS]), 0) % GW_HIST_MAX] = x_m
     first = gw[GW_K] == 0.0
     if first and not _start_peak_ok(x_m, t, gp):
         acc[M_G_FLAGS] = float(int(acc[M_G_FLAGS]) | FLAG_START)
@@ -577,24 +735,31 @@ def guard_filter(command, t, x_m, xdot_m, theta_m, gp, gw, acc):
         acc[M_G_FLAGS] = float(int(acc[M_G_FLAGS]) | flag)
         return _record(gw, failsafe_force(x_m, xdot_m, gp), t)
     f = min(f_b, max(-f_b, command))
-    no_cap = (np.inf, np.inf, np.inf, np.inf)
-    up, down = _margins(x_m, xdot_m, f, t, gp, gw, ACCEPT, no_cap)
+    # the observer's upper bounds on the velocity towards +chi and towards -chi at the
+    # measurement instant (inf without a window): valid upper bounds on the true state,
+    # used beside xdot_m + e_v wherever they are smaller
+    v_up = _velocity_bound(1.0, t, gw, gp)
+    v_down = _velocity_bound(-1.0, t, gw, gp)
+    obs_cap = (np.inf, v_up, np.inf, v_down)
+    up, down = _margins(x_m, xdot_m, f, t, gp, gw, ACCEPT, obs_cap)
     if up > 0.0 and down > 0.0:
-        _certify(x_m, xdot_m, t, gp, gw)
+        _certify(x_m, xdot_m, t, gp, gw, v_up, v_down)
         return _record(gw, f, t)
     out = np.nan
     if up <= 0.0:
-        cand = _largest_safe(x_m, xdot_m, -f_b, f, t, 1.0, gp, gw)  # +chi side wants less
+        # +chi side wants less
+        cand = _largest_safe(x_m, xdot_m, -f_b, f, t, 1.0, gp, gw, v_up)
         if not math.isnan(cand) and guard_margin(-x_m, -xdot_m, -cand, t, gp, gw, ACCEPT,
-                                                 -1.0) > 0.0:
+                                                 -1.0, np.inf, v_down) > 0.0:
             out = cand
     else:
-        cand = -_largest_safe(-x_m, -xdot_m, -f_b, -f, t, -1.0, gp, gw)  # -chi wants more
+        # -chi wants more
+        cand = -_largest_safe(-x_m, -xdot_m, -f_b, -f, t, -1.0, gp, gw, v_down)
         if not math.isnan(cand) and guard_margin(x_m, xdot_m, cand, t, gp, gw, ACCEPT,
-                                                 1.0) > 0.0:
+                                                 1.0, np.inf, v_up) > 0.0:
             out = cand
     if not math.isnan(out):
-        _certify(x_m, xdot_m, t, gp, gw)
+        _certify(x_m, xdot_m, t, gp, gw, v_up, v_down)
     else:
         # no command passes the inflated check: continue the last plan (braking).  The
         # plan of the last accepted command is itself an upper bound on the state now
@@ -606,7 +771,8 @@ def guard_filter(command, t, x_m, xdot_m, theta_m, gp, gw, acc):
             xu, vu = _plan_state(gw[GW_C_XU], gw[GW_C_VU], 1.0, t_m, gw, gp)
         if gw[GW_STRONG_DOWN] != 0.0:
             xd, vd = _plan_state(gw[GW_C_XD], gw[GW_C_VD], -1.0, t_m, gw, gp)
-        cap = (xu, vu, xd, vd)
+        _rebase(xu, vu, xd, vd, t_m, gw, gp)
+        cap = (xu, min(vu, v_up), xd, min(vd, v_down))
         out = _max_min(x_m, xdot_m, t, gp, gw, cap)
         up, down = _margins(x_m, xdot_m, out, t, gp, gw, 1.0, cap)
         if min(up, down) <= 0.0:
