@@ -564,7 +564,11 @@ def _velocity_bound(sign, t, gw, gp):
     if m < 1:
         return np.inf
     count = int(gw[GW_COUNT])
-    i_lo = max(max(m - int(gp[GP_OBS_N]), 0), k - count + int(gp[GP_NBACK]))
+    # the earliest measurement whose window's commands are all kept (every command since
+    # the start while fewer than GW_HIST_MAX were issued)
+    i_lo = max(m - int(gp[GP_OBS_N]), 0)
+    if count < k:
+        i_lo = max(i_lo, k - count + int(gp[GP_NBACK]))
     if i_lo > m - 1:
         return np.inf
     t_m = t if m == k else gw[GW_T0 + m % GW_HIST_MAX]
