@@ -8,8 +8,9 @@ x_f = 0.3 m and the rail limit chi = x_f + clearance, a drive limited to 30 N, t
 on with its default ranges; for each controller (adaptive, active, smc, pd), with ideal
 sensors and with an encoder of 1e-5 m and a 5 ms filtered-difference velocity estimate
 (derived error bound), the PD with k_p = 50 N/m, k_d = 40 N s/m, the start at rest at
-x = -0.28 m (at least 21 mm from -chi, so that every start is certified), with the guard's observer off (``guard.observer = false``, the
-guard before issue 11's last point) and on.  Deterministic: every run uses seed 0.
+x = -0.28 m (at least 21 mm from -chi, so that every start is certified), without the
+guard, with the guard's observer off (``guard.observer = false``, the guard before issue
+11's last point) and on.  Deterministic: every run uses seed 0.
 
 Usage::
 
@@ -40,7 +41,8 @@ def run(task):
     from antiswing.scenario import load_scenario
 
     kind, clearance_mm, sensors, observer = task
-    over = {"guard.enabled": True, "guard.observer": observer, "drive.force_limit": 30.0,
+    over = {"guard.enabled": observer is not None, "guard.observer": bool(observer),
+            "drive.force_limit": 30.0,
             "friction.static": 0.0, "friction.quadratic": 0.0,
             "rail.limit": 0.3 + clearance_mm * 1e-3, "initial.position": -0.28,
             "rail.hard_stop": 0.8 + clearance_mm * 1e-3, "simulation.seed": 0,
@@ -55,27 +57,28 @@ def run(task):
 
 def tasks():
     return [(kind, c, s, obs) for s in SENSORS for kind in KINDS for c in CLEARANCES_MM
-            for obs in (False, True)]
+            for obs in (None, False, True)]
 
 
 def table(rows) -> str:
     by = {(r["kind"], r["clearance_mm"], r["sensors"], r["observer"]): r for r in rows}
     head = ("| sensors | controller | "
-            + " | ".join(f"chi-{c:g} mm: chi - max x / final error, before -> after [mm]"
+            + " | ".join(f"target chi - {c:g} mm: unguarded; guard before -> after [mm]"
                          for c in CLEARANCES_MM) + " |")
-    lines = [head, "|---|---|" + "---|" * len(CLEARANCES_MM)]
+    lines = ["Each cell: chi - max x / final error [mm]; negative chi - max x: the run left "
+             "the rail.", "", head, "|---|---|" + "---|" * len(CLEARANCES_MM)]
     for s in SENSORS:
         for kind in KINDS:
             cells = []
             for c in CLEARANCES_MM:
+                u = by[kind, c, s, None]
                 b, a = by[kind, c, s, False], by[kind, c, s, True]
 
                 def cell(r):
-                    flag = "" if r["assumptions_ok"] else " (flagged)"
-                    left = " LEFT THE RAIL" if r["violated"] else ""
+                    flag = "" if r["assumptions_ok"] in (True, None) else " (flagged)"
                     return (f"{r['upper_margin'] * 1e3:.3g} / {r['final_error'] * 1e3:+.3g}"
-                            f"{flag}{left}")
-                cells.append(f"{cell(b)} -> {cell(a)}")
+                            f"{flag}")
+                cells.append(f"{cell(u)}; {cell(b)} -> **{cell(a)}**")
             lines.append(f"| {s} | {kind} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 

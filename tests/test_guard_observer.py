@@ -161,7 +161,7 @@ def test_observer_bounds_contain_the_true_velocity_at_every_sample(observed_runs
     checked = 0
     worst_ratio = 0.0
     for r in observed_runs:
-        pr, gp = r["pr"], r["pr"].gp
+        gp = r["pr"].gp
         assert gp[GP_OBS] == 1.0
         if r["flags"] & OBS_FLAGS:
             continue
@@ -217,18 +217,13 @@ def test_observer_bound_is_attained():
         # instants: no drive delay), ending at v_end > 0 large enough to stay >= 0
         v_end = 0.5 + trial * 0.01
 
-        def accel(tau):
-            r = np.searchsorted(times[:k], tau, side="right") - 1
-            return _acceleration_bound(forces[r], gp) if r >= 0 else _acceleration_bound(
-                0.0, gp)
-
         # integrate backwards from t_m = times[k] exactly (piecewise constant a)
         x_true = np.zeros(k + 1)
         v_at = np.zeros(k + 1)
         x, v = 0.0, v_end
         x_true[k], v_at[k] = x, v
         for j in range(k - 1, -1, -1):
-            a = accel(0.5 * (times[j] + times[j + 1]))
+            a = _acceleration_bound(forces[j], gp)  # command j acts on [s_j, s_{j+1})
             dt = times[j + 1] - times[j]
             x, v = x - v * dt + 0.5 * a * dt * dt, v - a * dt
             x_true[j], v_at[j] = x, v
