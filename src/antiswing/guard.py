@@ -8,6 +8,10 @@ controller, using only bounded information (docs/GUARD.md gives the argument):
 * the encoder reading (error <= resolution/2) and the velocity estimate with a stated
   error bound ``e_v`` (derived from the filter, the encoder and the acceleration bound
   when not given);
+* its own velocity bound (the observer, :func:`_velocity_bound`): from the encoder
+  readings of its past samples and the forces it applied, through the model's
+  acceleration bounds; valid without a friction bound, much tighter than ``e_v`` near the
+  rail, and used wherever it is smaller;
 * the braking force F_b (the drive's ``force_limit``, or the guard's own), the control
   period T, the jitter bound J, the actuation delay D_a, the measurement delay D_s and the
   drive's lag and slew rate;
