@@ -26,7 +26,7 @@ error is at most ``--target`` (default 1e-6):
   with antiswing's compiled right-hand side (separates the cost of the right-hand side
   from that of the driver).
 * (5) a compiled fixed-step RK4 of the continuous closed loop: a numba loop *here* that
-  calls antiswing's compiled ``engine.closed_loop_rhs`` at every stage (the controller
+  calls antiswing's compiled ``closed_loop_rhs`` (the adaptive law's loop) at every stage (the controller
   inside every stage, i.e. the continuous system; 4th order), at the largest step
   T_out/k reaching the target.
 * (6) antiswing's sampled loop with control period h and 1 substep, as an emulation of
@@ -163,14 +163,15 @@ def compiled_rhs(sc, n_states: int):
     certificate state."""
     p = pack_plant(sc.plant, sc.friction)
     ctrl = sc.make_controller("adaptive")
-    cp, kind = ctrl.packed, ctrl.kind_id
+    cp = ctrl.packed
+    rhs = ctrl.loops().closed_loop_rhs  # the adaptive law's generated loop module
     nz = len(ctrl.initial_internal())
     y0 = np.concatenate([engine.initial_state(sc.rail, sc.initial), ctrl.initial_internal(),
                          [0.0]])
     if n_states == 11:
         def fun(t, y):
             out = np.empty(11)
-            engine.closed_loop_rhs(y, p, kind, cp, nz, out)
+            rhs(t, y, p, cp, nz, out)
             return out
         return fun, y0
     buf = np.zeros(11)
@@ -178,7 +179,7 @@ def compiled_rhs(sc, n_states: int):
     def fun10(t, y):
         buf[:10] = y
         out = np.empty(11)
-        engine.closed_loop_rhs(buf, p, kind, cp, nz, out)
+        rhs(t, buf, p, cp, nz, out)
         return out[:10]
     return fun10, y0[:10]
 
@@ -223,7 +224,7 @@ def on_grid(res, g) -> np.ndarray:
 
 
 @njit(cache=False)
-def _rk4_closed_loop(y0, p, kind, cp, nz, h, n_steps, every, out):
+def _rk4_closed_loop(rhs, y0, p, cp, nz, h, n_steps, every, out):
     """Classical RK4 of the continuous closed loop, antiswing's compiled RHS at each stage."""
     n = y0.shape[0]
     y = y0.copy()
@@ -239,16 +240,17 @@ def _rk4_closed_loop(y0, p, kind, cp, nz, h, n_steps, every, out):
                 out[r, j] = y[j]
         if i == n_steps:
             break
-        engine.closed_loop_rhs(y, p, kind, cp, nz, k1)
+        t = i * h
+        rhs(t, y, p, cp, nz, k1)
         for j in range(n):
             tmp[j] = y[j] + 0.5 * h * k1[j]
-        engine.closed_loop_rhs(tmp, p, kind, cp, nz, k2)
+        rhs(t + 0.5 * h, tmp, p, cp, nz, k2)
         for j in range(n):
             tmp[j] = y[j] + 0.5 * h * k2[j]
-        engine.closed_loop_rhs(tmp, p, kind, cp, nz, k3)
+        rhs(t + 0.5 * h, tmp, p, cp, nz, k3)
         for j in range(n):
             tmp[j] = y[j] + h * k3[j]
-        engine.closed_loop_rhs(tmp, p, kind, cp, nz, k4)
+        rhs(t + h, tmp, p, cp, nz, k4)
         for j in range(n):
             y[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
 
@@ -263,7 +265,8 @@ def rk4_runner(sc, k: int):
     out = np.empty((n_grid + 1, 4))
 
     def run():
-        _rk4_closed_loop(y0, p, ctrl.kind_id, ctrl.packed, 6, T_OUT / k, n_grid * k, k, out)
+        _rk4_closed_loop(ctrl.loops().closed_loop_rhs, y0, p, ctrl.packed, 6, T_OUT / k,
+                         n_grid * k, k, out)
         return out
     return run
 

@@ -699,7 +699,8 @@ def census(lat: dict, t_final: float | None = None) -> dict:
     direct_kernel_call(pr, False, acc_c)()
     # the replay
     _T = _Trace(lat)
-    names = list(inspect.signature(engine.run_sampled.py_func).parameters)
+    run_sampled = pr.law.loops().run_sampled
+    names = list(inspect.signature(run_sampled.py_func).parameters)
     acc0 = np.zeros(N_METRICS)
     metrics_init(acc0, pr.chi, pr.x_f)
     floats = {"p", "cp", "dg", "gp"}
@@ -725,10 +726,10 @@ def census(lat: dict, t_final: float | None = None) -> dict:
         elif hasattr(pr, n):
             args.append(getattr(pr, n))
         else:
-            raise LookupError(f"engine.run_sampled has a parameter this bench cannot fill: {n}")
+            raise LookupError(f"run_sampled has a parameter this bench cannot fill: {n}")
     t0 = time.perf_counter()
     with _PyTwins():
-        status = engine.run_sampled.py_func(*args)
+        status = run_sampled.py_func(*args)
     wall = time.perf_counter() - t0
     acc_r = np.array([float(v) for v in acc_t])
     identical = bool(np.array_equal(acc_r, acc_c, equal_nan=True))

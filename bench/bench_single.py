@@ -1,7 +1,7 @@
 """Single-run timings: the paper's Experiment 1 (``exp1``: 15 s, T = 1 ms, RK4, 1 substep)
 once per built-in controller.
 
-(a)  the compiled kernel alone: ``engine.run_sampled`` with ``record=False`` (metrics
+(a)  the compiled kernel alone: the law's ``run_sampled`` with ``record=False`` (metrics
      accumulated, no trajectory), and the same run through ``engine.run_packed([pr])``
      (the batch entry point with one sample);
 (a+) the kernel with ``record=True`` (trajectory + telemetry rows written), to split (b);
@@ -74,7 +74,8 @@ def stats(samples) -> dict:
 
 # ---------------------------------------------------------------- the measurements
 def direct_kernel_call(pr, record: bool, acc: np.ndarray):
-    """A zero-argument callable running ``engine.run_sampled`` on the packed run ``pr``.
+    """A zero-argument callable running the law's generated ``run_sampled`` (the loop of
+    ``pr.law.loops()``) on the packed run ``pr``.
 
     The arguments are matched to the kernel's parameters by name (PackedRun fields, the
     internal state and PRNG copies, the output buffers), so this follows the signature as
@@ -87,18 +88,18 @@ def direct_kernel_call(pr, record: bool, acc: np.ndarray):
     rows = pr.n_periods + 1 if record else 1
     widths = {"t_out": None, "f_out": None, "s_out": 4}
     try:
-        from antiswing.controllers.dispatch import N_TELEMETRY_MAX
-        widths["tel_out"] = N_TELEMETRY_MAX
+        widths["tel_out"] = 9  # the widest built-in telemetry row (adaptive)
         from antiswing.digital import N_DIGITAL_CHANNELS
         widths["dig_out"] = N_DIGITAL_CHANNELS
     except ImportError:
         pass
     buffers = {k: np.zeros(rows if w is None else (rows, w)) for k, w in widths.items()}
     fields = set(pr.__dataclass_fields__)
-    names = list(inspect.signature(engine.run_sampled.py_func).parameters)
+    run_sampled = pr.law.loops().run_sampled
+    names = list(inspect.signature(run_sampled.py_func).parameters)
     unknown = [n for n in names if n not in fields | set(buffers) | {"z", "rng", "record", "acc"}]
     if unknown:
-        raise LookupError(f"engine.run_sampled has parameters this bench cannot fill: {unknown}")
+        raise LookupError(f"run_sampled has parameters this bench cannot fill: {unknown}")
     fixed = {n: (buffers[n] if n in buffers else getattr(pr, n, None)) for n in names}
     fixed["record"] = record
     fixed["acc"] = acc
@@ -112,7 +113,7 @@ def direct_kernel_call(pr, record: bool, acc: np.ndarray):
             args["rng"] = pr.rng.copy()
         metrics_init(acc, pr.chi, pr.x_f)
         t0 = time.perf_counter()
-        status = engine.run_sampled(*[args[n] for n in names])
+        status = run_sampled(*[args[n] for n in names])
         dt = time.perf_counter() - t0
         assert status[0] == engine.STATUS_OK and status[2] == pr.n_periods + 1, status
         return dt

@@ -24,8 +24,8 @@ import pytest
 
 import antiswing as asw
 from antiswing.controllers import attack
-from antiswing.controllers.dispatch import KIND_ATTACK, N_CP
-from antiswing.engine import run_sampled
+from antiswing.controllers.attack import AttackLaw
+from antiswing.controllers.base import BuiltinController
 from antiswing.guard import (
     GP_A1,
     GP_EX,
@@ -83,7 +83,7 @@ def _attack(base, row):
         "sensors.encoder_resolution": 1e-5, "sensors.velocity_filter": 0.005,
         "simulation.t_final": 3.0, "initial.position": -0.25,
         "guard.swing_bound_deg": 25.0, "guard.swing_rate_bound_deg_s": 120.0})
-    cp = np.zeros(N_CP)
+    cp = np.zeros(BuiltinController.N_CP)
     cp[attack.A_MODE] = attack.FAMILIES[family]
     cp[attack.A_AMP] = 30.0
     cp[attack.A_PER] = s.simulation.control_period
@@ -97,7 +97,7 @@ def _attack(base, row):
         cp[attack.A_KD] = 20.0
         cp[attack.A_LEVEL] = s.rail.limit + 0.1
     cp[attack.A_SEED] = row["simulation.seed"]
-    pr = dataclasses.replace(s.packed("pd"), kind=KIND_ATTACK, cp=cp, z0=np.zeros(2))
+    pr = dataclasses.replace(s.packed("pd"), law=AttackLaw, cp=cp, z0=np.zeros(2))
     return s, pr
 
 
@@ -107,10 +107,10 @@ def _record_run(pr):
     dig = np.zeros((n, 6))
     acc = np.zeros(N_METRICS)
     metrics_init(acc, pr.chi, pr.x_f)
-    status = run_sampled(pr.p, pr.kind, pr.cp, pr.z0.copy(), pr.s0, pr.T, pr.substeps,
-                         pr.n_periods, pr.stop, pr.max_swing, pr.kick_period, pr.kick_rate,
-                         pr.dg, pr.rng.copy(), pr.gp, True, t_out, s_out, f_out,
-                         np.zeros((n, 9)), dig, acc)
+    status = pr.law.loops().run_sampled(
+        pr.p, pr.cp, pr.z0.copy(), pr.s0, pr.T, pr.substeps, pr.n_periods, pr.stop,
+        pr.max_swing, pr.kick_period, pr.kick_rate, pr.dg, pr.rng.copy(), pr.gp, True, t_out,
+        s_out, f_out, np.zeros((n, 9)), dig, acc)
     rows = int(status[2])
     return t_out[:rows], s_out[:rows], dig[:rows], acc
 
