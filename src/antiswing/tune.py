@@ -323,7 +323,7 @@ def run_tune(scenario, controller: str, out, *, vary=(), n: int = 64, budget: in
         row = {}
         for f in (0.8, 1.2):
             ev = objective({**best.gains, g.name: best.gains[g.name] * f})
-            row[f"{f:.1f}"] = {"objective": ev.objective, "violations": ev.violations,
+            row[f"{f:.1f}"] = {"objective": _finite(ev.objective), "violations": ev.violations,
                                "valid": ev.valid}
         sens[g.name] = row
     # held-out validation on a fresh design and fresh seeds
@@ -391,14 +391,17 @@ def _nan(obj):
     return None
 
 
+def _finite(v):
+    """``v`` as a float, or None when it is not finite (JSON has no inf)."""
+    return float(v) if isinstance(v, (int, float)) and math.isfinite(v) else None
+
+
 def _fmt(v) -> str:
     return "n/a" if v is None or not math.isfinite(v) else f"{v:.3f}"
 
 
 def _ev_json(ev: Evaluation) -> dict[str, Any]:
-    def fin(v):
-        return float(v) if isinstance(v, (int, float)) and math.isfinite(v) else None
-
+    fin = _finite
     return {"gains": ev.gains, "objective": fin(ev.objective), "penalised": fin(ev.penalised),
             "violations": ev.violations, "unsettled": ev.unsettled, "n": ev.n,
             "max_swing_deg": fin(ev.max_swing_deg), "max_force": fin(ev.max_force),
@@ -461,8 +464,8 @@ def tune_markdown(r: dict) -> str:
     lines += ["", "Sensitivity (tuning design, one gain at a time):", "",
               "| gain | -20 % | +20 % |", "|---|---|---|"]
     for name, row in r["sensitivity"].items():
-        cells = [f"{_fmt(c['objective'])} s" + (f" ({c['violations']} viol.)"
-                                               if c["violations"] else "")
+        cells = [(f"{_fmt(c['objective'])} s" if c["valid"] else "refused by the gains model")
+                 + (f" ({c['violations']} viol.)" if c["violations"] else "")
                  for c in row.values()]
         lines.append(f"| {name} | {cells[0]} | {cells[1]} |")
     return "\n".join(lines) + "\n"
