@@ -124,3 +124,17 @@ def test_bad_tune_input_is_one_line_exit_2(tmp_path, capsys, args, message):
     assert err.count("\n") == 1 and "Traceback" not in err
     assert message in err
     assert os.listdir(tmp_path) == []
+
+
+def test_a_candidate_the_gains_model_refuses_is_penalised_not_run():
+    """alpha_21 must be below the model's rope length (0.8 m): a candidate beyond it is
+    refused by the SMC's validation and scores 20 t_final, above any runnable one."""
+    from antiswing.campaign import build_spec, make_design
+    from antiswing.tune import CampaignObjective
+
+    spec = build_spec("exp1", n=2, controllers="smc", t_final=1.0)
+    obj = CampaignObjective(spec.base, "smc", "smc", spec, make_design(spec))
+    bad = obj({"alpha_21": 0.9})
+    assert not bad.valid and bad.penalised == 20.0 * 1.0 and "alpha_21" in bad.note
+    good = obj({"alpha_21": 0.2})
+    assert good.valid and good.penalised < bad.penalised
