@@ -61,6 +61,35 @@ from antiswing.status import (
     stop_reason,
 )
 
+# --- the external mode's work array (see run_sampled and antiswing.stepping) ---
+EW_PHASE = 0  # 0: not started; 1: waiting at a sampling instant; 2: finished
+EW_K = 1  # sampling index k of the instant waited at
+EW_T = 2  # integration time t [s] (the end time once finished)
+EW_J = 3  # substep-grid index j
+EW_ON_GRID = 4
+EW_S_K = 5  # the sampling instant s_k [s]
+EW_JIT = 6  # its jitter [s]
+EW_X = 7  # true state (x, xdot, theta, thetadot): 7..10
+EW_U = 11  # command in effect [N]
+EW_F_DRIVE = 12  # drive output [N]
+EW_J_KICK = 13  # next disturbance
+EW_Q_HEAD = 14  # command queue
+EW_Q_LEN = 15
+EW_XM = 16  # the measurement (x, xdot, theta, thetadot): 16..19
+EW_XD_SEEN = 20  # true xdot when it was taken (the guard's check)
+EW_ROWS = 21
+EW_STATUS = 22
+EW_REASON = 23
+N_EW = 24  # then the arrays: q_t, q_f (n_q each), hist (4 (n_h)), sw, gw
+
+
+def external_work_size(T, dg):
+    """Length of the external mode's work array for control period ``T`` and ``dg``."""
+    n_q = int(dg[DG_DELAY] / T) + 3
+    n_h = int(dg[DG_SENS_DELAY]) + 1
+    return N_EW + 2 * n_q + 4 * n_h + N_SENSOR_WORK + N_GUARD_WORK
+
+
 # --- the law's kernels: this block is replaced in each generated copy ---
 # LAW-BINDING-BEGIN
 LAW = LAW_TELEMETRY = LAW_CERTIFICATE = None
@@ -70,7 +99,7 @@ LAW = LAW_TELEMETRY = LAW_CERTIFICATE = None
 @kernel
 def run_sampled(p, cp, z, s0, T, substeps, n_periods, stop, max_swing,
                 kick_period, kick_rate, dg, rng, gp, record, t_out, s_out, f_out, tel_out,
-                dig_out, acc):
+                dig_out, acc, ew=None):
     """The compiled sampled loop for one run of this module's law.
 
     Parameters
@@ -107,6 +136,18 @@ def run_sampled(p, cp, z, s0, T, substeps, n_periods, stop, max_swing,
     acc : float64[N_METRICS]
         Metric accumulator, initialised by the caller, fed at every integration node with
         the applied force.
+    ew : float64[external_work_size(T, dg)], optional
+        External mode (the stepping API, :mod:`antiswing.stepping`): the loop stops at
+        every sampling instant right after the sensors have been read, stores its whole
+        state in ``ew`` (slots ``EW_*``, then the command queue, the sensor history and
+        the sensor and guard work arrays) and returns; ``ew[EW_XM:EW_XM + 4]`` is the
+        measurement.  The next call (same arguments) resumes at exactly that point and
+        calls the law, which in this mode is the external-command law returning ``cp[0]``:
+        the caller writes the command there.  Then guard, drive queue and integration go
+        on as in a normal run up to the next sampling instant.  ``ew`` starts zeroed
+        (``EW_PHASE`` 0: start the run); ``EW_PHASE`` becomes 1 at each stop and 2 when the
+        run has ended.  ``ew=None`` (the default) is the normal run: numba prunes every
+        ``ew is not None`` branch at compile time, so it compiles none of this.
 
     Returns
     -------
@@ -142,47 +183,129 @@ def run_sampled(p, cp, z, s0, T, substeps, n_periods, stop, max_swing,
     # queue of issued commands waiting for their effective time (FIFO: times increase
     # because jitter < T)
     n_q = int(delay / T) + 3
-    q_t = np.empty(n_q)
-    q_f = np.empty(n_q)
+    n_h = int(dg[DG_SENS_DELAY]) + 1
+    if ew is not None:  # external mode: the loop's arrays live in ew between calls
+        o = N_EW
+        q_t = ew[o:o + n_q]
+        q_f = ew[o + n_q:o + 2 * n_q]
+        o += 2 * n_q
+        hist = ew[o:o + 4 * n_h].reshape((n_h, 4))
+        o += 4 * n_h
+        sw = ew[o:o + N_SENSOR_WORK]
+        gw = ew[o + N_SENSOR_WORK:o + N_SENSOR_WORK + N_GUARD_WORK]
+    else:
+        q_t = np.empty(n_q)
+        q_f = np.empty(n_q)
+        hist = np.zeros((n_h, 4))
+        sw = np.zeros(N_SENSOR_WORK)
+        gw = np.zeros(N_GUARD_WORK)
     q_head = 0
     q_len = 0
-    hist = np.zeros((int(dg[DG_SENS_DELAY]) + 1, 4))
-    sw = np.zeros(N_SENSOR_WORK)
-    gw = np.zeros(N_GUARD_WORK)
     u = 0.0  # command in effect (nothing issued yet: zero)
     f_drive = 0.0  # drive output
     done = False
+    # external mode, resuming at a sampling instant: the stored state (these stay at
+    # their defaults, and `resume` False, in a normal run)
+    k0 = 0
+    resume = False
+    r_s_k = r_jit = r_t = 0.0
+    r_j = 0
+    r_on_grid = True
+    r_xm = r_xdm = r_thm = r_thdm = r_xd_seen = 0.0
+    if ew is not None:
+        if ew[EW_PHASE] == 2.0:  # finished: nothing left to run
+            return int(ew[EW_STATUS]), int(ew[EW_REASON]), int(ew[EW_ROWS])
+        if ew[EW_PHASE] == 1.0:
+            resume = True
+            k0 = int(ew[EW_K])
+            r_t = ew[EW_T]
+            r_j = int(ew[EW_J])
+            r_on_grid = ew[EW_ON_GRID] != 0.0
+            r_s_k = ew[EW_S_K]
+            r_jit = ew[EW_JIT]
+            x = ew[EW_X]
+            xd = ew[EW_X + 1]
+            th = ew[EW_X + 2]
+            thd = ew[EW_X + 3]
+            u = ew[EW_U]
+            f_drive = ew[EW_F_DRIVE]
+            j_kick = int(ew[EW_J_KICK])
+            q_head = int(ew[EW_Q_HEAD])
+            q_len = int(ew[EW_Q_LEN])
+            r_xm = ew[EW_XM]
+            r_xdm = ew[EW_XM + 1]
+            r_thm = ew[EW_XM + 2]
+            r_thdm = ew[EW_XM + 3]
+            r_xd_seen = ew[EW_XD_SEEN]
+            rows = int(ew[EW_ROWS])
     # gp is None for a run without the guard: numba prunes every `gp is not None` branch
     # at compile time (so the guard kernels are neither compiled nor loaded)
     if gp is not None:
-        if gp[GP_ON] != 0.0:
+        if gp[GP_ON] != 0.0 and not resume:
             guard_check_start(x, gp, acc)
             guard_check_swing(th, thd, gp, acc)
-    for k in range(n_periods + 1):
+    for k in range(k0, n_periods + 1):
         t0 = k * T
-        while j_kick < n_kicks and kick_period[j_kick] <= k:
-            thd += kick_rate[j_kick]
-            j_kick += 1
         last = k == n_periods
-        s_k = t0
-        jit = 0.0
-        if rng is not None:  # (compile-time branch: see the docstring)
-            if jitter > 0.0 and not last:
-                jit = jitter * uniform(rng)
-                s_k = t0 + jit
         t_end = (k + 1) * T
-        t = t0
-        j = 0  # index of the substep-grid point at or before t
-        on_grid = True
+        if resume:  # this period's start (kicks, jitter draw) happened before the stop
+            s_k = r_s_k
+            jit = r_jit
+            t = r_t
+            j = r_j
+            on_grid = r_on_grid
+        else:
+            while j_kick < n_kicks and kick_period[j_kick] <= k:
+                thd += kick_rate[j_kick]
+                j_kick += 1
+            s_k = t0
+            jit = 0.0
+            if rng is not None:  # (compile-time branch: see the docstring)
+                if jitter > 0.0 and not last:
+                    jit = jitter * uniform(rng)
+                    s_k = t0 + jit
+            t = t0
+            j = 0  # index of the substep-grid point at or before t
+            on_grid = True
         sampled = False
         row_pending = False
         while True:
             if not sampled and s_k <= t:
-                xm, xdm, thm, thdm, xd_seen = x, xd, th, thd, xd
-                if rng is not None:
-                    if digital:
-                        xm, xdm, thm, thdm, xd_seen = measure(x, xd, th, thd, T, dg, rng,
-                                                              hist, sw)
+                if resume:
+                    xm, xdm, thm, thdm, xd_seen = r_xm, r_xdm, r_thm, r_thdm, r_xd_seen
+                    resume = False
+                else:
+                    xm, xdm, thm, thdm, xd_seen = x, xd, th, thd, xd
+                    if rng is not None:
+                        if digital:
+                            xm, xdm, thm, thdm, xd_seen = measure(x, xd, th, thd, T, dg,
+                                                                  rng, hist, sw)
+                    if ew is not None:  # external mode: stop here for the command
+                        ew[EW_PHASE] = 1.0
+                        ew[EW_K] = k
+                        ew[EW_T] = t
+                        ew[EW_J] = j
+                        ew[EW_ON_GRID] = 1.0 if on_grid else 0.0
+                        ew[EW_S_K] = s_k
+                        ew[EW_JIT] = jit
+                        ew[EW_X] = x
+                        ew[EW_X + 1] = xd
+                        ew[EW_X + 2] = th
+                        ew[EW_X + 3] = thd
+                        ew[EW_U] = u
+                        ew[EW_F_DRIVE] = f_drive
+                        ew[EW_J_KICK] = j_kick
+                        ew[EW_Q_HEAD] = q_head
+                        ew[EW_Q_LEN] = q_len
+                        ew[EW_XM] = xm
+                        ew[EW_XM + 1] = xdm
+                        ew[EW_XM + 2] = thm
+                        ew[EW_XM + 3] = thdm
+                        ew[EW_XD_SEEN] = xd_seen
+                        ew[EW_ROWS] = rows
+                        ew[EW_STATUS] = status
+                        ew[EW_REASON] = reason
+                        return status, reason, rows
                 F_cmd = LAW(s_k, xm, xdm, thm, thdm, cp, z, zdot)
                 if not math.isfinite(F_cmd):
                     # never clip a NaN into a full-scale force: the run ends here
@@ -290,6 +413,16 @@ def run_sampled(p, cp, z, s0, T, substeps, n_periods, stop, max_swing,
                 break
         if done or last:
             break
+    if ew is not None:
+        ew[EW_PHASE] = 2.0
+        ew[EW_T] = t
+        ew[EW_X] = x
+        ew[EW_X + 1] = xd
+        ew[EW_X + 2] = th
+        ew[EW_X + 3] = thd
+        ew[EW_ROWS] = rows
+        ew[EW_STATUS] = status
+        ew[EW_REASON] = reason
     return status, reason, rows
 
 

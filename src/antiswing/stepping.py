@@ -1,0 +1,321 @@
+"""Step the crane yourself: the compiled sampled loop, one sampling instant at a time.
+
+:class:`Crane` runs exactly the loop every simulation runs (:func:`antiswing.loop.run_sampled`,
+with its sensors, drive delay, lag, slew and limit, jitter, sensor delay, disturbances,
+rail guard and metric accumulator) in its *external mode*: the loop stops at every sampling
+instant right after the sensors have been read, hands back what they measured, and resumes
+from exactly that point with the force command you give.  There is no second copy of the
+loop's timing: a normal run and a stepped one are the same compiled code, so stepping the
+crane with the commands a built-in controller issued reproduces that run bit for bit
+(``tests/test_stepping.py``).
+
+How the command reaches the loop: the law in external mode is :class:`ExternalLaw`, a law
+module (like the built-in laws) whose kernel returns ``cp[0]``; :meth:`Crane.step` writes
+the command there before it resumes the loop.  So the loop needs no flag for it, only the
+work array that holds its state between calls (``ew``), and a normal run, which passes no
+work array, compiles none of this.
+
+Example
+-------
+>>> import antiswing as asw
+>>> crane = asw.Crane("exp1")
+>>> obs = crane.reset()                      # measured (x, xdot, theta, thetadot) at t = 0
+>>> while not crane.done:
+...     obs = crane.step(-20.0 * (obs[0] - crane.target) - 30.0 * obs[1])
+>>> crane.metrics["final_error"]
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+
+from ._jit import kernel
+from .controllers.base import LawModule
+from .errors import InputError, short_repr
+from .metrics import M_G_INTERVENTIONS, M_VIOLATED, N_METRICS, metrics_init, summarize
+from .rng import rng_state
+from .status import REASON_TEXT, STATUS_NAMES
+
+#: Phases of the loop's work array (``antiswing.loop.EW_PHASE``).
+PHASE_START, PHASE_WAITING, PHASE_FINISHED = 0, 1, 2
+
+
+@kernel
+def external_command(t, x, xdot, theta, thetadot, cp, z, zdot):
+    """The external-mode law: the command [N] the caller wrote into ``cp[0]``."""
+    return cp[0]
+
+
+class ExternalLaw(LawModule):
+    """Law module of the external mode: the force is whatever the caller put in ``cp[0]``.
+
+    Compiled into its own copy of :mod:`antiswing.loop` like any law
+    (:func:`antiswing.laws.loops_for`), so the stepping API and a normal run share the
+    loop's code.
+    """
+
+    name = "external"
+    law_kernel = staticmethod(external_command)
+
+
+def _loop_constants():
+    from . import loop
+
+    return loop
+
+
+def _as_scenario(scenario, overrides):
+    from .scenario import Scenario, load_scenario
+
+    if isinstance(scenario, Scenario):
+        return scenario.with_overrides(overrides) if overrides else scenario
+    if isinstance(scenario, str) or hasattr(scenario, "__fspath__"):
+        return load_scenario(scenario, overrides)
+    raise InputError(f"Crane(scenario=...): must be a Scenario, a bundled scenario name or a "
+                     f"TOML path, not {type(scenario).__name__} {short_repr(scenario)}")
+
+
+def _check_seed(seed, who: str):
+    if seed is None:
+        return None
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not (
+            0 <= int(seed) < 2**63):
+        raise InputError(f"{who}: seed = {short_repr(seed)}: must be an integer in [0, 2**63)")
+    return int(seed)
+
+
+class Crane:
+    """A crane you step yourself: reset, then one force command per sampling instant.
+
+    Parameters
+    ----------
+    scenario : Scenario, str or path
+        The scenario (sampled mode); its controller section is not used.  A bundled name
+        (``"exp1"``) or a TOML path is loaded with ``overrides`` (dotted keys, as
+        ``--set``).
+    seed : int, optional
+        Seed of the run's random draws (sensor noise, jitter); default the scenario's
+        ``simulation.seed`` (so a stepped run and ``simulate`` of the same scenario draw
+        the same noise).
+    record : bool
+        Keep one row per sampling instant (:meth:`trajectory`).
+    overrides : dict, optional
+        Dotted scenario keys to values, applied before validation.
+
+    Notes
+    -----
+    The clock: :meth:`reset` runs the loop to the first sampling instant s_0 and returns
+    the measurement taken there; :meth:`step` applies a command at the current instant
+    s_k (through the guard when ``[guard] enabled``, then the drive: its delay, lag, slew
+    and limit) and runs to the next instant s_{k+1} = (k+1) T + jitter, returning its
+    measurement.  The run has ``n_periods + 1`` instants (k = 0 .. n_periods, the last at
+    t_final); after the command at the last one, or when the run stops (hard stop, swing
+    limit, a non-finite state or command), :attr:`done` is true and the metrics are those
+    :func:`antiswing.simulate` gives for the same commands.
+    """
+
+    def __init__(self, scenario="exp1", seed: int | None = None, record: bool = False,
+                 overrides: dict | None = None) -> None:
+        sc = _as_scenario(scenario, overrides)
+        if sc.simulation.mode != "sampled":
+            raise InputError("simulation.mode = 'continuous': the crane can be stepped only in "
+                             "sampled mode (the loop's sampling instants are the steps)")
+        self.scenario = sc
+        self.record = bool(record)
+        self._seed = _check_seed(seed, "Crane")
+        from .controllers import PDController
+        from .engine import pack_run
+
+        # the packing of a normal run (plant, rail, start, disturbances, digital effects,
+        # guard, seed), with the external law in place of the controller
+        pr = pack_run(PDController(), sc.plant, sc.friction, sc.rail, sc.initial,
+                      sc.simulation, sc.disturbance, sc.drive, sc.sensors, sc.timing,
+                      sc.packed_guard())
+        self._packed = replace(pr, law=ExternalLaw, cp=np.zeros(1), z0=np.zeros(1))
+        loop = _loop_constants()
+        self._L = loop
+        self._run = ExternalLaw.loops().run_sampled
+        self._ew = np.zeros(loop.external_work_size(pr.T, pr.dg))
+        self._acc = np.zeros(N_METRICS)
+        rows = pr.n_periods + 1 if self.record else 1
+        self._t_out = np.zeros(rows)
+        self._s_out = np.zeros((rows, 4))
+        self._f_out = np.zeros(rows)
+        self._dig_out = np.zeros((rows, 6))
+        self._rng = pr.rng.copy()
+        self._z = np.zeros(1)
+        self._cp = np.zeros(1)
+        self._result = (0, 0, 0)
+        self._started = False
+
+    # -- the scenario's numbers -------------------------------------------------------------
+    @property
+    def control_period(self) -> float:
+        """T [s]: the nominal time between sampling instants."""
+        return self._packed.T
+
+    @property
+    def n_periods(self) -> int:
+        """Number of control periods; the run has ``n_periods + 1`` sampling instants."""
+        return self._packed.n_periods
+
+    @property
+    def limit(self) -> float:
+        """chi [m]: the rail limit on |x|."""
+        return self._packed.chi
+
+    @property
+    def hard_stop(self) -> float:
+        """[m]: |x| at which the run stops (diverged)."""
+        return self._packed.stop
+
+    @property
+    def target(self) -> float:
+        """x_f [m]: the rail's target."""
+        return self._packed.x_f
+
+    @property
+    def force_limit(self) -> float | None:
+        """F_max [N] of the drive (``[drive] force_limit``, else the guard's), or None."""
+        sc = self.scenario
+        if sc.drive.force_limit is not None:
+            return float(sc.drive.force_limit)
+        if sc.guard.force_limit is not None:
+            return float(sc.guard.force_limit)
+        return None
+
+    # -- running ----------------------------------------------------------------------------
+    def _call(self) -> None:
+        pr = self._packed
+        gp = pr.gp
+        self._result = self._run(
+            pr.p, self._cp, self._z, pr.s0, pr.T, pr.substeps, pr.n_periods, pr.stop,
+            pr.max_swing, pr.kick_period, pr.kick_rate, pr.dg, self._rng, gp, self.record,
+            self._t_out, self._s_out, self._f_out, None, self._dig_out, self._acc, self._ew)
+
+    def reset(self, seed: int | None = None) -> np.ndarray:
+        """Start the run again (from the scenario's initial state) and return the
+        measurement at the first sampling instant.
+
+        ``seed`` (optional) replaces the seed of the run's random draws from now on.
+        """
+        seed = _check_seed(seed, "Crane.reset")
+        if seed is not None:
+            self._seed = seed
+        pr = self._packed
+        self._rng = (rng_state(self._seed) if self._seed is not None else pr.rng).copy()
+        self._ew[:] = 0.0
+        self._z[:] = 0.0
+        self._cp[0] = 0.0
+        metrics_init(self._acc, pr.chi, pr.x_f)
+        self._started = True
+        self._call()
+        return self.observation
+
+    def step(self, force: float) -> np.ndarray:
+        """Apply ``force`` [N] as the command at the current sampling instant and run to
+        the next one; returns its measurement (after the run has ended: the last one).
+
+        Raises
+        ------
+        InputError
+            ``force`` is not a number, the crane was not reset, or the run has ended.
+        """
+        if not self._started:
+            raise InputError("Crane.step: call reset() first")
+        if self.done:
+            raise InputError(f"Crane.step: the run has ended ({self.status}"
+                             f"{': ' + self.message if self.message else ''}); call reset()")
+        try:
+            f = float(force)
+        except (TypeError, ValueError):
+            raise InputError(f"Crane.step: force = {short_repr(force)}: must be a number "
+                             "[N]") from None
+        self._cp[0] = f
+        self._call()
+        return self.observation
+
+    # -- what the run is at -----------------------------------------------------------------
+    @property
+    def done(self) -> bool:
+        """Whether the run has ended (past its last instant, or stopped)."""
+        return self._ew[self._L.EW_PHASE] == PHASE_FINISHED
+
+    @property
+    def k(self) -> int:
+        """Index of the current sampling instant."""
+        return int(self._ew[self._L.EW_K])
+
+    @property
+    def time(self) -> float:
+        """[s]: the current sampling instant s_k (once done: where the run ended)."""
+        L = self._L
+        return float(self._ew[L.EW_T if self.done else L.EW_S_K])
+
+    @property
+    def observation(self) -> np.ndarray:
+        """What the sensors gave at the current instant: (x [m], xdot [m/s], theta [rad],
+        thetadot [rad/s]) as measured (the true state with every sensor effect off)."""
+        i = self._L.EW_XM
+        return self._ew[i:i + 4].copy()
+
+    @property
+    def true_state(self) -> np.ndarray:
+        """The true (x, xdot, theta, thetadot) at the current instant (once done: at the
+        end of the run)."""
+        i = self._L.EW_X
+        return self._ew[i:i + 4].copy()
+
+    @property
+    def status(self) -> str:
+        """``ok`` or ``diverged`` (the run stopped)."""
+        return STATUS_NAMES[int(self._ew[self._L.EW_STATUS])]
+
+    @property
+    def stop_reason(self) -> int:
+        """Stop reason code (:mod:`antiswing.status`; 0 while the run goes on)."""
+        return int(self._ew[self._L.EW_REASON])
+
+    @property
+    def message(self) -> str:
+        """Why the run stopped ("" while it has not)."""
+        r = self.stop_reason
+        return REASON_TEXT[r] if r else ""
+
+    @property
+    def accumulator(self) -> np.ndarray:
+        """A copy of the compiled metric accumulator (slots ``antiswing.metrics.M_*``)."""
+        return self._acc.copy()
+
+    @property
+    def metrics(self) -> dict:
+        """The run's metrics so far (:func:`antiswing.metrics.summarize`, as in
+        ``SimulationResult.metrics``)."""
+        return summarize(self._acc)
+
+    @property
+    def violated(self) -> bool:
+        """Whether |x| has reached the rail limit chi at some integration node so far (the
+        metric ``violated``)."""
+        return self._acc[M_VIOLATED] != 0.0
+
+    @property
+    def guard_interventions(self) -> int:
+        """How many commands the rail guard has changed so far (0 without the guard)."""
+        v = self._acc[M_G_INTERVENTIONS]
+        return int(v) if math.isfinite(v) else 0
+
+    def trajectory(self) -> dict:
+        """The rows recorded so far (``record=True``): ``time`` [s], ``state`` (true),
+        ``force`` [N] applied, ``command`` [N] given, ``measured`` (what the sensors gave),
+        ``guarded_command`` [N]."""
+        if not self.record:
+            raise InputError("Crane.trajectory: build the crane with record=True")
+        n = int(self._ew[self._L.EW_ROWS])
+        return {"time": self._t_out[:n].copy(), "state": self._s_out[:n].copy(),
+                "force": self._f_out[:n].copy(), "command": self._dig_out[:n, 0].copy(),
+                "measured": self._dig_out[:n, 1:5].copy(),
+                "guarded_command": self._dig_out[:n, 5].copy()}
