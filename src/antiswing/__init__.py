@@ -43,11 +43,12 @@ _LAZY = {
     "CTX_SMOOTHING": ".controllers.compiled",
     "N_CTX": ".controllers.compiled",
     "resolve_controller": ".laws",
+    "Crane": ".stepping",
 }
 
 __all__ = [
     "CONTROLLERS", "ActiveController", "AdaptiveController", "Campaign", "CompiledController",
-    "Controller", *(
+    "Controller", "Crane", *(
         "CTX_TARGET", "CTX_LIMIT", "CTX_DISTANCE", "CTX_TROLLEY_MASS", "CTX_PAYLOAD_MASS",
         "CTX_ROPE_LENGTH", "CTX_GRAVITY", "CTX_PIVOT_DAMPING", "CTX_SMOOTHING", "N_CTX"),
     "Disturbance", "FrictionParams", "InitialParams", "InputError", "ModelParams",
@@ -70,6 +71,7 @@ if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names load on f
         lqr_gains,
     )
     from .controllers.compiled import CompiledController, gain  # noqa: F401
+    from .stepping import Crane  # noqa: F401
     from .engine import SimulationResult, simulate  # noqa: F401
     from .errors import InputError  # noqa: F401
     from .params import (  # noqa: F401

@@ -9,7 +9,9 @@ and (optionally) the rail guard:
   scenario's sensors ideal);
 * **action**: the force command [N], a ``Box(-F_max, F_max, (1,))`` where F_max is the
   drive's ``force_limit`` (else the guard's, else the ``force_limit`` argument); actions
-  outside are clipped to it.  It is held for ``action_repeat`` sampling instants;
+  outside are clipped to it.  ``normalize_action=True`` makes it ``Box(-1, 1)`` (the
+  force is ``F_max`` times the action), as many RL libraries prefer.  It is held for
+  ``action_repeat`` sampling instants;
 * **reward** (default, per step, on the true state at the next instant)::
 
       r = -(w_position (x - x_f)^2 + w_swing theta^2 + w_force F^2)
@@ -88,6 +90,8 @@ class CraneEnv(gymnasium.Env):
         Action bound [N] when the scenario has no drive or guard force limit.
     action_repeat : int
         Sampling instants each action is held for (1: one control period per step).
+    normalize_action : bool
+        Actions in [-1, 1] (times F_max) instead of newtons.
     guard : bool
         Switch on the scenario's rail guard (:class:`GuardWrapper` does this).
     """
@@ -97,7 +101,8 @@ class CraneEnv(gymnasium.Env):
     def __init__(self, scenario="exp1", overrides: dict | None = None, vary=(),
                  reward_weights: dict | None = None, reward_fn=None,
                  force_limit: float | None = None, action_repeat: int = 1,
-                 guard: bool = False, render_mode=None) -> None:
+                 guard: bool = False, normalize_action: bool = False,
+                 render_mode=None) -> None:
         if render_mode is not None:
             raise InputError(f"CraneEnv: render_mode = {short_repr(render_mode)}: no render "
                              "modes (use antiswing.plot on a recorded run)")
@@ -142,13 +147,14 @@ class CraneEnv(gymnasium.Env):
         # x is measured before the run stops at the hard stop (plus half an encoder count
         # and the largest range a varied rail can have); rates and the noisy angle have no
         # physical bound the sensors respect
-        x_hi = max(self.crane.hard_stop, *(self._range_hard_stop())) + \
+        x_hi = max([self.crane.hard_stop, *self._range_hard_stop()]) + \
             base.sensors.encoder_resolution
         self.observation_space = spaces.Box(
             low=np.array([-x_hi, -big, -big, -big]), high=np.array([x_hi, big, big, big]),
             dtype=np.float64)
-        self.action_space = spaces.Box(low=-self.force_limit, high=self.force_limit,
-                                       shape=(1,), dtype=np.float64)
+        self.normalize_action = bool(normalize_action)
+        a_max = 1.0 if self.normalize_action else self.force_limit
+        self.action_space = spaces.Box(low=-a_max, high=a_max, shape=(1,), dtype=np.float64)
         self._episode_over = True
 
     def _range_hard_stop(self) -> list[float]:
@@ -213,7 +219,8 @@ class CraneEnv(gymnasium.Env):
                  + w["force"] * float(force) ** 2)
 
     def step(self, action):
-        """Apply the force ``action`` [N] (clipped to the action space); returns
+        """Apply the force ``action`` [N] (or [F_max] when normalised; clipped to the
+        action space); returns
         ``(observation, reward, terminated, truncated, info)``."""
         if self._episode_over:
             raise InputError("CraneEnv.step: the episode has ended; call reset()")
@@ -221,7 +228,8 @@ class CraneEnv(gymnasium.Env):
         if a.size != 1 or not np.isfinite(a[0]):
             raise InputError(f"CraneEnv.step: action = {short_repr(action)}: must be one "
                              "finite force [N]")
-        force = float(np.clip(a[0], -self.force_limit, self.force_limit))
+        force = float(a[0]) * self.force_limit if self.normalize_action else float(a[0])
+        force = min(self.force_limit, max(-self.force_limit, force))
         c = self.crane
         reward = 0.0
         terminated = truncated = False
