@@ -71,7 +71,6 @@ if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names load on f
         lqr_gains,
     )
     from .controllers.compiled import CompiledController, gain  # noqa: F401
-    from .stepping import Crane  # noqa: F401
     from .engine import SimulationResult, simulate  # noqa: F401
     from .errors import InputError  # noqa: F401
     from .params import (  # noqa: F401
@@ -83,6 +82,7 @@ if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names load on f
         RailParams,
         SimulationSettings,
     )
+    from .stepping import Crane  # noqa: F401
 
 
 #: submodules that ``import antiswing`` used to load as a side effect; still reachable as
