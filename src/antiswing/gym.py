@@ -239,7 +239,9 @@ class CraneEnv(gymnasium.Env):
             st = c.true_state
             if self.reward_fn is None:
                 reward += self.reward(st, force)
-            terminated = bool(c.violated or c.status != "ok")
+            # the accumulator has been fed every node before this instant; the node at
+            # the instant itself is fed when the next command is applied: check it here
+            terminated = bool(c.violated or abs(st[0]) >= c.limit or c.status != "ok")
             truncated = not terminated and (c.done or c.k >= c.n_periods)
             if terminated or truncated:
                 break
