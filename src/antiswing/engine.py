@@ -32,37 +32,21 @@ import numpy as np
 from ._jit import kernel
 from .controllers.base import BuiltinController, Controller, no_certificate
 from .digital import (
-    DG_DELAY,
-    DG_DELAY_FRAC,
-    DG_DELAY_PERIODS,
-    DG_JITTER,
     DG_ON,
-    DG_SENS_DELAY,
     DIGITAL_CHANNELS,
     N_DIGITAL_CHANNELS,
-    N_SENSOR_WORK,
     DriveParams,
     SensorParams,
     TimingParams,
-    drive_step,
-    measure,
     pack_digital,
 )
 from .dynamics import (
     accelerations,
-    plant_constants,
-    rk4_step,
-    rk4_step_c,
     stable_substeps,
 )
 from .errors import InputError, short_repr
 from .guard import (
     GP_ON,
-    N_GUARD_WORK,
-    guard_check_start,
-    guard_check_swing,
-    guard_check_truth,
-    guard_filter,
     guard_off,
 )
 from .metrics import M_T_PREV, N_METRICS, metrics_init, metrics_update, summarize
@@ -78,7 +62,7 @@ from .params import (
     initial_state,
     pack_plant,
 )
-from .rng import rng_state, uniform
+from .rng import rng_state
 from .state import N_STATES
 from .status import (  # noqa: F401 - re-exported: the codes of a run
     REASON_HARD_STOP,
@@ -623,27 +607,15 @@ def _simulate_sampled(controller, plant, friction, rail, initial, settings, dist
         digital_on = pr.dg[DG_ON] != 0.0 or pr.gp[GP_ON] != 0.0
         z_final = z[: len(controller.initial_internal())]
     else:
-        dg = pack_digital(drive or DriveParams(), sensors or SensorParams(),
-                          timing or TimingParams(), T)
-        gp = guard_off() if guard is None else guard
-        digital_on = dg[DG_ON] != 0.0 or gp[GP_ON] != 0.0
-        _, kick_period, kick_rate = _kick_schedule(disturbances, plant, T)
-        p = pack_plant(plant, friction)
-        substeps = stable_substeps(p, T, settings.substeps)
-        if digital_on:
-            # the digital loop, the guard included, for a Python law: the same compiled
-            # drive, sensor and guard kernels as run_sampled, driven from Python
-            status, reason, done, t_out, s_out, f_out, tel, dig, z_final = \
-                _python_digital_loop(controller, p, initial_state(rail, initial),
-                                     _internal0(controller), T, substeps, n, rail.stop,
-                                     math.radians(settings.max_swing_deg), kick_period,
-                                     kick_rate, dg, rng_state(settings.seed), gp, record,
-                                     acc)
-        else:
-            status, reason, done, t_out, s_out, f_out, tel, z_final = _python_sampled_loop(
-                controller, p, initial_state(rail, initial), _internal0(controller), T,
-                substeps, n, rail.stop, math.radians(settings.max_swing_deg), kick_period,
-                kick_rate, record, acc)
+        # a Python law: the same compiled loop in its external mode (antiswing.stepping),
+        # the law called from Python at each sampling instant
+        from .stepping import packed_external
+
+        pr = packed_external(plant, friction, rail, initial, settings, disturbances, drive,
+                             sensors, timing, guard)
+        digital_on = pr.dg[DG_ON] != 0.0 or pr.gp[GP_ON] != 0.0
+        status, reason, done, t_out, s_out, f_out, tel, dig, z_final = _python_stepped_loop(
+            controller, pr, _internal0(controller), record, acc)
     if record:
         t_out, s_out, f_out = t_out[:done], s_out[:done], f_out[:done]
         telemetry = {nm: tel[:done, i].copy() for i, nm in enumerate(names)}
@@ -723,213 +695,58 @@ def _telemetry_row(controller, t, state, z, p) -> np.ndarray:
     return row
 
 
-def _python_sampled_loop(controller, p, s0, z0, T, substeps, n, stop, max_swing, kick_period,
-                         kick_rate, record, acc):
-    """The sampled loop for a Python controller: same semantics as :func:`run_sampled`."""
-    x, xd, th, thd = (float(v) for v in s0)
-    z = z0.copy()
-    h = T / substeps
-    names = controller.telemetry_names
-    t_l, s_l, f_l, tel_l = [], [], [], []
-    j_kick = 0
-    status, reason, rows = STATUS_OK, REASON_NONE, 0
-    for k in range(n + 1):
-        t = k * T
-        while j_kick < len(kick_period) and kick_period[j_kick] <= k:
-            thd += kick_rate[j_kick]
-            j_kick += 1
-        state = np.array([x, xd, th, thd])
-        F, rate = call_law(controller, t, state, z)
-        if not math.isfinite(F):
-            status, reason = STATUS_DIVERGED, REASON_NONFINITE_FORCE
-            break
-        metrics_update(acc, t, x, xd, th, F)
-        if record:
-            t_l.append(t)
-            s_l.append(state)
-            f_l.append(F)
-            tel_l.append(_telemetry_row(controller, t, state, z, p) if names else ())
-        rows = k + 1
-        if k == n:
-            break
-        if z.size:
-            with np.errstate(all="ignore"):
-                z_next = z + T * rate
-            if not np.all(np.isfinite(z_next)):
-                # the estimate would leave the reals: the run ends here (its row, whose force
-                # was finite, is kept; internal_final is the last finite estimate), as a
-                # non-finite force would end it
-                status, reason = STATUS_DIVERGED, REASON_NONFINITE_RATE
-                break
-            z = z_next
-        t_end = t
-        for j in range(substeps):
-            x, xd, th, thd = rk4_step(x, xd, th, thd, F, p, h)
-            t_end = t + (j + 1) * h
-            reason = stop_reason(x, xd, th, thd, stop, max_swing)
-            if reason != REASON_NONE:
-                break
-            if j < substeps - 1:
-                metrics_update(acc, t_end, x, xd, th, F)
-        if reason != REASON_NONE:
-            status = STATUS_DIVERGED
-            if reason != REASON_NONFINITE_STATE:
-                metrics_update(acc, t_end, x, xd, th, F)
-                if record:
-                    st = np.array([x, xd, th, thd])
-                    t_l.append(t_end)
-                    s_l.append(st)
-                    f_l.append(F)
-                    tel_l.append(_telemetry_row(controller, t_end, st, z, p) if names
-                                 else ())
-                rows = k + 2
-            break
-    tel = np.array(tel_l, dtype=float).reshape(len(tel_l), len(names)) if record else None
-    return (status, reason, rows, np.array(t_l), np.array(s_l).reshape(-1, 4),
-            np.array(f_l), tel, z)
+def _python_stepped_loop(controller, pr: PackedRun, z0, record, acc):
+    """The sampled loop for a Python controller: :func:`run_sampled` itself, in its
+    external mode (:class:`antiswing.stepping.Crane`), stopping at each sampling instant
+    for the law, which is called from Python on what the sensors gave.  So the timing,
+    drive, sensors, guard, plant and metrics are those of a compiled law's run, bit for bit.
 
-
-def _python_digital_loop(controller, p, s0, z0, T, substeps, n_periods, stop, max_swing,
-                         kick_period, kick_rate, dg, rng, gp, record, acc):
-    """:func:`run_sampled` for a Python controller, line by line: the same compiled
-    sensor (:func:`antiswing.digital.measure`), drive (:func:`antiswing.digital.drive_step`),
-    guard (:func:`antiswing.guard.guard_filter` and its checks) and plant
-    (:func:`antiswing.dynamics.rk4_step_c`) kernels, with the law called from Python.
+    The law's internal state advances by forward Euler after each call (not after the last
+    one); a non-finite rate ends the run at that instant as ``diverged``
+    (``REASON_NONFINITE_RATE``: the instant's row, whose force was finite, is kept, and
+    ``internal_final`` is the last finite estimate).
 
     Returns ``(status, reason, rows, t, state, force, telemetry, digital, z_final)``.
     """
-    x, xd, th, thd = (float(v) for v in s0)
-    z = z0.copy()
+    from .stepping import Crane
+
+    crane = Crane.from_packed(pr, record=record)
     names = controller.telemetry_names
-    rows_max = n_periods + 2 if record else 1
-    t_out = np.zeros(rows_max)
-    s_out = np.zeros((rows_max, N_STATES))
-    f_out = np.zeros(rows_max)
-    tel_out = np.zeros((rows_max, len(names)))
-    dig_out = np.zeros((rows_max, N_DIGITAL_CHANNELS))
-    h = T / substeps
-    n_kicks = kick_period.shape[0]
-    j_kick = 0
-    status, reason, rows = STATUS_OK, REASON_NONE, 0
-    pc = plant_constants(p)
-    digital = dg[DG_ON] != 0.0
-    jitter = dg[DG_JITTER]
-    delay = dg[DG_DELAY]
-    delay_periods = int(dg[DG_DELAY_PERIODS])
-    delay_frac = dg[DG_DELAY_FRAC]
-    immediate = delay == 0.0 and jitter == 0.0
-    queue: list[tuple[float, float]] = []  # (effective time, command), FIFO
-    hist = np.zeros((int(dg[DG_SENS_DELAY]) + 1, 4))
-    sw = np.zeros(N_SENSOR_WORK)
-    gw = np.zeros(N_GUARD_WORK)
-    u = 0.0
-    f_drive = 0.0
-    done = False
-    guarded = gp[GP_ON] != 0.0
-    if guarded:
-        guard_check_start(x, gp, acc)
-        guard_check_swing(th, thd, gp, acc)
-
-    def telemetry(t, st):
-        return controller.telemetry(t, st, z, p) if names else ()
-
-    for k in range(n_periods + 1):
-        t0 = k * T
-        while j_kick < n_kicks and kick_period[j_kick] <= k:
-            thd += kick_rate[j_kick]
-            j_kick += 1
-        last = k == n_periods
-        s_k = t0
-        jit = 0.0
-        if jitter > 0.0 and not last:
-            jit = jitter * uniform(rng)
-            s_k = t0 + jit
-        t_end = (k + 1) * T
-        t = t0
-        j = 0
-        on_grid = True
-        sampled = False
-        row_pending = False
-        while True:
-            if not sampled and s_k <= t:
-                if digital:
-                    xm, xdm, thm, thdm, xd_seen = measure(x, xd, th, thd, T, dg, rng, hist,
-                                                          sw)
-                else:
-                    xm, xdm, thm, thdm, xd_seen = x, xd, th, thd, xd
-                F_cmd, rate = controller.law(s_k, np.array([xm, xdm, thm, thdm]), z)
-                F_cmd = float(F_cmd)
-                if not math.isfinite(F_cmd):
-                    status, reason = STATUS_DIVERGED, REASON_NONFINITE_FORCE
-                    done = True
-                    break
-                F_ctrl = F_cmd
-                if guarded:
-                    guard_check_truth(x, xd, th, thd, xd_seen, xdm, gp, acc)
-                    F_cmd = guard_filter(F_cmd, s_k, xm, xdm, thm, gp, gw, acc)
-                if immediate:
-                    u = F_cmd
-                else:
-                    queue.append((((k + delay_periods) * T + delay_frac) + jit, F_cmd))
-                if record:
-                    t_out[k] = s_k
-                    s_out[k] = (x, xd, th, thd)
-                    tel_out[k] = telemetry(s_k, np.array([x, xd, th, thd]))
-                    dig_out[k] = (F_ctrl, xm, xdm, thm, thdm, F_cmd)
-                    row_pending = True
-                rows = k + 1
-                if not last and z.size:
-                    z = z + T * np.asarray(rate, dtype=float)
-                sampled = True
-            while queue and queue[0][0] <= t:
-                u = queue.pop(0)[1]
-            if last:
-                f_app = drive_step(f_drive, u, 0.0, dg) if digital else u
-                metrics_update(acc, t, x, xd, th, f_app)
-                if row_pending:
-                    f_out[k] = f_app
+    tel = np.zeros((pr.n_periods + 1 if record else 1, len(names)))
+    z = z0.copy()
+    T = pr.T
+    n = pr.n_periods
+    crane.reset()
+    rate_stop = False
+    while not crane.done:
+        k = crane.k
+        s_k = crane.time
+        F, rate = call_law(controller, s_k, crane.observation, z)
+        if record and names and math.isfinite(F):
+            tel[k] = _telemetry_row(controller, s_k, crane.true_state, z, pr.p)
+        if k < n and z.size and math.isfinite(F):
+            with np.errstate(all="ignore"):
+                z_next = z + T * rate
+            if not np.all(np.isfinite(z_next)):
+                # the estimate would leave the reals: the run ends here
+                crane.finish(F)
+                rate_stop = True
                 break
-            if t >= t_end:
-                break
-            t_next = t_end if j + 1 >= substeps else t0 + (j + 1) * h
-            next_on_grid = True
-            if not sampled and s_k < t_next:
-                t_next = s_k
-                next_on_grid = False
-            if queue and queue[0][0] < t_next:
-                t_next = queue[0][0]
-                next_on_grid = False
-            dt = h if (on_grid and next_on_grid) else t_next - t
-            f_app = drive_step(f_drive, u, dt, dg) if digital else u
-            f_drive = f_app
-            metrics_update(acc, t, x, xd, th, f_app)
-            if row_pending:
-                f_out[k] = f_app
-                row_pending = False
-            x, xd, th, thd = rk4_step_c(x, xd, th, thd, f_app, pc, dt)
-            if guarded:
-                guard_check_swing(th, thd, gp, acc)
-            t = t_next
-            if next_on_grid:
-                j += 1
-            on_grid = next_on_grid
-            reason = stop_reason(x, xd, th, thd, stop, max_swing)
-            if reason != REASON_NONE:
-                status = STATUS_DIVERGED
-                done = True
-                if reason != REASON_NONFINITE_STATE:
-                    metrics_update(acc, t, x, xd, th, f_app)
-                    if record and k + 1 <= n_periods:
-                        t_out[k + 1] = t
-                        s_out[k + 1] = (x, xd, th, thd)
-                        f_out[k + 1] = f_app
-                        tel_out[k + 1] = telemetry(t, np.array([x, xd, th, thd]))
-                        dig_out[k + 1] = np.nan
-                        rows = k + 2
-                break
-        if done or last:
-            break
-    return status, reason, rows, t_out, s_out, f_out, tel_out, dig_out, z
+            z = z_next
+        crane.step(F)
+    status, reason, rows = crane._result
+    if rate_stop:
+        status, reason = STATUS_DIVERGED, REASON_NONFINITE_RATE
+    acc[:] = crane.accumulator
+    if record:
+        tr = crane.trajectory()
+        if names and reason in (REASON_HARD_STOP, REASON_SWING_LIMIT) and rows >= 1:
+            # the stop row: telemetry at the stop, with the estimate as it then was
+            tel[rows - 1] = _telemetry_row(controller, float(tr["time"][-1]),
+                                           tr["state"][-1], z, pr.p)
+        dig = crane._dig_out
+        return (status, reason, rows, tr["time"], tr["state"], tr["force"], tel, dig, z)
+    return status, reason, rows, np.zeros(0), np.zeros((0, 4)), np.zeros(0), tel, None, z
 
 
 def _solver_class(method: str):

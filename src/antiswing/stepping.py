@@ -87,6 +87,20 @@ def _check_seed(seed, who: str):
     return int(seed)
 
 
+def packed_external(plant, friction, rail, initial, settings, disturbances=(), drive=None,
+                    sensors=None, timing=None, guard=None):
+    """A :class:`antiswing.engine.PackedRun` for the external mode: the packing of a
+    normal run (plant, rail, start, disturbances, digital effects, guard, seed; one source,
+    :func:`antiswing.engine.pack_run`) with :class:`ExternalLaw` as the law."""
+    from .controllers import PDController
+    from .engine import pack_run
+
+    # the PD only stands in for "a compiled law" while packing; its gains are not used
+    pr = pack_run(PDController(), plant, friction, rail, initial, settings, disturbances,
+                  drive, sensors, timing, guard)
+    return replace(pr, law=ExternalLaw, cp=np.zeros(1), z0=np.zeros(1))
+
+
 class Crane:
     """A crane you step yourself: reset, then one force command per sampling instant.
 
@@ -124,17 +138,24 @@ class Crane:
             raise InputError("simulation.mode = 'continuous': the crane can be stepped only in "
                              "sampled mode (the loop's sampling instants are the steps)")
         self.scenario = sc
-        self.record = bool(record)
         self._seed = _check_seed(seed, "Crane")
-        from .controllers import PDController
-        from .engine import pack_run
+        self._setup(packed_external(sc.plant, sc.friction, sc.rail, sc.initial, sc.simulation,
+                                    sc.disturbance, sc.drive, sc.sensors, sc.timing,
+                                    sc.packed_guard()), record)
 
-        # the packing of a normal run (plant, rail, start, disturbances, digital effects,
-        # guard, seed), with the external law in place of the controller
-        pr = pack_run(PDController(), sc.plant, sc.friction, sc.rail, sc.initial,
-                      sc.simulation, sc.disturbance, sc.drive, sc.sensors, sc.timing,
-                      sc.packed_guard())
-        self._packed = replace(pr, law=ExternalLaw, cp=np.zeros(1), z0=np.zeros(1))
+    @classmethod
+    def from_packed(cls, pr, record: bool = False) -> Crane:
+        """A crane of a packed run (:func:`packed_external`), without a scenario; its
+        random draws come from ``pr.rng``."""
+        self = cls.__new__(cls)
+        self.scenario = None
+        self._seed = None
+        self._setup(pr, record)
+        return self
+
+    def _setup(self, pr, record: bool) -> None:
+        self.record = bool(record)
+        self._packed = pr
         loop = _loop_constants()
         self._L = loop
         self._run = ExternalLaw.loops().run_sampled
@@ -181,6 +202,8 @@ class Crane:
     def force_limit(self) -> float | None:
         """F_max [N] of the drive (``[drive] force_limit``, else the guard's), or None."""
         sc = self.scenario
+        if sc is None:
+            return None
         if sc.drive.force_limit is not None:
             return float(sc.drive.force_limit)
         if sc.guard.force_limit is not None:
@@ -188,11 +211,12 @@ class Crane:
         return None
 
     # -- running ----------------------------------------------------------------------------
-    def _call(self) -> None:
+    def _call(self, n_periods: int | None = None) -> None:
         pr = self._packed
         gp = pr.gp
         self._result = self._run(
-            pr.p, self._cp, self._z, pr.s0, pr.T, pr.substeps, pr.n_periods, pr.stop,
+            pr.p, self._cp, self._z, pr.s0, pr.T, pr.substeps,
+            pr.n_periods if n_periods is None else n_periods, pr.stop,
             pr.max_swing, pr.kick_period, pr.kick_rate, pr.dg, self._rng, gp, self.record,
             self._t_out, self._s_out, self._f_out, None, self._dig_out, self._acc, self._ew)
 
@@ -237,6 +261,15 @@ class Crane:
         self._cp[0] = f
         self._call()
         return self.observation
+
+    def finish(self, force: float) -> None:
+        """Apply ``force`` [N] as the last command: the run ends at the current instant
+        (as a run whose t_final were this instant ends: the command's row is kept and the
+        metrics take the instant in), and :attr:`done` becomes true."""
+        if not self._started or self.done:
+            raise InputError("Crane.finish: the run is not waiting for a command")
+        self._cp[0] = float(force)
+        self._call(n_periods=self.k)
 
     # -- what the run is at -----------------------------------------------------------------
     @property
