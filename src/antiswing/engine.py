@@ -716,12 +716,15 @@ def _python_stepped_loop(controller, pr: PackedRun, z0, record, acc):
     z = z0.copy()
     T = pr.T
     n = pr.n_periods
+    from .loop import EW_K, EW_PHASE, EW_S_K, EW_XM
+
     crane.reset()
+    ew = crane._ew  # the loop's state (read in place: this loop is the hot path)
     rate_stop = False
-    while not crane.done:
-        k = crane.k
-        s_k = crane.time
-        F, rate = call_law(controller, s_k, crane.observation, z)
+    while ew[EW_PHASE] == 1.0:
+        k = int(ew[EW_K])
+        s_k = float(ew[EW_S_K])
+        F, rate = call_law(controller, s_k, ew[EW_XM:EW_XM + 4].copy(), z)
         if record and names and math.isfinite(F):
             tel[k] = _telemetry_row(controller, s_k, crane.true_state, z, pr.p)
         if k < n and z.size and math.isfinite(F):

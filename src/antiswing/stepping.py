@@ -35,6 +35,18 @@ import numpy as np
 from ._jit import kernel
 from .controllers.base import LawModule
 from .errors import InputError, short_repr
+from .loop import (
+    EW_K,
+    EW_PHASE,
+    EW_REASON,
+    EW_ROWS,
+    EW_S_K,
+    EW_STATUS,
+    EW_T,
+    EW_X,
+    EW_XM,
+    external_work_size,
+)
 from .metrics import M_G_INTERVENTIONS, M_VIOLATED, N_METRICS, metrics_init, summarize
 from .rng import rng_state
 from .status import REASON_TEXT, STATUS_NAMES
@@ -59,12 +71,6 @@ class ExternalLaw(LawModule):
 
     name = "external"
     law_kernel = staticmethod(external_command)
-
-
-def _loop_constants():
-    from . import loop
-
-    return loop
 
 
 def _as_scenario(scenario, overrides):
@@ -156,10 +162,8 @@ class Crane:
     def _setup(self, pr, record: bool) -> None:
         self.record = bool(record)
         self._packed = pr
-        loop = _loop_constants()
-        self._L = loop
         self._run = ExternalLaw.loops().run_sampled
-        self._ew = np.zeros(loop.external_work_size(pr.T, pr.dg))
+        self._ew = np.zeros(external_work_size(pr.T, pr.dg))
         self._acc = np.zeros(N_METRICS)
         rows = pr.n_periods + 1 if self.record else 1
         self._t_out = np.zeros(rows)
@@ -171,6 +175,7 @@ class Crane:
         self._cp = np.zeros(1)
         self._result = (0, 0, 0)
         self._started = False
+        self._args = ()
 
     # -- the scenario's numbers -------------------------------------------------------------
     @property
@@ -211,14 +216,19 @@ class Crane:
         return None
 
     # -- running ----------------------------------------------------------------------------
-    def _call(self, n_periods: int | None = None) -> None:
+    def _bind(self) -> None:
         pr = self._packed
-        gp = pr.gp
-        self._result = self._run(
-            pr.p, self._cp, self._z, pr.s0, pr.T, pr.substeps,
-            pr.n_periods if n_periods is None else n_periods, pr.stop,
-            pr.max_swing, pr.kick_period, pr.kick_rate, pr.dg, self._rng, gp, self.record,
-            self._t_out, self._s_out, self._f_out, None, self._dig_out, self._acc, self._ew)
+        # the loop's arguments, built once per run: a step only rewrites cp[0] in place
+        self._args = (pr.p, self._cp, self._z, pr.s0, pr.T, pr.substeps, pr.n_periods,
+                      pr.stop, pr.max_swing, pr.kick_period, pr.kick_rate, pr.dg, self._rng,
+                      pr.gp, self.record, self._t_out, self._s_out, self._f_out, None,
+                      self._dig_out, self._acc, self._ew)
+
+    def _call(self, n_periods: int | None = None) -> None:
+        args = self._args
+        if n_periods is not None:
+            args = args[:6] + (n_periods,) + args[7:]
+        self._result = self._run(*args)
 
     def reset(self, seed: int | None = None) -> np.ndarray:
         """Start the run again (from the scenario's initial state) and return the
@@ -236,6 +246,7 @@ class Crane:
         self._cp[0] = 0.0
         metrics_init(self._acc, pr.chi, pr.x_f)
         self._started = True
+        self._bind()
         self._call()
         return self.observation
 
@@ -248,19 +259,18 @@ class Crane:
         InputError
             ``force`` is not a number, the crane was not reset, or the run has ended.
         """
-        if not self._started:
-            raise InputError("Crane.step: call reset() first")
-        if self.done:
+        if self._ew[EW_PHASE] != PHASE_WAITING:
+            if not self._started:
+                raise InputError("Crane.step: call reset() first")
             raise InputError(f"Crane.step: the run has ended ({self.status}"
                              f"{': ' + self.message if self.message else ''}); call reset()")
         try:
-            f = float(force)
+            self._cp[0] = force
         except (TypeError, ValueError):
             raise InputError(f"Crane.step: force = {short_repr(force)}: must be a number "
                              "[N]") from None
-        self._cp[0] = f
-        self._call()
-        return self.observation
+        self._result = self._run(*self._args)
+        return self._ew[EW_XM:EW_XM + 4].copy()
 
     def finish(self, force: float) -> None:
         """Apply ``force`` [N] as the last command: the run ends at the current instant
@@ -275,42 +285,41 @@ class Crane:
     @property
     def done(self) -> bool:
         """Whether the run has ended (past its last instant, or stopped)."""
-        return self._ew[self._L.EW_PHASE] == PHASE_FINISHED
+        return self._ew[EW_PHASE] == PHASE_FINISHED
 
     @property
     def k(self) -> int:
         """Index of the current sampling instant."""
-        return int(self._ew[self._L.EW_K])
+        return int(self._ew[EW_K])
 
     @property
     def time(self) -> float:
         """[s]: the current sampling instant s_k (once done: where the run ended)."""
-        L = self._L
-        return float(self._ew[L.EW_T if self.done else L.EW_S_K])
+        return float(self._ew[EW_T if self.done else EW_S_K])
 
     @property
     def observation(self) -> np.ndarray:
         """What the sensors gave at the current instant: (x [m], xdot [m/s], theta [rad],
         thetadot [rad/s]) as measured (the true state with every sensor effect off)."""
-        i = self._L.EW_XM
+        i = EW_XM
         return self._ew[i:i + 4].copy()
 
     @property
     def true_state(self) -> np.ndarray:
         """The true (x, xdot, theta, thetadot) at the current instant (once done: at the
         end of the run)."""
-        i = self._L.EW_X
+        i = EW_X
         return self._ew[i:i + 4].copy()
 
     @property
     def status(self) -> str:
         """``ok`` or ``diverged`` (the run stopped)."""
-        return STATUS_NAMES[int(self._ew[self._L.EW_STATUS])]
+        return STATUS_NAMES[int(self._ew[EW_STATUS])]
 
     @property
     def stop_reason(self) -> int:
         """Stop reason code (:mod:`antiswing.status`; 0 while the run goes on)."""
-        return int(self._ew[self._L.EW_REASON])
+        return int(self._ew[EW_REASON])
 
     @property
     def message(self) -> str:
@@ -347,7 +356,7 @@ class Crane:
         ``guarded_command`` [N]."""
         if not self.record:
             raise InputError("Crane.trajectory: build the crane with record=True")
-        n = int(self._ew[self._L.EW_ROWS])
+        n = int(self._ew[EW_ROWS])
         return {"time": self._t_out[:n].copy(), "state": self._s_out[:n].copy(),
                 "force": self._f_out[:n].copy(), "command": self._dig_out[:n, 0].copy(),
                 "measured": self._dig_out[:n, 1:5].copy(),
