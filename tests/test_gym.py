@@ -188,3 +188,34 @@ def test_readme_gymnasium_example_runs():
     exec(compile(code, "README.md", "exec"), scope)  # noqa: S102 - the README's own code
     assert scope["crane"].done and scope["crane"].status == "ok"
     assert scope["terminated"] or scope["truncated"]
+
+
+def test_vector_env_equals_scalar_envs_bit_for_bit_with_autoreset():
+    kw = {"overrides": {"simulation.t_final": 0.05, "sensors.angle_noise_deg": 0.1,
+                        "timing.jitter": 2e-4, "drive.lag": 0.003},
+          "vary": ("plant.payload_mass=0.5:2",), "action_repeat": 2}
+    n = 3
+    vec = ag.VectorCraneEnv(n, **kw)
+    scalars = [ag.CraneEnv(**kw) for _ in range(n)]
+    obs_v, _ = vec.reset(seed=10)
+    obs_s = [env.reset(seed=10 + i)[0] for i, env in enumerate(scalars)]
+    np.testing.assert_array_equal(obs_v, np.array(obs_s))
+    rng = np.random.default_rng(0)
+    ended = [False] * n
+    n_ended = 0
+    for _ in range(60):  # 25 steps an episode: two autoresets each
+        actions = rng.uniform(-50.0, 50.0, size=(n, 1))
+        obs_v, rew_v, term_v, trunc_v, _ = vec.step(actions)
+        for i, env in enumerate(scalars):
+            if ended[i]:  # NEXT_STEP autoreset: this step resets, reward 0
+                o, r, te, tr = env.reset()[0], 0.0, False, False
+            else:
+                o, r, te, tr, _ = env.step(actions[i])
+            ended[i] = te or tr
+            n_ended += ended[i]
+            np.testing.assert_array_equal(obs_v[i], o)
+            assert rew_v[i] == r and term_v[i] == te and trunc_v[i] == tr
+    assert n_ended == 2 * n
+    assert vec.single_action_space == scalars[0].action_space
+    with pytest.raises(asw.InputError, match="simulation.t_final: cannot be varied"):
+        ag.VectorCraneEnv(2, vary=("simulation.t_final=1:2",))

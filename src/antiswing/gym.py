@@ -48,8 +48,13 @@ import math
 import gymnasium
 import numpy as np
 from gymnasium import spaces
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
 
 from .errors import InputError, short_repr
+from .loop import EW_K, EW_PHASE, EW_S_K, EW_STATUS, EW_X, EW_XM
+from .metrics import M_G_INTERVENTIONS, M_VIOLATED, N_METRICS
 from .stepping import Crane
 
 ENV_ID = "antiswing/Crane-v0"
@@ -171,15 +176,16 @@ class CraneEnv(gymnasium.Env):
         return out
 
     # -- episodes ---------------------------------------------------------------------------
-    def _draw_scenario(self):
+    def _draw_scenario(self, rng=None):
         if not self.vary:
             return self.base_scenario
+        rng = self.np_random if rng is None else rng
         ov = {}
         for v in self.vary:
             if v.integer:
-                ov[v.key] = int(self.np_random.integers(int(v.low), int(v.high) + 1))
+                ov[v.key] = int(rng.integers(int(v.low), int(v.high) + 1))
             else:
-                ov[v.key] = float(self.np_random.uniform(v.low, v.high))
+                ov[v.key] = float(rng.uniform(v.low, v.high))
         return self.base_scenario.with_overrides(ov)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -201,13 +207,13 @@ class CraneEnv(gymnasium.Env):
             info["metrics"] = c.metrics
         return info
 
-    def _cost_max(self) -> float:
+    def _cost_max(self, pr=None) -> float:
+        """The largest cost of one instant on the rail for the packed run ``pr``."""
         w = self.reward_weights
-        c = self.crane
-        sc = c.scenario
-        return (w["position"] * (c.limit + abs(c.target)) ** 2
-                + w["swing"] * math.radians(sc.simulation.max_swing_deg) ** 2
-                + w["force"] * self.force_limit ** 2)
+        pr = self.crane._packed if pr is None else pr
+        e = pr.chi + abs(pr.x_f)
+        return (w["position"] * (e * e) + w["swing"] * (pr.max_swing * pr.max_swing)
+                + w["force"] * (self.force_limit * self.force_limit))
 
     def reward(self, true_state: np.ndarray, force: float) -> float:
         """The default reward at ``true_state`` for the command ``force`` [N] (no
@@ -215,8 +221,9 @@ class CraneEnv(gymnasium.Env):
         F^2)``."""
         w = self.reward_weights
         e = float(true_state[0]) - self.crane.target
-        return -(w["position"] * e * e + w["swing"] * float(true_state[2]) ** 2
-                 + w["force"] * float(force) ** 2)
+        th = float(true_state[2])
+        f = float(force)
+        return -(w["position"] * (e * e) + w["swing"] * (th * th) + w["force"] * (f * f))
 
     def step(self, action):
         """Apply the force ``action`` [N] (or [F_max] when normalised; clipped to the
@@ -290,6 +297,191 @@ class GuardWrapper(gymnasium.Wrapper):
         info["guard_intervened"] = n > self._count
         self._count = n
         return obs, reward, terminated, truncated, info
+
+
+#: Keys a vectorised environment cannot vary: its cranes share one clock and layout.
+_VECTOR_FIXED = ("simulation.", "drive.delay", "sensors.delay", "disturbance")
+
+
+class VectorCraneEnv(VectorEnv):
+    """Many cranes stepped in one compiled call (``run_sampled_steps``: the batch kernel
+    over the loop's external mode, parallel over cranes).
+
+    Crane i is :class:`CraneEnv` with the same arguments, reset with ``seed + i``
+    (Gymnasium's convention for vector environments): its observations, rewards,
+    terminations and truncations are bit-identical to that scalar environment's
+    (``tests/test_gym.py``).  Autoreset is Gymnasium's default ``NEXT_STEP``: the step
+    after a crane's episode ended resets it (its action is ignored, reward 0).
+
+    ``vary`` may not touch ``simulation.*``, ``drive.delay``, ``sensors.delay`` or the
+    disturbances (the cranes share the clock and the work-array layout).
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(self, num_envs: int, scenario="exp1", overrides: dict | None = None,
+                 vary=(), reward_weights: dict | None = None,
+                 force_limit: float | None = None, action_repeat: int = 1,
+                 guard: bool = False, normalize_action: bool = False) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, int) or not (
+                1 <= num_envs <= 100_000):
+            raise InputError(f"VectorCraneEnv: num_envs = {short_repr(num_envs)}: must be an "
+                             "integer in [1, 100000]")
+        proto = CraneEnv(scenario, overrides, vary, reward_weights, None, force_limit,
+                         action_repeat, guard, normalize_action)
+        for v in proto.vary:
+            if v.key.startswith(_VECTOR_FIXED):
+                raise InputError(f"VectorCraneEnv: vary {v.key}: cannot be varied across "
+                                 f"the cranes of one call ({', '.join(_VECTOR_FIXED)})")
+        self._proto = proto
+        self.num_envs = num_envs
+        self.single_observation_space = proto.observation_space
+        self.single_action_space = proto.action_space
+        self.observation_space = batch_space(proto.observation_space, num_envs)
+        self.action_space = batch_space(proto.action_space, num_envs)
+        from .loop import external_work_size
+
+        pr = proto.crane._packed
+        self._pr0 = pr
+        n = num_envs
+        self._P = np.zeros((n, pr.p.shape[0]))
+        self._CP = np.zeros((n, 1))
+        self._Z = np.zeros((n, 1))
+        self._S0 = np.zeros((n, 4))
+        self._STOP = np.zeros(n)
+        nk = max(1, pr.kick_period.shape[0])
+        self._KP = np.full((n, nk), pr.n_periods + 1, dtype=np.int64)
+        self._KR = np.zeros((n, nk))
+        self._DG = np.zeros((n, pr.dg.shape[0]))
+        self._RNG = np.zeros((n, 4), dtype=np.uint64)
+        self._GP = np.zeros((n, pr.gp.shape[0]))
+        self._ACC = np.zeros((n, N_METRICS))
+        self._EW = np.zeros((n, external_work_size(pr.T, pr.dg)))
+        self._ACTIVE = np.zeros(n, dtype=np.bool_)
+        self._STATUS = np.zeros((n, 3), dtype=np.int64)
+        self._chi = np.zeros(n)
+        self._xf = np.zeros(n)
+        self._cmax = np.zeros(n)
+        self._rngs: list = [None] * n
+        self._needs_reset = np.ones(n, dtype=np.bool_)
+        from .stepping import ExternalLaw
+
+        self._kernel = ExternalLaw.loops().run_sampled_steps
+
+    def _start(self, i: int) -> None:
+        """Draw crane i's episode (scenario values, then its noise seed: the scalar
+        environment's order) and zero its loop state."""
+        from .metrics import metrics_init
+        from .rng import rng_state
+        from .stepping import packed_external
+
+        rng = self._rngs[i]
+        proto = self._proto
+        if proto.vary:
+            sc = proto._draw_scenario(rng)
+            pr = packed_external(sc.plant, sc.friction, sc.rail, sc.initial, sc.simulation,
+                                 sc.disturbance, sc.drive, sc.sensors, sc.timing,
+                                 sc.packed_guard())
+        else:
+            pr = self._pr0
+        run_seed = int(rng.integers(0, 2**63 - 1))
+        self._P[i] = pr.p
+        self._S0[i] = pr.s0
+        self._STOP[i] = pr.stop
+        nk = pr.kick_period.shape[0]
+        self._KP[i, :nk] = pr.kick_period
+        self._KR[i, :nk] = pr.kick_rate
+        self._DG[i] = pr.dg
+        self._GP[i] = pr.gp
+        self._RNG[i] = rng_state(run_seed)
+        self._chi[i] = pr.chi
+        self._xf[i] = pr.x_f
+        self._cmax[i] = proto._cost_max(pr)
+        self._EW[i] = 0.0
+        self._Z[i] = 0.0
+        self._CP[i] = 0.0
+        metrics_init(self._ACC[i], pr.chi, pr.x_f)
+
+    def _run(self) -> None:
+        pr = self._pr0
+        self._kernel(self._P, self._CP, self._Z, self._S0, pr.T, pr.substeps, pr.n_periods,
+                     self._STOP, pr.max_swing, self._KP, self._KR, self._DG, self._RNG,
+                     self._GP, self._ACC, self._EW, self._ACTIVE, self._STATUS)
+
+    def reset(self, *, seed=None, options: dict | None = None):
+        """Reset every crane: ``seed`` an int (crane i gets ``seed + i``), a list of
+        seeds (None entries keep their generator) or None."""
+        super().reset(seed=seed if isinstance(seed, int) else None)
+        n = self.num_envs
+        if seed is None:
+            seeds = [None] * n
+        elif isinstance(seed, int) and not isinstance(seed, bool):
+            seeds = [seed + i for i in range(n)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != n:
+                raise InputError(f"VectorCraneEnv.reset: {len(seeds)} seeds for {n} cranes")
+        for i in range(n):
+            if seeds[i] is not None or self._rngs[i] is None:
+                self._rngs[i], _ = seeding.np_random(seeds[i])
+            self._start(i)
+        self._ACTIVE[:] = True
+        self._run()
+        self._needs_reset[:] = False
+        return self._EW[:, EW_XM:EW_XM + 4].copy(), self._infos()
+
+    def _infos(self) -> dict:
+        g = self._ACC[:, M_G_INTERVENTIONS]
+        return {"time": self._EW[:, EW_S_K].copy(),
+                "guard_interventions": np.where(np.isfinite(g), g, 0.0).astype(np.int64)}
+
+    def step(self, actions):
+        """Step every crane with its action (see :meth:`CraneEnv.step`)."""
+        n = self.num_envs
+        a = np.asarray(actions, dtype=np.float64).reshape(n, -1)
+        if a.shape[1] != 1 or not np.all(np.isfinite(a)):
+            raise InputError(f"VectorCraneEnv.step: actions of shape {np.shape(actions)}: "
+                             f"must be {n} finite forces")
+        proto = self._proto
+        f_max = proto.force_limit
+        force = a[:, 0] * f_max if proto.normalize_action else a[:, 0].copy()
+        force = np.minimum(f_max, np.maximum(-f_max, force))
+        resetting = self._needs_reset.copy()
+        for i in np.flatnonzero(resetting):
+            self._start(i)
+        live = ~resetting
+        self._CP[live, 0] = force[live]
+        self._ACTIVE[:] = True
+        w = proto.reward_weights
+        reward = np.zeros(n)
+        term = np.zeros(n, dtype=np.bool_)
+        trunc = np.zeros(n, dtype=np.bool_)
+        n_periods = self._pr0.n_periods
+        EW = self._EW
+        for r in range(proto.action_repeat):
+            self._run()
+            if r == 0:
+                self._ACTIVE[resetting] = False  # reset: they wait at their first instant
+            m = self._ACTIVE
+            x = EW[:, EW_X]
+            th = EW[:, EW_X + 2]
+            e = x - self._xf
+            step_r = -(w["position"] * (e * e) + w["swing"] * (th * th)
+                       + w["force"] * (force * force))
+            reward[m] += step_r[m]
+            t_now = (self._ACC[:, M_VIOLATED] != 0.0) | (np.abs(x) >= self._chi) | (
+                EW[:, EW_STATUS] != 0.0)
+            k = EW[:, EW_K]
+            tr_now = ~t_now & ((EW[:, EW_PHASE] == 2.0) | (k >= n_periods))
+            term |= m & t_now
+            trunc |= m & tr_now
+            self._ACTIVE &= ~(t_now | tr_now)
+            if not self._ACTIVE.any():
+                break
+        left = np.maximum(n_periods - EW[:, EW_K], 0.0)
+        reward[term] -= self._cmax[term] * left[term]
+        self._needs_reset = term | trunc
+        return (EW[:, EW_XM:EW_XM + 4].copy(), reward, term, trunc, self._infos())
 
 
 def make_env(**kwargs) -> CraneEnv:

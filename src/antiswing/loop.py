@@ -451,6 +451,32 @@ def run_sampled_batch(P, CP, Z, S0, T, substeps, n_periods, stop, max_swing,
         STATUS[i, 2] = rows
 
 
+@parallel_kernel
+def run_sampled_steps(P, CP, Z, S0, T, substeps, n_periods, stop, max_swing, KICK_PERIOD,
+                      KICK_RATE, DG, RNG, GP, ACC, EW, ACTIVE, STATUS):
+    """One external-mode call of :func:`run_sampled` for each crane i with ``ACTIVE[i]``,
+    in parallel (the vectorised environment, :mod:`antiswing.gym`).
+
+    Row i of the arrays is crane i, as in :func:`run_sampled_batch`; ``EW[i]`` its work
+    array (a zeroed one starts the run and stops at its first sampling instant, one
+    waiting at an instant resumes with the command ``CP[i, 0]``).  Each crane runs exactly
+    the single-run kernel.
+    """
+    n = P.shape[0]
+    dummy_t = np.zeros(1)
+    dummy_s = np.zeros((1, 4))
+    dummy_dig = np.zeros((1, N_DIGITAL_CHANNELS))
+    for i in prange(n):
+        if ACTIVE[i]:
+            st, rs, rows = run_sampled(P[i], CP[i], Z[i], S0[i], T, substeps, n_periods,
+                                       stop[i], max_swing, KICK_PERIOD[i], KICK_RATE[i],
+                                       DG[i], RNG[i], GP[i], False, dummy_t, dummy_s,
+                                       dummy_t, None, dummy_dig, ACC[i], EW[i])
+            STATUS[i, 0] = st
+            STATUS[i, 1] = rs
+            STATUS[i, 2] = rows
+
+
 @kernel
 def closed_loop_rhs(t, y, p, cp, nz, out):
     """Right side of the continuous closed loop, ``y = [state(4), z(nz), q]``.
