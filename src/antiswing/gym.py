@@ -315,6 +315,11 @@ class VectorCraneEnv(VectorEnv):
 
     ``vary`` may not touch ``simulation.*``, ``drive.delay``, ``sensors.delay`` or the
     disturbances (the cranes share the clock and the work-array layout).
+
+    ``num_threads``: threads of the compiled call (default: one per 1024 cranes, at most
+    numba's thread count).  A call takes ~2 us per crane, so a thread only pays with
+    enough cranes; on a busy machine a thread waiting for a core makes every call wait
+    (docs/PERFORMANCE.md: 33 ms a call instead of 0.5 ms with 2 threads on 2 loaded cores).
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -322,7 +327,8 @@ class VectorCraneEnv(VectorEnv):
     def __init__(self, num_envs: int, scenario="exp1", overrides: dict | None = None,
                  vary=(), reward_weights: dict | None = None,
                  force_limit: float | None = None, action_repeat: int = 1,
-                 guard: bool = False, normalize_action: bool = False) -> None:
+                 guard: bool = False, normalize_action: bool = False,
+                 num_threads: int | None = None) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, int) or not (
                 1 <= num_envs <= 100_000):
             raise InputError(f"VectorCraneEnv: num_envs = {short_repr(num_envs)}: must be an "
@@ -367,6 +373,16 @@ class VectorCraneEnv(VectorEnv):
         from .stepping import ExternalLaw
 
         self._kernel = ExternalLaw.loops().run_sampled_steps
+        import numba
+
+        most = numba.get_num_threads()
+        if num_threads is None:
+            num_threads = max(1, min(most, n // 1024))
+        if isinstance(num_threads, bool) or not isinstance(num_threads, int) or not (
+                1 <= num_threads <= most):
+            raise InputError(f"VectorCraneEnv: num_threads = {short_repr(num_threads)}: must "
+                             f"be an integer in [1, {most}]")
+        self.num_threads = num_threads
 
     def _start(self, i: int) -> None:
         """Draw crane i's episode (scenario values, then its noise seed: the scalar
@@ -403,10 +419,17 @@ class VectorCraneEnv(VectorEnv):
         metrics_init(self._ACC[i], pr.chi, pr.x_f)
 
     def _run(self) -> None:
+        import numba
+
         pr = self._pr0
-        self._kernel(self._P, self._CP, self._Z, self._S0, pr.T, pr.substeps, pr.n_periods,
-                     self._STOP, pr.max_swing, self._KP, self._KR, self._DG, self._RNG,
-                     self._GP, self._ACC, self._EW, self._ACTIVE, self._STATUS)
+        threads = numba.get_num_threads()
+        numba.set_num_threads(self.num_threads)
+        try:
+            self._kernel(self._P, self._CP, self._Z, self._S0, pr.T, pr.substeps,
+                         pr.n_periods, self._STOP, pr.max_swing, self._KP, self._KR, self._DG,
+                         self._RNG, self._GP, self._ACC, self._EW, self._ACTIVE, self._STATUS)
+        finally:
+            numba.set_num_threads(threads)
 
     def reset(self, *, seed=None, options: dict | None = None):
         """Reset every crane: ``seed`` an int (crane i gets ``seed + i``), a list of
