@@ -7,7 +7,8 @@ plant is integrated by ``substeps`` fixed RK4 steps, and an internal estimate ad
 forward Euler (F_k from z_k, then z_{k+1} = z_k + T dz/dt).  For built-in controllers the
 whole loop, metric accumulation included, is one compiled function
 (:func:`run_sampled`); :func:`run_sampled_batch` runs that same function over samples in
-parallel.  A Python controller runs in a Python loop with the same semantics.
+parallel.  A Python controller runs in that same loop, stopped at each sampling
+instant for its law (the loop's external mode, :mod:`antiswing.stepping`).
 
 Continuous mode puts the controller inside the ODE (internal state as ODE states) and
 steps a scipy ``OdeSolver`` (DOP853 by default) one step at a time, so that every solver

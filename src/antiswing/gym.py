@@ -34,7 +34,8 @@ and (optionally) the rail guard:
   uniformly per episode (integer keys among lo..hi).
 
 ``info`` holds ``time`` [s], ``true_state``, ``status``, ``guard_interventions`` and, at
-the end of an episode, the run's ``metrics``.
+the end of an episode, the run's ``metrics`` (up to the last instant: the loop takes an
+instant's own integration node into the metrics when the next command is applied).
 
 :class:`GuardWrapper` puts the rail guard (docs/GUARD.md) between any agent and the crane:
 it switches on the scenario's ``[guard]`` (the same compiled guard as every guarded run)
