@@ -153,3 +153,37 @@ def test_stepping_misuse_is_one_line_input_error():
         crane.reset(seed=-1)
     with pytest.raises(asw.InputError, match="continuous"):
         asw.Crane("exp1", overrides={"simulation.mode": "continuous"})
+
+
+@pytest.mark.parametrize("kind", ["pd", "smc", "active"])
+def test_replay_holds_for_other_laws_with_substeps_and_fractional_delays(kind):
+    # substeps > 1 puts integration nodes between the instants; a drive delay of 1.7
+    # periods and jitter put command changes between them too
+    sc = asw.load_scenario("exp1", {
+        "simulation.t_final": 0.5, "simulation.substeps": 3, "simulation.seed": 3,
+        "drive.delay": 0.0017, "drive.lag": 0.002, "timing.jitter": 0.0004,
+        "sensors.angle_noise_deg": 0.02, "sensors.velocity_filter": 0.003,
+        "sensors.delay": 0.001, "disturbance": [{"time": 0.2, "swing_deg": -1.5}]})
+    res = sc.simulate(kind)
+    crane, _ = _replay(res, sc)
+    _assert_same_run(crane, res)
+
+
+def test_finish_ends_the_run_as_a_shorter_horizon_would():
+    ov = {"drive.lag": 0.003, "sensors.angle_noise_deg": 0.05}
+    crane = asw.Crane("exp1", overrides={**ov, "simulation.t_final": 1.0}, record=True)
+    crane.reset()
+    for _ in range(300):
+        crane.step(7.0)
+    assert crane.k == 300 and not crane.done
+    crane.finish(7.0)
+    assert crane.done and crane.status == "ok"
+    short = asw.Crane("exp1", overrides={**ov, "simulation.t_final": 0.3}, record=True)
+    short.reset()
+    while not short.done:
+        short.step(7.0)
+    np.testing.assert_array_equal(crane.accumulator, short.accumulator)
+    for key, value in short.trajectory().items():
+        np.testing.assert_array_equal(crane.trajectory()[key], value)
+    with pytest.raises(asw.InputError, match="not waiting"):
+        crane.finish(0.0)
