@@ -43,11 +43,12 @@ _LAZY = {
     "CTX_SMOOTHING": ".controllers.compiled",
     "N_CTX": ".controllers.compiled",
     "resolve_controller": ".laws", "OpenLoopController": ".controllers.open_loop",
+    "Crane": ".stepping",
 }
 
 __all__ = [
     "CONTROLLERS", "ActiveController", "AdaptiveController", "Campaign", "CompiledController",
-    "Controller", *(
+    "Controller", "Crane", *(
         "CTX_TARGET", "CTX_LIMIT", "CTX_DISTANCE", "CTX_TROLLEY_MASS", "CTX_PAYLOAD_MASS",
         "CTX_ROPE_LENGTH", "CTX_GRAVITY", "CTX_PIVOT_DAMPING", "CTX_SMOOTHING", "N_CTX"),
     "Disturbance", "FrictionParams", "InitialParams", "InputError", "ModelParams",
@@ -82,6 +83,7 @@ if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names load on f
         RailParams,
         SimulationSettings,
     )
+    from .stepping import Crane  # noqa: F401
 
 
 #: submodules that ``import antiswing`` used to load as a side effect; still reachable as
