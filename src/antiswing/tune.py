@@ -324,7 +324,9 @@ def run_tune(scenario, controller: str, out, *, vary=(), n: int = 64, budget: in
         for f in (0.8, 1.2):
             ev = objective({**best.gains, g.name: best.gains[g.name] * f})
             row[f"{f:.1f}"] = {"objective": _finite(ev.objective), "violations": ev.violations,
-                               "valid": ev.valid}
+                               "valid": ev.valid,
+                               # within every constraint (violations, the swing bound)
+                               "feasible": ev.valid and ev.penalised == ev.objective}
         sens[g.name] = row
     # held-out validation on a fresh design and fresh seeds
     v_obj = CampaignObjective(v_spec.base, ref, label, v_spec, v_design, max_swing_deg)
@@ -466,6 +468,8 @@ def tune_markdown(r: dict) -> str:
     for name, row in r["sensitivity"].items():
         cells = [(f"{_fmt(c['objective'])} s" if c["valid"] else "refused by the gains model")
                  + (f" ({c['violations']} viol.)" if c["violations"] else "")
+                 + (" (infeasible)" if c["valid"] and not c["feasible"]
+                    and not c["violations"] else "")
                  for c in row.values()]
         lines.append(f"| {name} | {cells[0]} | {cells[1]} |")
     return "\n".join(lines) + "\n"
