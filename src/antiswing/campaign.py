@@ -382,6 +382,9 @@ def _campaign_controller(ref: str) -> tuple[str, str]:
 
     if ref in CONTROLLERS or ref in ("open-loop", "shaper", "mpc", "planner"):
         return ref, ref
+    if ref.startswith("cbf:"):  # X behind the CBF rail filter (Scenario.make_controller)
+        label, inner = _campaign_controller(ref[4:])
+        return f"{label}+cbf", f"cbf:{inner}"
     cls = resolve_controller(ref)
     target, sep, attr = ref.rpartition(":")
     if sep and target.endswith(".py"):
@@ -589,7 +592,8 @@ def _python_refs(refs) -> frozenset:
     from .laws import resolve_controller
 
     # the baselines of docs/BASELINES.md are Python controllers the scenario builds
-    return frozenset(r for r in refs if r in ("shaper", "mpc", "planner") or (
+    return frozenset(r for r in refs if r in ("shaper", "mpc", "planner")
+                     or r.startswith("cbf:") or (  # the CBF filter is a Python controller
         r not in CONTROLLERS and r != "open-loop" and not resolve_controller(r).is_compiled()))
 
 

@@ -259,6 +259,12 @@ def cmd_study(args) -> int:
     return study_cli(args)
 
 
+def cmd_benchmark(args) -> int:
+    from .benchmark import benchmark_cli
+
+    return benchmark_cli(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="antiswing", description="Anti-swing control of overhead cranes with a "
                 "limited rail (Sun, Fang & Chen).")
@@ -446,6 +452,35 @@ def build_parser() -> argparse.ArgumentParser:
            "integer >= 0; default: 0")
     overwrite(dg, "an earlier study in DIR")
     dg.set_defaults(func=cmd_study)
+
+    b = sub.add_parser("benchmark", help="leaderboard: controllers x safety layers on "
+                       "digital-loop levels (paired campaigns)")
+    b.add_argument("scenario", help="bundled scenario name or path to a TOML file")
+    b.add_argument("--n", type=int, default=None, metavar="N",
+                   help="samples of the fast cells (compiled laws); default: 64 (16 with "
+                   "--quick)")
+    b.add_argument("--n-slow", type=int, default=None, metavar="N",
+                   help="samples of the slow cells (Python controllers: shaper, mpc, "
+                   "planner, every cbf cell), the first of the same design; default: "
+                   "min(N, 16) (4 with --quick)")
+    b.add_argument("--levels", default=None, metavar="LIST",
+                   help="comma-separated digital-loop levels: ideal, drive, slow "
+                   "(docs/LEADERBOARD.md); default: all")
+    b.add_argument("--controllers", default=None, metavar="LIST",
+                   help="comma-separated controllers (built-ins, baselines, FILE.py:Class "
+                   "/ module:Class); default: adaptive,active,smc,pd,shaper,mpc,planner")
+    b.add_argument("--safety", default=None, metavar="LIST",
+                   help="comma-separated safety layers: none, guard, cbf; default: all")
+    b.add_argument("--reference", default="adaptive/none", metavar="CONTROLLER/SAFETY",
+                   help="cell of the paired differences; default: %(default)s")
+    b.add_argument("--quick", action="store_true", help="small run: N 16, n-slow 4, "
+                   "8 s horizon (unless given); default: off")
+    common(b, seed_help="campaign seed of every cell (the pairing), integer >= 0; "
+           "default: 0")
+    b.add_argument("--out", default="results/benchmark", metavar="DIR",
+                   help="output folder; default: %(default)s")
+    overwrite(b, "an earlier benchmark in DIR")
+    b.set_defaults(func=cmd_benchmark)
     return p
 
 

@@ -86,6 +86,8 @@ class PlannerSection(PlanBounds):
 #: Controllers of docs/BASELINES.md: Python controllers, so they run in ``simulate`` and
 #: ``animate``, and in campaigns through worker processes (slower than a compiled law).
 BASELINES = ("shaper", "mpc", "planner")
+#: ``cbf:X`` names controller X behind the CBF rail filter (labelled ``X+cbf``).
+CBF_PREFIX = "cbf:"
 
 
 def _is_name(text: str) -> bool:
@@ -213,6 +215,14 @@ class Scenario(Frozen):
         is called with that table as keyword arguments.
         """
         kind = kind or self.controller.kind
+        if isinstance(kind, str) and kind.startswith(CBF_PREFIX):
+            # "cbf:X": the textbook CBF rail filter (docs/BASELINES.md) in front of X, with
+            # this scenario's nominal model, rail and drive force limit as its box
+            from .controllers.cbf import CBFSafetyFilter
+
+            return CBFSafetyFilter(self.make_controller(kind[len(CBF_PREFIX):]),
+                                   model=self.model_params, rail=self.rail,
+                                   force_limit=self.drive.force_limit)
         if isinstance(kind, str) and kind == "open-loop":
             from .controllers.open_loop import OpenLoopController
 
