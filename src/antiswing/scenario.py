@@ -24,6 +24,7 @@ range (:class:`antiswing.errors.InputError`, one line).
 from __future__ import annotations
 
 import difflib
+import functools
 import tomllib
 from importlib import resources
 from pathlib import Path
@@ -88,6 +89,14 @@ class PlannerSection(PlanBounds):
 BASELINES = ("shaper", "mpc", "planner")
 #: ``cbf:X`` names controller X behind the CBF rail filter (labelled ``X+cbf``).
 CBF_PREFIX = "cbf:"
+
+
+@functools.lru_cache(maxsize=16)
+def _cached_plan(solve, model, rail, bounds, start):
+    """The minimum-time plan of (model, rail, bounds, start), solved once per process: a
+    campaign's samples share the frozen nominal model, and IPOPT is deterministic, so the
+    cached plan is the one a fresh solve gives (the tracker only reads it)."""
+    return solve(model, rail, bounds, start=start)
 
 
 def _is_name(text: str) -> bool:
@@ -271,8 +280,8 @@ class Scenario(Frozen):
         from .planning import PlanBounds, PlannedTrajectoryController, plan_minimum_time
 
         k_p, k_d = gains.pop("k_p"), gains.pop("k_d")
-        plan = plan_minimum_time(self.model_params, self.rail, PlanBounds(**gains),
-                                 start=start)
+        plan = _cached_plan(plan_minimum_time, self.model_params, self.rail,
+                            PlanBounds(**gains), start)
         return PlannedTrajectoryController(plan, k_p=k_p, k_d=k_d)
 
     def simulate(self, kind: str | None = None, record: bool = True, controller=None):
