@@ -34,9 +34,15 @@ def main() -> None:
     ap.add_argument("--n-slow", type=int, default=8)
     ap.add_argument("--t-final", type=float, default=10.0)
     ap.add_argument("--out", default="results/leaderboard-doc")
+    ap.add_argument("--from-summary", action="store_true",
+                    help="rewrite the doc from OUT/summary.json (no new run)")
     args = ap.parse_args()
-    res = run_benchmark("exp1", args.out, n=args.n, n_slow=args.n_slow, seed=SEED,
-                        t_final=args.t_final, overrides=OVERRIDES, overwrite=True)
+    if args.from_summary:
+        res = json.loads((Path(args.out) / "summary.json").read_text())
+        args.n, args.n_slow, args.t_final = res["n"], res["n_slow"], res["t_final"]
+    else:
+        res = run_benchmark("exp1", args.out, n=args.n, n_slow=args.n_slow, seed=SEED,
+                            t_final=args.t_final, overrides=OVERRIDES, overwrite=True)
     from antiswing.io import atomic_write_text
 
     here = Path(__file__).parent

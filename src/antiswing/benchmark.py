@@ -465,6 +465,14 @@ def _diff(p, scale=1.0):
     return f"{scale * p['mean']:+.3g} [{scale * p['ci'][0]:+.3g}, {scale * p['ci'][1]:+.3g}]"
 
 
+def _interventions(c: dict) -> str:
+    """The safety layer's activity: guard interventions (median steps) or the CBF's share."""
+    if c["cell"].endswith("/guard"):
+        return _med(c, "guard_interventions", ".0f")
+    share = (c.get("compute") or {}).get("cbf_active_share")
+    return "-" if share is None else f"{100 * share:.1f} %"
+
+
 def leaderboard_markdown(summary: dict) -> str:
     """``leaderboard.md``: the setting, the ranking rule, one table per level."""
     lines = [f"# Leaderboard: `{summary['scenario']}`", "",
@@ -481,7 +489,9 @@ def leaderboard_markdown(summary: dict) -> str:
              "runs that arrive; settle = median settling time (4 mm and 0.5 deg to the "
              "end) over the runs that settle; swing = median peak |theta|, resid. = median "
              "residual swing after arrival; F = median peak |F|; E = median int F^2 dt; "
-             "guard int. = median guard interventions (control steps it changed); "
+             "safety int. = guard: median guard interventions per run (control steps it "
+             "changed the command), cbf: share of control steps where the filter changed the "
+             "force in one run of the level's nominal plant; "
              "compute = the controller's law per control step, median / p99 [us] (a "
              "Python call; compiled laws run faster in the loop); "
              f"d move vs ref = paired mean difference of the move time against "
@@ -492,7 +502,7 @@ def leaderboard_markdown(summary: dict) -> str:
             lines += [f"Guard cells: {lv['guard']['label']}.", ""]
         lines += ["| rank | cell | n | violated [95% CI] | worst exc. [mm] | move [s] | "
                   "arrived | settle [s] | swing [deg] | resid. [deg] | F [N] | E [N^2 s] | "
-                  "guard int. | compute [us] | d move vs ref [s] |",
+                  "safety int. | compute [us] | d move vs ref [s] |",
                   "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for r, name in enumerate(lv["ranking"], 1):
             c = lv["cells"][name]
@@ -506,7 +516,7 @@ def leaderboard_markdown(summary: dict) -> str:
                 f" | {_f(c['move_time_median'])} | {c['arrived']}/{c['runs']} | "
                 f"{_med(c, 'settling_time')} | {_med(c, 'max_abs_theta_deg')} | "
                 f"{_med(c, 'residual_swing_deg')} | {_med(c, 'max_abs_force')} | "
-                f"{_med(c, 'force_energy')} | {_med(c, 'guard_interventions', '.0f')} | "
+                f"{_med(c, 'force_energy')} | {_interventions(c)} | "
                 f"{ct} | {_diff(vs['arrival_time']) if vs else '(ref)'} |")
         lines.append("")
     lines += ["## Violation rate of each safety layer (all its cells pooled)", "",
