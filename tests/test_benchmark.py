@@ -74,8 +74,9 @@ def test_ranking_follows_the_stated_rule(bench):
     for level, lv in res["levels"].items():
         keys = [rank_key(lv["cells"][name]) for name in lv["ranking"]]
         assert keys == sorted(keys)
-        # the key is (upper Wilson bound, median move time, name), from the cell's rows
+        # the key is (rate, median move time, upper Wilson bound, name), from the rows
         for c in lv["cells"].values():
+            assert c["violation_rate"] == c["violations"] / c["runs"]
             assert c["violation_ci95"][1] == pytest.approx(
                 wilson_interval(c["violations"], c["runs"])[1], abs=1e-15)
         # and leaderboard.md lists the level's table in that order
@@ -86,19 +87,20 @@ def test_ranking_follows_the_stated_rule(bench):
         assert listed == lv["ranking"]
 
 
-def test_rank_key_orders_by_upper_bound_then_move_time():
+def test_rank_key_orders_by_rate_then_move_time_then_evidence():
     def cell(name, k, n, move):
-        return {"cell": name, "violation_ci95": list(wilson_interval(k, n)),
-                "move_time_median": move}
+        return {"cell": name, "violations": k, "runs": n,
+                "violation_ci95": list(wilson_interval(k, n)), "move_time_median": move}
 
     safe_slow = cell("a/guard", 0, 16, 5.0)
     safe_fast = cell("b/guard", 0, 16, 2.0)
-    never = cell("c/none", 0, 16, None)
-    unsafe_fast = cell("d/none", 1, 16, 1.0)
-    few = cell("e/cbf", 0, 4, 1.0)  # fewer samples: a wider interval ranks it lower
-    order = sorted([unsafe_fast, never, few, safe_slow, safe_fast], key=rank_key)
-    assert [c["cell"] for c in order] == ["b/guard", "a/guard", "c/none", "d/none",
-                                          "e/cbf"]
+    never = cell("c/none", 0, 16, None)  # never arrives: after every cell that does
+    unsafe_fast = cell("d/none", 1, 16, 1.0)  # fastest, but it left the rail once
+    few = cell("e/cbf", 0, 4, 1.0)
+    tie = cell("f/cbf", 0, 32, 1.0)  # same rate and time as e/cbf, more samples: first
+    order = sorted([unsafe_fast, never, few, safe_slow, safe_fast, tie], key=rank_key)
+    assert [c["cell"] for c in order] == ["f/cbf", "e/cbf", "b/guard", "a/guard", "c/none",
+                                          "d/none"]
 
 
 def test_guarded_cells_count_their_violations_and_interventions(bench):
@@ -113,6 +115,13 @@ def test_guarded_cells_count_their_violations_and_interventions(bench):
         assert g["guard_interventions"]["count"] == N
         assert g["guard_interventions"]["q25"] >= 1
         assert lv["cells"]["adaptive/none"]["guard_interventions"]["count"] == 0
+        rows = table[(table["level"] == level) & (table["cell"] == "adaptive/guard")]
+        assert g["guard_outside"] == sum(v is False for v in
+                                         rows["guard_assumptions_ok"].tolist())
+    # at 1 kHz ideal the guard's assumptions hold; on the slow loop (lag, delay, encoder,
+    # filtered velocity) it flags the start 2 mm from -chi as not recoverable in every run
+    assert res["levels"]["ideal"]["cells"]["adaptive/guard"]["guard_outside"] == 0
+    assert res["levels"]["slow"]["cells"]["adaptive/guard"]["guard_outside"] == N
     # the unguarded adaptive law leaves the rail (friction 0.5 N) and the guard stops it
     # on the same plants: pooled rates per layer are these counts
     ideal = res["levels"]["ideal"]["cells"]

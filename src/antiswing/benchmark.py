@@ -23,10 +23,12 @@ still pair with the first ``n_slow`` samples of every other cell.  Fast cells (a
 law without the CBF filter) run ``n`` samples; slow cells (the baselines, a Python user
 law, every ``cbf`` cell) run ``n_slow``.
 
-Ranking (:func:`rank_key`), per level: first the upper end of the violation rate's 95 %
-Wilson interval (lower is better: a cell must *show* it stays on the rail, and fewer
-samples show less), then the median move time over all runs (a run that never arrives
-within 4 mm, or did not end ``ok``, counts as infinitely slow), then the cell's name.
+Ranking (:func:`rank_key`), per level: first the violation rate (share of runs that left
+the rail), then the median move time over all runs (a run that never arrives within 4 mm,
+or did not end ``ok``, counts as infinitely slow), then the upper end of the violation
+rate's 95 % Wilson interval (the better-evidenced of two equal cells first), then the
+cell's name.  Not the Wilson bound first: the slow cells run fewer samples, so ranking
+by the bound would rank by sample count (0/8 has an upper bound of 32 %, 0/32 of 11 %).
 
 Compute time per control step (:func:`compute_time`): one recorded run of the level's
 base scenario (nominal plant) per controller and wrapper; the controller's Python
@@ -136,10 +138,12 @@ def cell_name(label: str, safety: str) -> str:
 
 
 def rank_key(cell: dict) -> tuple:
-    """The ranking rule: (upper 95 % Wilson bound of the violation rate, median move time
-    over all runs with never-arrived as inf, cell name); smaller first."""
+    """The ranking rule: (violation rate, median move time over all runs with
+    never-arrived as inf, upper 95 % Wilson bound of the violation rate, cell name);
+    smaller first."""
     mt = cell["move_time_median"]
-    return (cell["violation_ci95"][1], math.inf if mt is None else mt, cell["cell"])
+    return (cell["violations"] / cell["runs"], math.inf if mt is None else mt,
+            cell["violation_ci95"][1], cell["cell"])
 
 
 def plan(scenario: str, n: int, n_slow: int, levels, safety, controllers, seed: int,
@@ -308,10 +312,10 @@ def _benchmark_into(out: Path, base, specs, levels, safety, labels, n, n_slow, s
     return summary
 
 
-RANKING_RULE = ("per level, by the upper end of the violation rate's 95 % Wilson interval "
-                "(smaller first), then by the median move time over all runs (arrival "
-                "within 4 mm of the target; a run that never arrives or did not end ok "
-                "counts as infinite), then by name")
+RANKING_RULE = ("per level, by the violation rate (smaller first), then by the median move "
+                "time over all runs (arrival within 4 mm of the target; a run that never "
+                "arrives or did not end ok counts as infinite), then by the upper end of the "
+                "violation rate's 95 % Wilson interval (more evidence first), then by name")
 
 
 def _parquet(df) -> bytes:
@@ -365,6 +369,9 @@ def cell_summary(rows, name: str) -> dict:
          "min_rail_margin_m": float(np.nanmin(_col(rows, "rail_margin"))),
          "status": {str(s): int(v) for s, v in rows["status"].value_counts().items()},
          "arrived": int(np.isfinite(move).sum()),
+         # runs the guard itself flags as outside its assumptions (its guarantee void)
+         "guard_outside": sum(1 for v in rows["guard_assumptions_ok"].tolist()
+                              if v is False),
          "move_time_median": (float(np.median(move)) if np.isfinite(np.median(move))
                               else None)}
     for m in METRICS:
@@ -468,7 +475,9 @@ def _diff(p, scale=1.0):
 def _interventions(c: dict) -> str:
     """The safety layer's activity: guard interventions (median steps) or the CBF's share."""
     if c["cell"].endswith("/guard"):
-        return _med(c, "guard_interventions", ".0f")
+        out = _med(c, "guard_interventions", ".0f")
+        return out + (f"; {c['guard_outside']}/{c['runs']} outside" if c["guard_outside"]
+                      else "")
     share = (c.get("compute") or {}).get("cbf_active_share")
     return "-" if share is None else f"{100 * share:.1f} %"
 
@@ -490,7 +499,8 @@ def leaderboard_markdown(summary: dict) -> str:
              "end) over the runs that settle; swing = median peak |theta|, resid. = median "
              "residual swing after arrival; F = median peak |F|; E = median int F^2 dt; "
              "safety int. = guard: median guard interventions per run (control steps it "
-             "changed the command), cbf: share of control steps where the filter changed the "
+             "changed the command; 'k/n outside': runs the guard flags as outside its "
+             "assumptions, where it promises nothing), cbf: share of control steps where the filter changed the "
              "force in one run of the level's nominal plant; "
              "compute = the controller's law per control step, median / p99 [us] (a "
              "Python call; compiled laws run faster in the loop); "
@@ -530,8 +540,10 @@ def leaderboard_markdown(summary: dict) -> str:
     lines += ["", "## Best three cells per level", ""]
     for level, lv in summary["levels"].items():
         lines.append(f"* `{level}`: " + ", ".join(
-            f"{name} ({100 * lv['cells'][name]['violation_rate']:.0f} % violated, move "
-            f"{_f(lv['cells'][name]['move_time_median'])} s)" for name in lv["ranking"][:3]))
+            f"{name} ({100 * lv['cells'][name]['violation_rate']:.0f} % violated, "
+            + (f"move {_f(lv['cells'][name]['move_time_median'])} s)"
+               if lv['cells'][name]['move_time_median'] is not None else "never arrives)")
+            for name in lv["ranking"][:3]))
     lines.append("")
     return "\n".join(lines)
 
