@@ -212,3 +212,20 @@ def test_an_earlier_benchmark_is_refused_without_overwrite(bench, capsys):
     assert code == 2 and "--overwrite" in capsys.readouterr().err
     assert (out / "summary.json").read_bytes() == before
     assert math.isfinite(json.loads(before)["wall_s"])
+
+
+def test_the_cached_plan_is_the_fresh_solve():
+    """Scenario.make_controller("planner") solves once per process (campaign samples share
+    the frozen nominal model); the cached plan is bit for bit a fresh IPOPT solve."""
+    pytest.importorskip("casadi")
+    from antiswing.planning import PlanBounds, plan_minimum_time
+
+    scen = load_scenario("exp1")
+    a, b = scen.make_controller("planner"), scen.make_controller("planner")
+    assert a.plan is b.plan
+    gains = scen.controller.planner.model_dump()
+    gains.pop("k_p"), gains.pop("k_d")
+    fresh = plan_minimum_time(scen.model_params, scen.rail, PlanBounds(**gains),
+                              start=-0.3)
+    np.testing.assert_array_equal(fresh.time, a.plan.time)
+    np.testing.assert_array_equal(fresh.state, a.plan.state)
