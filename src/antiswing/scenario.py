@@ -24,6 +24,7 @@ range (:class:`antiswing.errors.InputError`, one line).
 from __future__ import annotations
 
 import difflib
+import functools
 import tomllib
 from importlib import resources
 from pathlib import Path
@@ -86,6 +87,16 @@ class PlannerSection(PlanBounds):
 #: Controllers of docs/BASELINES.md: Python controllers, so they run in ``simulate`` and
 #: ``animate``, and in campaigns through worker processes (slower than a compiled law).
 BASELINES = ("shaper", "mpc", "planner")
+#: ``cbf:X`` names controller X behind the CBF rail filter (labelled ``X+cbf``).
+CBF_PREFIX = "cbf:"
+
+
+@functools.lru_cache(maxsize=16)
+def _cached_plan(solve, model, rail, bounds, start):
+    """The minimum-time plan of (model, rail, bounds, start), solved once per process: a
+    campaign's samples share the frozen nominal model, and IPOPT is deterministic, so the
+    cached plan is the one a fresh solve gives (the tracker only reads it)."""
+    return solve(model, rail, bounds, start=start)
 
 
 def _toml_key(key: str) -> str:
@@ -220,6 +231,14 @@ class Scenario(Frozen):
         is called with that table as keyword arguments.
         """
         kind = kind or self.controller.kind
+        if isinstance(kind, str) and kind.startswith(CBF_PREFIX):
+            # "cbf:X": the textbook CBF rail filter (docs/BASELINES.md) in front of X, with
+            # this scenario's nominal model, rail and drive force limit as its box
+            from .controllers.cbf import CBFSafetyFilter
+
+            return CBFSafetyFilter(self.make_controller(kind[len(CBF_PREFIX):]),
+                                   model=self.model_params, rail=self.rail,
+                                   force_limit=self.drive.force_limit)
         if isinstance(kind, str) and kind == "open-loop":
             from .controllers.open_loop import OpenLoopController
 
@@ -268,8 +287,8 @@ class Scenario(Frozen):
         from .planning import PlanBounds, PlannedTrajectoryController, plan_minimum_time
 
         k_p, k_d = gains.pop("k_p"), gains.pop("k_d")
-        plan = plan_minimum_time(self.model_params, self.rail, PlanBounds(**gains),
-                                 start=start)
+        plan = _cached_plan(plan_minimum_time, self.model_params, self.rail,
+                            PlanBounds(**gains), start)
         return PlannedTrajectoryController(plan, k_p=k_p, k_d=k_d)
 
     def simulate(self, kind: str | None = None, record: bool = True, controller=None):
