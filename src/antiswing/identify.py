@@ -1,0 +1,712 @@
+"""Identify the crane's parameters from a logged move (``antiswing identify``).
+
+A log is a CSV file with a header row and one row per sampled instant.  Accepted columns
+(names as ``antiswing simulate ... --out DIR`` writes them; other columns are ignored):
+
+===================  ======  ==========================================================
+column               unit    use
+===================  ======  ==========================================================
+``time``             s       sampling instants, strictly increasing (required)
+``force``            N       force applied to the trolley, held from each row to the next
+``command``          N       commanded force; used as the input when ``force`` is absent
+``x_measured``       m       trolley position as measured (preferred over ``x``)
+``x``                m       trolley position (required unless ``x_measured`` is given)
+``theta_measured``   rad     swing angle as measured (preferred over ``theta``)
+``theta``            rad     swing angle; optional (without it only x is fitted)
+===================  ======  ==========================================================
+
+One of ``force``/``command`` is required.  A column name may carry its unit as the
+pandas export writes it (``"x [m]"``); a unit other than the one above is refused.
+
+Method (the assumptions are listed in docs/IDENTIFY.md and in ``identify.json``): the
+logged force is held constant from each row to the next (zero-order hold, exact for a
+sampled-mode log of antiswing) and drives the crane of eqs. (1)-(3), integrated by the
+one RK4 kernel of :mod:`antiswing.dynamics` with ``substeps`` steps per log interval.
+``scipy.optimize.least_squares`` minimises the residuals of x and theta, each channel
+weighted by the inverse of its residual RMS (a first pass with unit-free scale weights,
+then a weighted pass), over the rope length l, the payload mass m, the trolley mass M,
+the friction f_r0 and k_r, the pivot damping d and the initial state (nuisance
+parameters).  eps is fixed at the base scenario's value and g is taken as known.
+Confidence intervals are Wald intervals from the Gauss-Newton covariance
+``s^2 (J^T J)^-1`` at the optimum, ``s^2`` the weighted residual variance per degree of
+freedom.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ._jit import kernel
+from .dynamics import plant_constants, rk4_step_c
+from .errors import InputError, short_repr
+from .params import N_PLANT, P_EPS, P_FR0, P_KR, P_M, P_d, P_g, P_l, P_m
+
+#: Files ``identify --out DIR`` writes.
+OUTPUTS = {"identified.toml": "file", "identify.json": "file", "residuals.png": "file"}
+
+#: The physical parameters fitted, in order: (key, scenario key, unit, packed slot).
+PARAMETERS = (
+    ("rope_length", "plant.rope_length", "m", P_l),
+    ("payload_mass", "plant.payload_mass", "kg", P_m),
+    ("trolley_mass", "plant.trolley_mass", "kg", P_M),
+    ("friction_static", "friction.static", "N", P_FR0),
+    ("friction_quadratic", "friction.quadratic", "N s^2/m^2", P_KR),
+    ("pivot_damping", "plant.pivot_damping", "N m s", P_d),
+)
+#: The initial state, fitted as nuisance parameters.
+NUISANCE = (("x0", "m"), ("xdot0", "m/s"), ("theta0", "rad"), ("thetadot0", "rad/s"))
+
+#: Fewest rows of a log (below this nothing is identified).
+MIN_ROWS = 50
+#: Longest log [rows] (memory and time stay bounded: one fit is O(rows) per evaluation).
+MAX_ROWS = 2_000_000
+#: A relative interval half-width above this flags a parameter as not identified.
+UNIDENTIFIED_REL = 1.0
+
+_UNITS = {"time": "s", "force": "N", "command": "N", "x": "m", "x_measured": "m",
+          "theta": "rad", "theta_measured": "rad"}
+
+
+@dataclass
+class Log:
+    """A validated log: arrays of equal length ``n``.
+
+    Attributes
+    ----------
+    time : ndarray
+        [s], strictly increasing.
+    force : ndarray
+        [N], the input held from each row to the next.
+    x : ndarray
+        [m].
+    theta : ndarray or None
+        [rad]; None if the log has no angle.
+    command : ndarray or None
+        [N], the commanded force when the log has both ``command`` and ``force``.
+    sources : dict
+        Which column fed each signal (``{"x": "x_measured", ...}``).
+    """
+
+    time: np.ndarray
+    force: np.ndarray
+    x: np.ndarray
+    theta: np.ndarray | None
+    command: np.ndarray | None = None
+    sources: dict = field(default_factory=dict)
+
+
+def _bare(name: str) -> tuple[str, str | None]:
+    name = name.strip()
+    if name.endswith("]") and "[" in name:
+        base, unit = name[:-1].split("[", 1)
+        return base.strip(), unit.strip()
+    return name, None
+
+
+def read_log(path) -> Log:
+    """Read and validate a log CSV (see the module docstring for its columns).
+
+    Raises
+    ------
+    InputError
+        One line: missing file, missing column (named), a non-number or NaN (row and
+        column named), time not strictly increasing, too few rows.
+    """
+    p = Path(path)
+    shown = short_repr(str(path))
+    if not p.exists():
+        raise InputError(f"LOG = {shown}: no such file")
+    if p.is_dir():
+        raise InputError(f"LOG = {shown}: is a folder, not a CSV file")
+    try:
+        fh = open(p, newline="", encoding="utf-8")  # noqa: SIM115 - closed below
+    except OSError as exc:
+        raise InputError(f"LOG = {shown}: cannot be read ({exc.strerror})") from None
+    with fh:
+        try:
+            reader = csv.reader(fh)
+            header = next(reader, None)
+            if header is None:
+                raise InputError(f"LOG = {shown}: is empty (a header row time,force,x,theta "
+                                 "and data rows are needed)")
+            cols = {}
+            for i, raw in enumerate(header):
+                name, unit = _bare(raw)
+                if name in _UNITS:
+                    if unit is not None and unit != _UNITS[name]:
+                        raise InputError(f"LOG column {short_repr(raw)}: unit {unit!r} is not "
+                                         f"accepted; {name} must be in [{_UNITS[name]}]")
+                    cols.setdefault(name, i)
+            missing = [n for n, alts in (("time", ("time",)), ("force", ("force", "command")),
+                                         ("x", ("x", "x_measured")))
+                       if not any(a in cols for a in alts)]
+            if missing:
+                want = {"time": "time [s]", "force": "force or command [N]",
+                        "x": "x or x_measured [m]"}
+                raise InputError(f"LOG = {shown}: missing column(s) "
+                                 f"{', '.join(want[m] for m in missing)} (found: "
+                                 f"{short_repr(','.join(header))})")
+            rows = []
+            for row in reader:
+                if not row or all(not c.strip() for c in row):
+                    continue
+                rows.append(row)
+                if len(rows) > MAX_ROWS:
+                    raise InputError(f"LOG = {shown}: more than {MAX_ROWS} rows; resample "
+                                     "the log")
+        except UnicodeDecodeError:
+            raise InputError(f"LOG = {shown}: is not a UTF-8 text CSV file") from None
+        except csv.Error as exc:
+            raise InputError(f"LOG = {shown}: not a CSV file ({exc})") from None
+    data = {}
+    for name, j in cols.items():
+        vals = np.empty(len(rows))
+        for k, row in enumerate(rows):
+            text = row[j] if j < len(row) else ""
+            try:
+                v = float(text)
+            except ValueError:
+                raise InputError(f"LOG = {shown}: row {k + 2}, column {name} = "
+                                 f"{short_repr(text)}: not a number") from None
+            if not math.isfinite(v):
+                raise InputError(f"LOG = {shown}: row {k + 2}, column {name} = "
+                                 f"{short_repr(text)}: must be finite (NaN/inf found)")
+            vals[k] = v
+        data[name] = vals
+    n = len(rows)
+    if n < MIN_ROWS:
+        raise InputError(f"LOG = {shown}: {n} data rows; at least {MIN_ROWS} are needed to "
+                         "identify anything (log a longer move or sample faster)")
+    t = data["time"]
+    bad = np.flatnonzero(np.diff(t) <= 0)
+    if bad.size:
+        k = int(bad[0])
+        raise InputError(f"LOG = {shown}: time is not strictly increasing at row {k + 3} "
+                         f"({t[k]!r} then {t[k + 1]!r})")
+    xs = "x_measured" if "x_measured" in cols else "x"
+    ths = ("theta_measured" if "theta_measured" in cols else
+           "theta" if "theta" in cols else None)
+    fs = "force" if "force" in cols else "command"
+    command = data["command"] if ("command" in cols and "force" in cols) else None
+    return Log(time=t, force=data[fs], x=data[xs], theta=data[ths] if ths else None,
+               command=command, sources={"force": fs, "x": xs, "theta": ths})
+
+
+def check_excitation(log: Log) -> None:
+    """Refuse a log that moves nothing (one line saying what is missing)."""
+    f_moves = float(np.max(np.abs(log.force))) > 0.0
+    x_moves = float(np.ptp(log.x)) > 0.0
+    th_moves = log.theta is not None and float(np.ptp(log.theta)) > 0.0
+    if not x_moves and not th_moves:
+        raise InputError("LOG: x" + (" and theta" if log.theta is not None else "")
+                         + " are constant: the log shows no motion, so nothing can be "
+                         "identified (log a move with the trolley travelling)")
+    if not f_moves:
+        raise InputError("LOG: the force is zero throughout: with no input the masses and "
+                         "friction cannot be identified (log a move under a force)")
+
+
+def swing_frequency(t: np.ndarray, theta: np.ndarray) -> float | None:
+    """Dominant swing frequency [rad/s]: the peak of the Hann-windowed, zero-padded
+    spectrum of theta (mean removed) on a uniform grid; None when the log holds less than
+    1.5 swing periods at that frequency (too short to tell) or theta is constant.
+
+    A spectral peak, not zero crossings, so that sensor noise (which adds crossings) does
+    not bias it."""
+    dur = float(t[-1] - t[0])
+    n = t.size
+    tu = np.linspace(t[0], t[-1], n)
+    y = np.interp(tu, t, theta)
+    y = y - float(np.mean(y))
+    if not np.any(y):
+        return None
+    nfft = 1 << int(math.ceil(math.log2(8 * n)))
+    spec = np.abs(np.fft.rfft(y * np.hanning(n), nfft))
+    freqs = np.fft.rfftfreq(nfft, dur / (n - 1)) * 2.0 * math.pi
+    band = freqs > 2.0 * math.pi / dur  # at least one whole cycle in the log
+    if not np.any(band):
+        return None
+    om = float(freqs[band][np.argmax(spec[band])])
+    if om * dur < 1.5 * 2.0 * math.pi:
+        return None
+    return om
+
+
+@kernel
+def simulate_log(t, force, y0, p, substeps, out):
+    """The crane under the logged ``force`` held from each ``t[i]`` to ``t[i+1]`` (ZOH),
+    from state ``y0``; writes x and theta at every ``t[i]`` into ``out`` (shape (n, 2)).
+
+    ``substeps`` RK4 steps of :func:`antiswing.dynamics.rk4_step_c` per log interval.
+    Returns False if the state became non-finite (the rest of ``out`` is NaN).
+    """
+    c = plant_constants(p)
+    x = y0[0]
+    v = y0[1]
+    q = y0[2]
+    w = y0[3]
+    out[0, 0] = x
+    out[0, 1] = q
+    n = t.shape[0]
+    for i in range(n - 1):
+        h = (t[i + 1] - t[i]) / substeps
+        f = force[i]
+        for _ in range(substeps):
+            x, v, q, w = rk4_step_c(x, v, q, w, f, c, h)
+        if not (math.isfinite(x) and math.isfinite(v) and math.isfinite(q)
+                and math.isfinite(w)):
+            for j in range(i + 1, n):
+                out[j, 0] = np.nan
+                out[j, 1] = np.nan
+            return False
+        out[i + 1, 0] = x
+        out[i + 1, 1] = q
+    return True
+
+
+def _packed(base, theta_vec) -> np.ndarray:
+    p = np.zeros(N_PLANT)
+    p[P_g] = base.plant.gravity
+    p[P_EPS] = base.friction.smoothing
+    for (_, _, _, slot), v in zip(PARAMETERS, theta_vec, strict=False):
+        p[slot] = v
+    return p
+
+
+@dataclass
+class Identification:
+    """The result of :func:`identify` (see :meth:`to_json` for its fields)."""
+
+    names: tuple
+    units: tuple
+    estimate: np.ndarray
+    stderr: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    identified: np.ndarray
+    level: float
+    residual_rms: dict
+    noise_sigma: dict
+    n_rows: int
+    n_params: int
+    initial_guess: dict
+    assumptions: list
+    fitted: dict
+    log: Log
+    base: object
+    cost_evals: int
+    correlation: np.ndarray
+    drive: dict | None = None
+
+    def value(self, name: str) -> float:
+        return float(self.estimate[self.names.index(name)])
+
+    def interval(self, name: str) -> tuple[float, float]:
+        i = self.names.index(name)
+        return float(self.lower[i]), float(self.upper[i])
+
+    def to_json(self) -> dict:
+        """Estimates, intervals, residual RMS and assumptions (JSON-ready, no NaN)."""
+        def num(v):
+            v = float(v)
+            return v if math.isfinite(v) else None
+
+        params = {}
+        for i, name in enumerate(self.names):
+            params[name] = {"estimate": num(self.estimate[i]), "stderr": num(self.stderr[i]),
+                            "interval": [num(self.lower[i]), num(self.upper[i])],
+                            "unit": self.units[i], "identified": bool(self.identified[i])}
+        return {"parameters": params, "level": self.level,
+                "interval_method": "Wald, Gauss-Newton covariance s^2 (J^T J)^-1 at the "
+                                   "optimum, normal quantile",
+                "residual_rms": self.residual_rms, "noise_sigma": self.noise_sigma,
+                "rows": self.n_rows, "fitted_parameters": self.n_params,
+                "initial_guess": self.initial_guess, "fixed": self.fitted["fixed"],
+                "sources": self.log.sources, "function_evaluations": self.cost_evals,
+                "correlation": {"names": list(self.names),
+                                "matrix": [[num(v) for v in row] for row in self.correlation]},
+                "drive": self.drive, "assumptions": self.assumptions}
+
+
+def _normal_quantile(level: float) -> float:
+    from scipy.stats import norm
+
+    return float(norm.ppf(0.5 + level / 2.0))
+
+
+def identify(log: Log, base, level: float = 0.95, substeps: int | None = None) -> Identification:
+    """Fit the crane's parameters to ``log`` (see the module docstring for the method).
+
+    Parameters
+    ----------
+    log : Log
+        From :func:`read_log`.
+    base : antiswing.Scenario
+        Gives the initial guesses (where the log does not), g and eps (fixed).
+    level : float
+        Confidence level of the intervals, in (0, 1).
+    substeps : int, optional
+        RK4 steps per log interval; default ``base.simulation.substeps``.
+
+    Returns
+    -------
+    Identification
+
+    Raises
+    ------
+    InputError
+        The log shows no motion or no force (nothing to identify).
+    """
+    from scipy.optimize import least_squares
+
+    if not 0.0 < level < 1.0:
+        raise InputError(f"level = {level!r}: must be in (0, 1)")
+    check_excitation(log)
+    substeps = int(substeps or base.simulation.substeps)
+    t, F, xm, thm = log.time, log.force, log.x, log.theta
+    n = t.size
+    has_theta = thm is not None
+    assumptions = [
+        "the logged force is the force on the trolley, held constant from each row to the "
+        "next (zero-order hold); a drive lag or delay between the log and the trolley is "
+        "not modelled in the plant fit",
+        f"the crane is eqs. (1)-(3) with g = {base.plant.gravity:g} m/s^2 (known) and the "
+        f"friction smoothing eps = {base.friction.smoothing:g} m/s fixed at the base "
+        "scenario's value (eps is not identifiable from a log whose velocity crosses zero "
+        "in a few samples)",
+        f"integration: {substeps} RK4 step(s) of antiswing.dynamics per log interval",
+        "measurement errors of x and theta are independent, zero-mean, white and of "
+        "constant variance per channel (quantisation counts as white); the weight of each "
+        "channel is the inverse of its residual RMS from a first fit",
+        "the initial state (x0, xdot0, theta0, thetadot0) is fitted with the parameters",
+        "intervals are Wald intervals from the Gauss-Newton covariance at the optimum "
+        f"(normal quantile, level {level:g}); they assume the model is right and the fit "
+        "locally linear",
+    ]
+    if not has_theta:
+        assumptions.append("the log has no swing angle: only x is fitted; theta0 and "
+                           "thetadot0 are fixed at 0 (hanging at rest)")
+    # --- initial guesses -------------------------------------------------------------
+    l0 = base.plant.rope_length
+    l_source = "base scenario"
+    if has_theta:
+        om = swing_frequency(t, thm)
+        if om is not None and om > 0:
+            cand = base.plant.gravity / (om * om)
+            # the trolley moves, so the observed frequency lies between sqrt(g/l) (trolley
+            # held) and sqrt(g/l (M+m)/M) (trolley free); the held value is the guess
+            if 0.05 * l0 <= cand <= 20.0 * l0:
+                l0, l_source = cand, "swing frequency (zero crossings of theta)"
+    guess = np.array([l0, base.plant.payload_mass, base.plant.trolley_mass,
+                      base.friction.static, base.friction.quadratic,
+                      base.plant.pivot_damping])
+    dt0 = t[min(5, n - 1)] - t[0]
+    v0 = (xm[min(5, n - 1)] - xm[0]) / dt0
+    y0 = [xm[0], v0]
+    if has_theta:
+        y0 += [thm[0], (thm[min(5, n - 1)] - thm[0]) / dt0]
+    n_phys = len(PARAMETERS)
+    p0 = np.concatenate([guess, y0])
+    names = tuple(k for k, *_ in PARAMETERS) + tuple(k for k, _ in NUISANCE[:len(y0)])
+    units = tuple(u for _, _, u, _ in PARAMETERS) + tuple(u for _, u in NUISANCE[:len(y0)])
+    # scales for the optimiser and the finite differences (the problem is badly scaled:
+    # kg, N and rad differ by orders of magnitude)
+    x_range = max(float(np.ptp(xm)), 1e-6)
+    th_range = max(float(np.ptp(thm)), 1e-6) if has_theta else 1.0
+    dur = float(t[-1] - t[0])
+    scale = np.concatenate([
+        np.abs(guess) + np.array([0.1, 0.1, 0.1, 0.1, 0.1, 0.01]),
+        [x_range, x_range / dur, th_range, th_range / dur][:len(y0)]])
+    lo = np.full(p0.size, -np.inf)
+    hi = np.full(p0.size, np.inf)
+    lo[:3] = 1e-3 * guess[:3]  # l, m, M > 0 (the model divides by them)
+    out = np.empty((n, 2))
+    y_full = np.zeros(4)
+    p_buf = np.zeros(N_PLANT)
+    p_buf[P_g] = base.plant.gravity
+    p_buf[P_EPS] = base.friction.smoothing
+    slots = [s for *_, s in PARAMETERS]
+
+    def model(par):
+        p_buf[slots] = par[:n_phys]
+        y_full[:len(y0)] = par[n_phys:]
+        simulate_log(t, F, y_full, p_buf, substeps, out)
+        return out
+
+    def residuals(par, wx, wth):
+        o = model(par)
+        r = (o[:, 0] - xm) * wx
+        if has_theta:
+            r = np.concatenate([r, (o[:, 1] - thm) * wth])
+        # a diverged trial (NaN) counts as a very bad fit, not a failure
+        return np.nan_to_num(r, nan=1e6, posinf=1e6, neginf=-1e6)
+
+    opts = dict(x_scale=scale, bounds=(lo, hi), method="trf", jac="3-point",
+                xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=200 * p0.size)
+    # pass 1: unit-free weights (each channel by its range)
+    r1 = least_squares(residuals, p0, args=(1.0 / x_range, 1.0 / th_range), **opts)
+    o = model(r1.x)
+    ex = o[:, 0] - xm
+    floor_x = 1e-14 * max(float(np.max(np.abs(xm))), x_range)
+    sx = max(float(np.sqrt(np.mean(ex * ex))), floor_x)
+    if has_theta:
+        eth = o[:, 1] - thm
+        sth = max(float(np.sqrt(np.mean(eth * eth))), 1e-14 * th_range)
+    else:
+        sth = 1.0
+    # pass 2: each channel weighted by its noise level (its residual RMS)
+    r2 = least_squares(residuals, r1.x, args=(1.0 / sx, 1.0 / sth), **opts)
+    est = r2.x
+    res = r2.fun
+    n_res = res.size
+    dof = max(n_res - est.size, 1)
+    s2 = float(res @ res) / dof
+    J = r2.jac
+    # covariance in scaled coordinates (better conditioned), then back
+    Js = J * scale
+    U, sv, Vt = np.linalg.svd(Js, full_matrices=False)
+    rank_tol = sv[0] * max(Js.shape) * np.finfo(float).eps if sv.size else 0.0
+    ok = sv > rank_tol
+    inv = np.where(ok, 1.0 / np.where(ok, sv, 1.0) ** 2, np.inf)
+    cov_s = (Vt.T * inv) @ Vt if np.all(ok) else None
+    z = _normal_quantile(level)
+    if cov_s is None:
+        se = np.full(est.size, np.inf)
+        # directions of a null singular vector are the unidentifiable ones
+        null = np.abs(Vt[~ok]).max(axis=0) > 1e-6
+        se[~null] = np.sqrt(np.diag(np.linalg.pinv(Js.T @ Js)))[~null] * scale[~null] \
+            * math.sqrt(s2)
+        corr = np.full((est.size, est.size), np.nan)
+    else:
+        cov = cov_s * np.outer(scale, scale) * s2
+        se = np.sqrt(np.diag(cov))
+        corr = cov / np.outer(se, se)
+    lower = est - z * se
+    upper = est + z * se
+    ident = np.isfinite(se) & (se * z <= UNIDENTIFIED_REL * np.maximum(np.abs(est), scale
+                                                                         * 1e-3))
+    o = model(est)
+    rx = o[:, 0] - xm
+    rms = {"x": float(np.sqrt(np.mean(rx * rx)))}
+    if has_theta:
+        rth = o[:, 1] - thm
+        rms["theta"] = float(np.sqrt(np.mean(rth * rth)))
+    fixed = {"gravity": base.plant.gravity, "friction.smoothing": base.friction.smoothing}
+    if not has_theta:
+        fixed.update({"theta0": 0.0, "thetadot0": 0.0})
+    drive = fit_drive(log) if log.command is not None else None
+    if drive is not None:
+        assumptions.append("drive: the applied force follows the command through a delay "
+                           "(whole log intervals) and a first-order lag, fitted to the "
+                           "force column")
+    return Identification(
+        names=names, units=units, estimate=est, stderr=se, lower=lower, upper=upper,
+        identified=ident, level=level, residual_rms=rms,
+        noise_sigma={"x": sx, **({"theta": sth} if has_theta else {})},
+        n_rows=n, n_params=est.size,
+        initial_guess={"rope_length": l0, "rope_length_from": l_source,
+                       **{k: float(v) for k, v in zip(names[1:n_phys], guess[1:],
+                                                      strict=True)}},
+        assumptions=assumptions, fitted={"fixed": fixed}, log=log, base=base,
+        cost_evals=int(r1.nfev + r2.nfev), correlation=corr, drive=drive)
+
+
+def fit_drive(log: Log) -> dict | None:
+    """Delay and first-order lag of the drive from the logged ``command`` to ``force``.
+
+    The model, on the log's instants: the command is delayed by ``k`` whole rows and
+    passed through ``F_{i+1} = u_i + (F_i - u_i) exp(-(t_{i+1} - t_i) / tau)``; ``tau``
+    is fitted by least squares for each ``k`` in 0..50 and the best ``k`` kept.  Returns
+    None when command and force agree (no drive dynamics in the log).
+    """
+    from scipy.optimize import least_squares
+
+    u_all, f = log.command, log.force
+    scale = max(float(np.max(np.abs(f))), 1e-300)
+    if float(np.max(np.abs(u_all - f))) <= 1e-12 * scale:
+        return {"delay": 0.0, "lag": 0.0, "note": "command and force agree: no drive "
+                "delay or lag in the log"}
+    t = log.time
+    dts = np.diff(t)
+    best = None
+    for k in range(0, min(51, t.size // 4)):
+        u = np.concatenate([np.full(k, u_all[0] * 0.0), u_all[:t.size - k]])
+
+        def resid(par, u=u):
+            a = np.exp(-dts / max(par[0], 1e-12))
+            F = np.empty_like(f)
+            F[0] = f[0]
+            for i in range(t.size - 1):
+                F[i + 1] = u[i] + (F[i] - u[i]) * a[i]
+            return F - f
+
+        r = least_squares(resid, [float(np.median(dts)) * 5], bounds=([0.0], [10.0]))
+        cost = float(r.fun @ r.fun)
+        if best is None or cost < best[0]:
+            best = (cost, k, float(r.x[0]))
+    cost, k, tau = best
+    dt = float(np.median(dts))
+    return {"delay": k * dt, "lag": tau, "residual_rms": math.sqrt(cost / t.size),
+            "note": "delay in whole log intervals (resolution "
+                    f"{dt:g} s); lag fitted as a first-order step per interval"}
+
+
+# --- outputs --------------------------------------------------------------------------
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(float(v)) if isinstance(v, float) else str(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(type(v).__name__)
+
+
+def _toml(data: dict, prefix: str = "") -> list[str]:
+    lines = []
+    tables = []
+    for k, v in data.items():
+        if isinstance(v, dict):
+            tables.append((k, v))
+        elif isinstance(v, (list, tuple)) and v and all(isinstance(x, dict) for x in v):
+            tables.append((k, v))
+        elif isinstance(v, (list, tuple)) and not v:
+            continue
+        else:
+            lines.append(f"{k} = {_toml_value(v)}")
+    for k, v in tables:
+        name = f"{prefix}{k}"
+        if isinstance(v, dict):
+            sub = _toml(v, name + ".")
+            lines += ["", f"[{name}]", *sub]
+        else:
+            for item in v:
+                lines += ["", f"[[{name}]]", *_toml(item, name + ".")]
+    return lines
+
+
+def identified_scenario(ident: Identification):
+    """The base scenario with the estimates (clipped to the valid ranges: l, m, M > 0,
+    f_r0 >= 0, k_r <= 0, d >= 0) and the initial state of the log (as far as the
+    scenario's ``[initial]`` can express it: the swing and swing rate)."""
+    data = ident.base.to_dict()
+    data["name"] = f"{ident.base.name}-identified"
+    data["description"] = f"identified from a log by antiswing identify (base {ident.base.name})"
+    for key, skey, _, _ in PARAMETERS:
+        v = ident.value(key)
+        if key == "friction_static" or key == "pivot_damping":
+            v = max(v, 0.0)
+        if key == "friction_quadratic":
+            v = min(v, 0.0)
+        sec, k = skey.split(".")
+        data[sec][k] = v
+    return data
+
+
+def write_outputs(ident: Identification, folder: Path) -> None:
+    """``identified.toml``, ``identify.json`` and ``residuals.png`` into ``folder``."""
+    import json
+
+    from .io import atomic_write_text
+    from .scenario import scenario_from_dict
+
+    data = identified_scenario(ident)
+    scenario_from_dict(data)  # the written scenario loads (validated before writing)
+    head = ["# Written by antiswing identify: the base scenario with the identified plant.",
+            f"# Ranges ({ident.level:.0%} confidence intervals) for campaigns and the guard,",
+            "# as `antiswing campaign --vary` arguments (clipped to the valid ranges):"]
+    for i, (key, skey, unit, _) in enumerate(PARAMETERS):
+        lo, hi = float(ident.lower[i]), float(ident.upper[i])
+        if key in ("rope_length", "payload_mass", "trolley_mass"):
+            lo = max(lo, 1e-9)
+        if key in ("friction_static", "pivot_damping"):
+            lo, hi = max(lo, 0.0), max(hi, 0.0)
+        if key == "friction_quadratic":
+            lo, hi = min(lo, 0.0), min(hi, 0.0)
+        if not ident.identified[i] or not (math.isfinite(lo) and math.isfinite(hi)):
+            head.append(f"#   {skey}: not identified from this log (interval "
+                        f"[{lo:.6g}, {hi:.6g}] {unit})")
+        elif hi > lo:
+            head.append(f"#   --vary {skey}={lo:.6g}:{hi:.6g}   # [{unit}]")
+        else:
+            head.append(f"#   {skey} = {lo:.6g} (interval collapsed at its bound) [{unit}]")
+    text = "\n".join(head + _toml(data)) + "\n"
+    atomic_write_text(folder / "identified.toml", text)
+    atomic_write_text(folder / "identify.json",
+                      json.dumps(ident.to_json(), indent=2, allow_nan=False) + "\n")
+    plot_residuals(ident, folder / "residuals.png")
+
+
+def fitted_signals(ident: Identification) -> np.ndarray:
+    """x and theta of the fitted model at the log's instants, shape (n, 2)."""
+    log = ident.log
+    n_phys = len(PARAMETERS)
+    p = _packed(ident.base, ident.estimate[:n_phys])
+    y0 = np.zeros(4)
+    y0[:ident.estimate.size - n_phys] = ident.estimate[n_phys:]
+    out = np.empty((log.time.size, 2))
+    simulate_log(log.time, log.force, y0, p,
+                 int(ident.base.simulation.substeps), out)
+    return out
+
+
+def plot_residuals(ident: Identification, path) -> None:
+    """Fit and residuals of x (and theta) against time, as a PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    log = ident.log
+    fit = fitted_signals(ident)
+    rows = 2 if log.theta is not None else 1
+    fig, ax = plt.subplots(2, rows, figsize=(5.5 * rows, 6), squeeze=False, sharex=True)
+    chans = [("x", log.x, fit[:, 0], "m")]
+    if log.theta is not None:
+        chans.append(("theta", log.theta, fit[:, 1], "rad"))
+    for j, (name, meas, model, unit) in enumerate(chans):
+        a = ax[0, j]
+        a.plot(log.time, meas, ".", ms=2, label=f"log ({log.sources[name]})")
+        a.plot(log.time, model, "-", lw=1, label="fitted model")
+        a.set_ylabel(f"{name} [{unit}]")
+        a.legend(fontsize=8)
+        r = ax[1, j]
+        r.plot(log.time, meas - model, ".", ms=2)
+        r.set_ylabel(f"{name} residual [{unit}]")
+        r.set_xlabel("time [s]")
+        r.set_title(f"RMS {ident.residual_rms[name]:.3g} {unit}", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def run(log_path, scenario="exp1", out=None, overwrite: bool = False,
+        level: float = 0.95) -> Identification:
+    """``antiswing identify``: validate everything, fit, write ``out`` (if given).
+
+    Nothing is written when the inputs are refused (the target is checked first, the
+    outputs are staged beside it and moved into place at the end).
+    """
+    from .outdir import StagedDir, check_target
+    from .scenario import load_scenario
+
+    target = check_target(out, "--out", owned=OUTPUTS, overwrite=overwrite) \
+        if out is not None else None
+    base = load_scenario(scenario)
+    log = read_log(log_path)
+    check_excitation(log)
+    if target is None:
+        return identify(log, base, level=level)
+    with StagedDir(target, "--out", owned=OUTPUTS, overwrite=overwrite) as stage:
+        ident = identify(log, base, level=level)
+        write_outputs(ident, stage.path)
+        stage.commit()
+    return ident
