@@ -259,6 +259,30 @@ def cmd_study(args) -> int:
     return study_cli(args)
 
 
+def cmd_identify(args) -> int:
+    from .identify import run
+
+    ident = run(args.log, args.scenario, args.out, overwrite=args.overwrite,
+                level=args.level)
+    if args.json:
+        print(json_dumps(ident.to_json()))
+        return EXIT_OK
+    print(ident.summary_text())
+    print(f"wrote {Path(args.out) / 'identified.toml'}, identify.json and residuals.png")
+    return EXIT_OK
+
+
+def _level(text):
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--level = {text!r}: must be a number in (0, 1)"
+                                         ) from None
+    if not 0.0 < v < 1.0:
+        raise argparse.ArgumentTypeError(f"--level = {text!r}: must be in (0, 1)")
+    return v
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="antiswing", description="Anti-swing control of overhead cranes with a "
                 "limited rail (Sun, Fang & Chen).")
@@ -422,6 +446,23 @@ def build_parser() -> argparse.ArgumentParser:
                    "controller periods per chunk, at most 5000 samples)")
     guard(c, "every sample")
     c.set_defaults(func=cmd_campaign)
+
+    idn = sub.add_parser("identify", help="fit the crane's parameters to a logged move "
+                         "(docs/IDENTIFY.md)")
+    idn.add_argument("log", metavar="LOG.csv", help="the log: time [s], force or command "
+                     "[N], x or x_measured [m], optionally theta or theta_measured [rad] "
+                     "(a `simulate --out` CSV is accepted as it is)")
+    idn.add_argument("--scenario", default="exp1", metavar="BASE", help="base scenario: the "
+                     "initial guesses, g and eps (fixed), and the rest of identified.toml; "
+                     "default: %(default)s")
+    idn.add_argument("--out", required=True, metavar="DIR", help="folder for "
+                     "identified.toml, identify.json and residuals.png")
+    idn.add_argument("--level", type=_level, default=0.95, help="confidence level of the "
+                     "intervals, in (0, 1); default: %(default)s")
+    idn.add_argument("--json", action="store_true", help="print identify.json instead of "
+                     "the table; default: off")
+    overwrite(idn, "an earlier identify output in DIR")
+    idn.set_defaults(func=cmd_identify)
 
     st = sub.add_parser("study", help="studies built on paired campaigns")
     stsub = st.add_subparsers(dest="study", parser_class=_Parser, metavar="STUDY")

@@ -310,6 +310,20 @@ class Identification:
         i = self.names.index(name)
         return float(self.lower[i]), float(self.upper[i])
 
+    def summary_text(self) -> str:
+        """One line per parameter: estimate, interval, unit (and a flag if not identified)."""
+        lines = [f"{'parameter':20s} {'estimate':>12s}  {self.level:.0%} interval"]
+        for i, name in enumerate(self.names):
+            flag = "" if self.identified[i] else "   NOT IDENTIFIED"
+            lines.append(f"{name:20s} {self.estimate[i]:12.6g}  [{self.lower[i]:.6g}, "
+                         f"{self.upper[i]:.6g}] {self.units[i]}{flag}")
+        rms = ", ".join(f"{k} {v:.3g}" for k, v in self.residual_rms.items())
+        lines.append(f"residual RMS: {rms} ({self.n_rows} rows)")
+        if self.drive is not None:
+            lines.append(f"drive: delay {self.drive['delay']:.6g} s, lag "
+                         f"{self.drive['lag']:.6g} s")
+        return "\n".join(lines)
+
     def to_json(self) -> dict:
         """Estimates, intervals, residual RMS and assumptions (JSON-ready, no NaN)."""
         def num(v):
@@ -401,7 +415,7 @@ def identify(log: Log, base, level: float = 0.95, substeps: int | None = None) -
             # the trolley moves, so the observed frequency lies between sqrt(g/l) (trolley
             # held) and sqrt(g/l (M+m)/M) (trolley free); the held value is the guess
             if 0.05 * l0 <= cand <= 20.0 * l0:
-                l0, l_source = cand, "swing frequency (zero crossings of theta)"
+                l0, l_source = cand, "swing frequency (spectral peak of theta)"
     guess = np.array([l0, base.plant.payload_mass, base.plant.trolley_mass,
                       base.friction.static, base.friction.quadratic,
                       base.plant.pivot_damping])
@@ -488,8 +502,9 @@ def identify(log: Log, base, level: float = 0.95, substeps: int | None = None) -
         corr = cov / np.outer(se, se)
     lower = est - z * se
     upper = est + z * se
-    ident = np.isfinite(se) & (se * z <= UNIDENTIFIED_REL * np.maximum(np.abs(est), scale
-                                                                         * 1e-3))
+    # not identified: no finite interval, or one wider than the parameter itself (or,
+    # for a parameter near 0, than its scale: the base value + an offset, see ``scale``)
+    ident = np.isfinite(se) & (se * z <= UNIDENTIFIED_REL * np.maximum(np.abs(est), scale))
     o = model(est)
     rx = o[:, 0] - xm
     rms = {"x": float(np.sqrt(np.mean(rx * rx)))}
@@ -594,9 +609,9 @@ def _toml(data: dict, prefix: str = "") -> list[str]:
 
 
 def identified_scenario(ident: Identification):
-    """The base scenario with the estimates (clipped to the valid ranges: l, m, M > 0,
-    f_r0 >= 0, k_r <= 0, d >= 0) and the initial state of the log (as far as the
-    scenario's ``[initial]`` can express it: the swing and swing rate)."""
+    """The base scenario (a dict) with the estimates, clipped to the valid ranges
+    (f_r0 >= 0, k_r <= 0, d >= 0), in ``[plant]``, ``[friction]`` and the nominal
+    ``[model]`` the controllers see; everything else is the base scenario's."""
     data = ident.base.to_dict()
     data["name"] = f"{ident.base.name}-identified"
     data["description"] = f"identified from a log by antiswing identify (base {ident.base.name})"
@@ -608,6 +623,11 @@ def identified_scenario(ident: Identification):
             v = min(v, 0.0)
         sec, k = skey.split(".")
         data[sec][k] = v
+        # the controllers' nominal model is the identified crane too (eps stays)
+        mkey = {"plant.trolley_mass": "trolley_mass", "plant.payload_mass": "payload_mass",
+                "plant.rope_length": "rope_length", "plant.pivot_damping": "pivot_damping"}
+        if skey in mkey:
+            data.setdefault("model", {})[mkey[skey]] = v
     return data
 
 
