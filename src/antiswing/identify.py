@@ -65,6 +65,8 @@ NUISANCE = (("x0", "m"), ("xdot0", "m/s"), ("theta0", "rad"), ("thetadot0", "rad
 MIN_ROWS = 50
 #: Longest log [rows] (memory and time stay bounded: one fit is O(rows) per evaluation).
 MAX_ROWS = 2_000_000
+#: Most fits of the weighting loop (weights = the residual RMS of the previous fit).
+MAX_PASSES = 5
 #: A relative interval half-width above this flags a parameter as not identified.
 UNIDENTIFIED_REL = 1.0
 
@@ -320,8 +322,8 @@ class Identification:
         rms = ", ".join(f"{k} {v:.3g}" for k, v in self.residual_rms.items())
         lines.append(f"residual RMS: {rms} ({self.n_rows} rows)")
         if self.drive is not None:
-            lines.append(f"drive: delay {self.drive['delay']:.6g} s, lag "
-                         f"{self.drive['lag']:.6g} s")
+            lines.append(f"drive (command -> force): delay {self.drive['delay']:.6g} s, "
+                         f"lag {self.drive['lag']:.6g} s")
         return "\n".join(lines)
 
     def to_json(self) -> dict:
@@ -462,19 +464,30 @@ def identify(log: Log, base, level: float = 0.95, substeps: int | None = None) -
 
     opts = dict(x_scale=scale, bounds=(lo, hi), method="trf", jac="3-point",
                 xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=200 * p0.size)
-    # pass 1: unit-free weights (each channel by its range)
-    r1 = least_squares(residuals, p0, args=(1.0 / x_range, 1.0 / th_range), **opts)
-    o = model(r1.x)
-    ex = o[:, 0] - xm
+    # pass 1: unit-free weights (each channel by its range); then each channel weighted
+    # by its noise level (its residual RMS), refitted until the levels settle (a pass 1
+    # that stopped short of the optimum overstates them)
     floor_x = 1e-14 * max(float(np.max(np.abs(xm))), x_range)
-    sx = max(float(np.sqrt(np.mean(ex * ex))), floor_x)
-    if has_theta:
-        eth = o[:, 1] - thm
-        sth = max(float(np.sqrt(np.mean(eth * eth))), 1e-14 * th_range)
-    else:
+    sx, sth = x_range, th_range
+    nfev = 0
+    r2 = None
+    for _ in range(MAX_PASSES):
+        r2 = least_squares(residuals, p0 if r2 is None else r2.x, args=(1.0 / sx, 1.0 / sth),
+                           **opts)
+        nfev += r2.nfev
+        o = model(r2.x)
+        ex = o[:, 0] - xm
+        sx_new = max(float(np.sqrt(np.mean(ex * ex))), floor_x)
+        sth_new = sth
+        if has_theta:
+            eth = o[:, 1] - thm
+            sth_new = max(float(np.sqrt(np.mean(eth * eth))), 1e-14 * th_range)
+        settled = abs(sx_new / sx - 1.0) < 0.05 and abs(sth_new / sth - 1.0) < 0.05
+        sx, sth = sx_new, sth_new
+        if settled:
+            break
+    if not has_theta:
         sth = 1.0
-    # pass 2: each channel weighted by its noise level (its residual RMS)
-    r2 = least_squares(residuals, r1.x, args=(1.0 / sx, 1.0 / sth), **opts)
     est = r2.x
     res = r2.fun
     n_res = res.size
@@ -528,47 +541,63 @@ def identify(log: Log, base, level: float = 0.95, substeps: int | None = None) -
                        **{k: float(v) for k, v in zip(names[1:n_phys], guess[1:],
                                                       strict=True)}},
         assumptions=assumptions, fitted={"fixed": fixed}, log=log, base=base,
-        cost_evals=int(r1.nfev + r2.nfev), correlation=corr, drive=drive)
+        cost_evals=int(nfev), correlation=corr, drive=drive)
 
 
-def fit_drive(log: Log) -> dict | None:
-    """Delay and first-order lag of the drive from the logged ``command`` to ``force``.
+@kernel
+def drive_response(u, t, k, tau, f0, out):
+    """Force of a drive with a delay of ``k`` rows and a first-order lag ``tau`` [s]
+    under the command ``u``, on the log's instants ``t``: ``out[0] = f0`` and
+    ``out[i] = v + (out[i-1] - v) exp(-(t_i - t_{i-1})/tau)``, ``v = u[i-k]`` (0 before
+    the log starts), the exact first-order step of :mod:`antiswing.digital`'s drive taken
+    once per log interval."""
+    out[0] = f0
+    for i in range(1, t.shape[0]):
+        v = u[i - k] if i >= k else 0.0
+        a = math.exp(-(t[i] - t[i - 1]) / tau) if tau > 0.0 else 0.0
+        out[i] = v + (out[i - 1] - v) * a
 
-    The model, on the log's instants: the command is delayed by ``k`` whole rows and
-    passed through ``F_{i+1} = u_i + (F_i - u_i) exp(-(t_{i+1} - t_i) / tau)``; ``tau``
-    is fitted by least squares for each ``k`` in 0..50 and the best ``k`` kept.  Returns
-    None when command and force agree (no drive dynamics in the log).
+
+def fit_drive(log: Log, max_delay_rows: int = 50) -> dict:
+    """Delay and first-order lag of the drive, from the logged ``command`` to ``force``.
+
+    For each whole-row delay ``k`` in ``0..max_delay_rows`` the lag ``tau`` is fitted by
+    ``least_squares`` (:func:`drive_response`) and the ``k`` with the smallest residual is
+    kept; the lag's interval is the Wald interval at that ``k`` (the delay's resolution is
+    one log interval).  A log whose command and force agree has no drive dynamics.
     """
     from scipy.optimize import least_squares
 
-    u_all, f = log.command, log.force
-    scale = max(float(np.max(np.abs(f))), 1e-300)
-    if float(np.max(np.abs(u_all - f))) <= 1e-12 * scale:
-        return {"delay": 0.0, "lag": 0.0, "note": "command and force agree: no drive "
-                "delay or lag in the log"}
-    t = log.time
-    dts = np.diff(t)
+    u, f, t = log.command, log.force, log.time
+    scale = max(float(np.max(np.abs(f))), float(np.max(np.abs(u))), 1e-300)
+    dt = float(np.median(np.diff(t)))
+    if float(np.max(np.abs(u - f))) <= 1e-12 * scale:
+        return {"delay": 0.0, "lag": 0.0, "lag_interval": [0.0, 0.0],
+                "note": "command and force agree: no drive delay or lag in the log"}
+    out = np.empty_like(f)
+
+    def resid(par, k):
+        drive_response(u, t, k, par[0], f[0], out)
+        return out - f
+
     best = None
-    for k in range(0, min(51, t.size // 4)):
-        u = np.concatenate([np.full(k, u_all[0] * 0.0), u_all[:t.size - k]])
-
-        def resid(par, u=u):
-            a = np.exp(-dts / max(par[0], 1e-12))
-            F = np.empty_like(f)
-            F[0] = f[0]
-            for i in range(t.size - 1):
-                F[i + 1] = u[i] + (F[i] - u[i]) * a[i]
-            return F - f
-
-        r = least_squares(resid, [float(np.median(dts)) * 5], bounds=([0.0], [10.0]))
+    for k in range(0, min(max_delay_rows, t.size // 4) + 1):
+        r = least_squares(resid, [2.0 * dt], args=(k,), bounds=([0.0], [10.0]),
+                          x_scale=[dt], xtol=1e-15, ftol=1e-15, gtol=1e-15)
         cost = float(r.fun @ r.fun)
         if best is None or cost < best[0]:
-            best = (cost, k, float(r.x[0]))
-    cost, k, tau = best
-    dt = float(np.median(dts))
-    return {"delay": k * dt, "lag": tau, "residual_rms": math.sqrt(cost / t.size),
-            "note": "delay in whole log intervals (resolution "
-                    f"{dt:g} s); lag fitted as a first-order step per interval"}
+            best = (cost, k, r)
+    cost, k, r = best
+    tau = float(r.x[0])
+    s2 = cost / max(t.size - 1, 1)
+    jtj = float(r.jac[:, 0] @ r.jac[:, 0])
+    se = math.sqrt(s2 / jtj) if jtj > 0 else math.inf
+    z = _normal_quantile(0.95)
+    return {"delay": k * dt, "delay_rows": k, "lag": tau,
+            "lag_interval": [tau - z * se, tau + z * se] if math.isfinite(se) else None,
+            "residual_rms": math.sqrt(cost / t.size),
+            "note": f"delay in whole log intervals (resolution {dt:g} s); lag as the exact "
+                    "first-order step per log interval"}
 
 
 # --- outputs --------------------------------------------------------------------------
