@@ -20,7 +20,6 @@ coverage -->``.
 from __future__ import annotations
 
 import argparse
-import math
 import re
 import sys
 import time

@@ -304,6 +304,7 @@ class Identification:
     cost_evals: int
     correlation: np.ndarray
     drive: dict | None = None
+    substeps: int = 1
 
     def value(self, name: str) -> float:
         return float(self.estimate[self.names.index(name)])
@@ -343,7 +344,8 @@ class Identification:
                 "residual_rms": self.residual_rms, "noise_sigma": self.noise_sigma,
                 "rows": self.n_rows, "fitted_parameters": self.n_params,
                 "initial_guess": self.initial_guess, "fixed": self.fitted["fixed"],
-                "sources": self.log.sources, "function_evaluations": self.cost_evals,
+                "sources": self.log.sources, "substeps": self.substeps,
+                "function_evaluations": self.cost_evals,
                 "correlation": {"names": list(self.names),
                                 "matrix": [[num(v) for v in row] for row in self.correlation]},
                 "drive": self.drive, "assumptions": self.assumptions}
@@ -395,7 +397,9 @@ def identify(log: Log, base, level: float = 0.95, substeps: int | None = None) -
         f"friction smoothing eps = {base.friction.smoothing:g} m/s fixed at the base "
         "scenario's value (eps is not identifiable from a log whose velocity crosses zero "
         "in a few samples)",
-        f"integration: {substeps} RK4 step(s) of antiswing.dynamics per log interval",
+        "integration: RK4 steps of antiswing.dynamics per log interval: the base "
+        "scenario's substeps, or more where the friction's stiffness needs them (as the "
+        "engine's stable_substeps)",
         "measurement errors of x and theta are independent, zero-mean, white and of "
         "constant variance per channel (quantisation counts as white); the weight of each "
         "channel is the inverse of its residual RMS from a first fit",
@@ -451,8 +455,21 @@ def identify(log: Log, base, level: float = 0.95, substeps: int | None = None) -
     def model(par):
         p_buf[slots] = par[:n_phys]
         y_full[:len(y0)] = par[n_phys:]
-        simulate_log(t, F, y_full, p_buf, substeps, out)
+        simulate_log(t, F, y_full, p_buf, sub[0], out)
         return out
+
+    def stable(par):
+        # as the engine does: enough RK4 steps per interval for the stiff friction (the
+        # count is fixed during a fit, so that the cost stays smooth)
+        from .dynamics import stable_substeps
+
+        q = p_buf.copy()
+        q[slots] = par[:n_phys]
+        q[P_FR0] = max(q[P_FR0], 0.0)
+        return stable_substeps(q, max_dt, substeps)
+
+    max_dt = float(np.max(np.diff(t)))
+    sub = [stable(p0)]
 
     def residuals(par, wx, wth):
         o = model(par)
@@ -471,7 +488,9 @@ def identify(log: Log, base, level: float = 0.95, substeps: int | None = None) -
     sx, sth = x_range, th_range
     nfev = 0
     r2 = None
-    for _ in range(MAX_PASSES):
+    passes = 0
+    while passes < MAX_PASSES:
+        passes += 1
         r2 = least_squares(residuals, p0 if r2 is None else r2.x, args=(1.0 / sx, 1.0 / sth),
                            **opts)
         nfev += r2.nfev
@@ -484,6 +503,11 @@ def identify(log: Log, base, level: float = 0.95, substeps: int | None = None) -
             sth_new = max(float(np.sqrt(np.mean(eth * eth))), 1e-14 * th_range)
         settled = abs(sx_new / sx - 1.0) < 0.05 and abs(sth_new / sth - 1.0) < 0.05
         sx, sth = sx_new, sth_new
+        need = stable(r2.x)
+        if need > sub[0]:  # the estimate is stiffer than the guess: refit with more steps
+            sub[0] = need
+            passes = min(passes, MAX_PASSES - 1)
+            continue
         if settled:
             break
     if not has_theta:
@@ -541,7 +565,7 @@ def identify(log: Log, base, level: float = 0.95, substeps: int | None = None) -
                        **{k: float(v) for k, v in zip(names[1:n_phys], guess[1:],
                                                       strict=True)}},
         assumptions=assumptions, fitted={"fixed": fixed}, log=log, base=base,
-        cost_evals=int(nfev), correlation=corr, drive=drive)
+        cost_evals=int(nfev), correlation=corr, drive=drive, substeps=int(sub[0]))
 
 
 @kernel
@@ -703,7 +727,7 @@ def fitted_signals(ident: Identification) -> np.ndarray:
     y0[:ident.estimate.size - n_phys] = ident.estimate[n_phys:]
     out = np.empty((log.time.size, 2))
     simulate_log(log.time, log.force, y0, p,
-                 int(ident.base.simulation.substeps), out)
+                 ident.substeps, out)
     return out
 
 
