@@ -456,7 +456,7 @@ def build_parser() -> argparse.ArgumentParser:
                      "initial guesses, g and eps (fixed), and the rest of identified.toml; "
                      "default: %(default)s")
     idn.add_argument("--out", required=True, metavar="DIR", help="folder for "
-                     "identified.toml, identify.json and residuals.png")
+                     "identified.toml, identify.json and residuals.png (required)")
     idn.add_argument("--level", type=_level, default=0.95, help="confidence level of the "
                      "intervals, in (0, 1); default: %(default)s")
     idn.add_argument("--json", action="store_true", help="print identify.json instead of "
