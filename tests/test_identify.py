@@ -215,11 +215,11 @@ def _good_rows(n=200):
      "missing column(s) force or command [N]"),
     (lambda p: _csv(p / "c.csv", ["time", "force", "x", "theta"],
                     [r if i != 100 else (0.5, *r[1:]) for i, r in enumerate(_good_rows())]),
-     "time is not strictly increasing at row 102"),
+     "time is not strictly increasing at data row 101"),
     (lambda p: _csv(p / "d.csv", ["time", "force", "x", "theta"],
                     [r if i != 7 else (r[0], r[1], "nan", r[3])
                      for i, r in enumerate(_good_rows())]),
-     "row 9, column x = 'nan': must be finite"),
+     "line 9, column x = 'nan': must be finite"),
     (lambda p: _csv(p / "e.csv", ["time", "force", "x", "theta"], _good_rows(20)),
      "20 data rows; at least 50 are needed"),
     (lambda p: _csv(p / "f.csv", ["time", "force", "x", "theta"],

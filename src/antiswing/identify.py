@@ -64,7 +64,7 @@ NUISANCE = (("x0", "m"), ("xdot0", "m/s"), ("theta0", "rad"), ("thetadot0", "rad
 #: Fewest rows of a log (below this nothing is identified).
 MIN_ROWS = 50
 #: Longest log [rows] (memory and time stay bounded: one fit is O(rows) per evaluation).
-MAX_ROWS = 2_000_000
+MAX_ROWS = 200_000
 #: Most fits of the weighting loop (weights = the residual RMS of the previous fit).
 MAX_PASSES = 5
 #: A relative interval half-width above this flags a parameter as not identified.
@@ -153,34 +153,33 @@ def read_log(path) -> Log:
                 raise InputError(f"LOG = {shown}: missing column(s) "
                                  f"{', '.join(want[m] for m in missing)} (found: "
                                  f"{short_repr(','.join(header))})")
-            rows = []
+            # only the columns used are kept, as floats, while reading (memory stays
+            # O(rows x used columns) whatever else the log holds)
+            data = {name: [] for name in cols}
             for row in reader:
                 if not row or all(not c.strip() for c in row):
                     continue
-                rows.append(row)
-                if len(rows) > MAX_ROWS:
+                for name, j in cols.items():
+                    text = row[j] if j < len(row) else ""
+                    try:
+                        v = float(text)
+                    except ValueError:
+                        raise InputError(f"LOG = {shown}: line {reader.line_num}, column {name}"
+                                         f" = {short_repr(text)}: not a number") from None
+                    if not math.isfinite(v):
+                        raise InputError(f"LOG = {shown}: line {reader.line_num}, column {name}"
+                                         f" = {short_repr(text)}: must be finite (NaN/inf "
+                                         "found)")
+                    data[name].append(v)
+                if len(data["time"]) > MAX_ROWS:
                     raise InputError(f"LOG = {shown}: more than {MAX_ROWS} rows; resample "
-                                     "the log")
+                                     "the log (a fit simulates every row many times)")
         except UnicodeDecodeError:
             raise InputError(f"LOG = {shown}: is not a UTF-8 text CSV file") from None
         except csv.Error as exc:
             raise InputError(f"LOG = {shown}: not a CSV file ({exc})") from None
-    data = {}
-    for name, j in cols.items():
-        vals = np.empty(len(rows))
-        for k, row in enumerate(rows):
-            text = row[j] if j < len(row) else ""
-            try:
-                v = float(text)
-            except ValueError:
-                raise InputError(f"LOG = {shown}: row {k + 2}, column {name} = "
-                                 f"{short_repr(text)}: not a number") from None
-            if not math.isfinite(v):
-                raise InputError(f"LOG = {shown}: row {k + 2}, column {name} = "
-                                 f"{short_repr(text)}: must be finite (NaN/inf found)")
-            vals[k] = v
-        data[name] = vals
-    n = len(rows)
+    data = {name: np.asarray(v, dtype=float) for name, v in data.items()}
+    n = data["time"].size
     if n < MIN_ROWS:
         raise InputError(f"LOG = {shown}: {n} data rows; at least {MIN_ROWS} are needed to "
                          "identify anything (log a longer move or sample faster)")
@@ -188,7 +187,8 @@ def read_log(path) -> Log:
     bad = np.flatnonzero(np.diff(t) <= 0)
     if bad.size:
         k = int(bad[0])
-        raise InputError(f"LOG = {shown}: time is not strictly increasing at row {k + 3} "
+        raise InputError(f"LOG = {shown}: time is not strictly increasing at data row {k + 2}"
+                         " "
                          f"({t[k]!r} then {t[k + 1]!r})")
     xs = "x_measured" if "x_measured" in cols else "x"
     ths = ("theta_measured" if "theta_measured" in cols else
