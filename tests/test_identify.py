@@ -147,15 +147,17 @@ def test_drive_delay_and_lag_recovered():
         assert abs(res.value(k) - v) <= 1e-6 * abs(v), k
 
 
-def test_without_theta_only_x_is_fitted():
-    cols = truth_scenario().simulate().columns()
-    log = idf.Log(time=cols["time"], force=cols["force"], x=cols["x"], theta=None)
+def test_without_theta_only_x_is_fitted_and_still_identifies():
+    # hanging at rest at the start (the assumption a log without theta makes): the swing
+    # still acts on the trolley through m g theta, so x alone pins every parameter
+    cols = truth_scenario({**NOISE, "initial.swing_deg": 0.0}).simulate().columns()
+    log = idf.Log(time=cols["time"], force=cols["force"], x=cols["x_measured"], theta=None)
     res = idf.identify(log, base())
     assert "theta0" not in res.names and "theta" not in res.residual_rms
     assert res.fitted["fixed"]["theta0"] == 0.0
-    # the trolley alone still pins its own mass and the friction (theta0 is 3 deg, fixed
-    # at 0 here: the fit is biased, so only the trolley's parameters are checked loosely)
-    assert res.value("trolley_mass") == pytest.approx(TRUTH["trolley_mass"], rel=0.3)
+    for k, v in TRUTH.items():
+        lo, hi = res.interval(k)
+        assert lo <= v <= hi, (k, lo, v, hi)
 
 
 # --- the command ---------------------------------------------------------------------
