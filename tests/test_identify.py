@@ -187,6 +187,10 @@ def test_cli_accepts_a_simulate_csv_and_writes_a_loadable_scenario(tmp_path, cap
         assert lo <= TRUTH[k] <= hi, k
     assert scen.model.rope_length == pytest.approx(data["parameters"]["rope_length"]
                                                    ["estimate"], rel=1e-15)
+    # the guard's plant ranges are the intervals
+    for k in ("trolley_mass", "payload_mass", "rope_length"):
+        assert getattr(scen.guard, k) == tuple(data["parameters"][k]["interval"]), k
+    assert scen.guard.pivot_damping_max == data["parameters"]["pivot_damping"]["interval"][1]
     text = (out / "identified.toml").read_text()
     lo, hi = data["parameters"]["rope_length"]["interval"]
     assert f"--vary plant.rope_length={lo:.6g}:{hi:.6g}" in text

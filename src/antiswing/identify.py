@@ -664,7 +664,10 @@ def _toml(data: dict, prefix: str = "") -> list[str]:
 def identified_scenario(ident: Identification):
     """The base scenario (a dict) with the estimates, clipped to the valid ranges
     (f_r0 >= 0, k_r <= 0, d >= 0), in ``[plant]``, ``[friction]`` and the nominal
-    ``[model]`` the controllers see; everything else is the base scenario's."""
+    ``[model]`` the controllers see, and the intervals as the guard's plant ranges
+    (``[guard]`` trolley_mass, payload_mass, rope_length, pivot_damping_max; the guard
+    stays off unless the base scenario has it on); everything else is the base
+    scenario's."""
     data = ident.base.to_dict()
     data["name"] = f"{ident.base.name}-identified"
     data["description"] = f"identified from a log by antiswing identify (base {ident.base.name})"
@@ -681,6 +684,17 @@ def identified_scenario(ident: Identification):
                 "plant.rope_length": "rope_length", "plant.pivot_damping": "pivot_damping"}
         if skey in mkey:
             data.setdefault("model", {})[mkey[skey]] = v
+    # the guard's plant ranges: the intervals of the identified parameters (a parameter
+    # not identified keeps the base scenario's range)
+    guard = data.setdefault("guard", {})
+    for key in ("trolley_mass", "payload_mass", "rope_length"):
+        i = ident.names.index(key)
+        lo, hi = float(ident.lower[i]), float(ident.upper[i])
+        if ident.identified[i] and math.isfinite(lo) and math.isfinite(hi) and lo > 0:
+            guard[key] = [lo, hi]
+    i = ident.names.index("pivot_damping")
+    if ident.identified[i] and math.isfinite(float(ident.upper[i])):
+        guard["pivot_damping_max"] = max(float(ident.upper[i]), 0.0)
     return data
 
 
