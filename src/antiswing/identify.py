@@ -8,7 +8,8 @@ column               unit    use
 ===================  ======  ==========================================================
 ``time``             s       sampling instants, strictly increasing (required)
 ``force``            N       force applied to the trolley, held from each row to the next
-``command``          N       commanded force; used as the input when ``force`` is absent
+``command``          N       commanded force: the input when ``force`` is absent; with
+                             both, the drive's delay and lag are fitted (:func:`fit_drive`)
 ``x_measured``       m       trolley position as measured (preferred over ``x``)
 ``x``                m       trolley position (required unless ``x_measured`` is given)
 ``theta_measured``   rad     swing angle as measured (preferred over ``theta``)
@@ -24,12 +25,15 @@ sampled-mode log of antiswing) and drives the crane of eqs. (1)-(3), integrated 
 one RK4 kernel of :mod:`antiswing.dynamics` with ``substeps`` steps per log interval.
 ``scipy.optimize.least_squares`` minimises the residuals of x and theta, each channel
 weighted by the inverse of its residual RMS (a first pass with unit-free scale weights,
-then a weighted pass), over the rope length l, the payload mass m, the trolley mass M,
+then weighted passes until the noise levels settle), over the rope length l, the payload mass m, the trolley mass M,
 the friction f_r0 and k_r, the pivot damping d and the initial state (nuisance
 parameters).  eps is fixed at the base scenario's value and g is taken as known.
 Confidence intervals are Wald intervals from the Gauss-Newton covariance
 ``s^2 (J^T J)^-1`` at the optimum, ``s^2`` the weighted residual variance per degree of
-freedom.
+freedom.  Both masses are identifiable (not only m/M) because the force is known in
+newtons.  The fit runs its own compiled loop over the kernel rather than
+``asw.simulate`` with an ``OpenLoopController``, because it evaluates the model thousands
+of times on the log's own (possibly non-uniform) instants; docs/IDENTIFY.md says why.
 """
 
 from __future__ import annotations
