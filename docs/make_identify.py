@@ -84,6 +84,7 @@ def table() -> str:
             for k in RANGES:
                 hits[k] += inside[k]
                 widths[k].append(width[k])
+            print(f"{name}: {i + 1}/{n}", file=sys.stderr, flush=True)
         total += n
         lines += [f"**{name}** ({n} logs, nominal level {LEVEL:.0%})", "",
                   "| parameter | coverage | Wilson 95 % | median relative half-width |",
