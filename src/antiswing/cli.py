@@ -504,8 +504,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "campaign (CMA-ES; needs the [tune] extra)")
     tu.add_argument("scenario", help="bundled scenario name or path to a TOML file")
     tu.add_argument("--controller", required=True, metavar="NAME|FILE.py:Class",
-                    help="the controller to tune: a built-in (adaptive, active, smc, pd), a "
-                    "baseline, or your own (FILE.py:Class, package.module:Class)")
+                    help="the controller to tune (required): a built-in (adaptive, active, "
+                    "smc, pd), a baseline, or your own (FILE.py:Class, package.module:Class)")
     tu.add_argument("--vary", nargs="+", action="extend", default=[],
                     metavar="SECTION.KEY=LO:HI",
                     help="ranges of the plants the gains must hold for (e.g. "
