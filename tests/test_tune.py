@@ -138,3 +138,19 @@ def test_a_candidate_the_gains_model_refuses_is_penalised_not_run():
     assert not bad.valid and bad.penalised == 20.0 * 1.0 and "alpha_21" in bad.note
     good = obj({"alpha_21": 0.2})
     assert good.valid and good.penalised < bad.penalised
+
+
+def test_a_force_bound_penalises_a_candidate_that_asks_more():
+    """--max-force: the same candidate scores its objective under a bound it keeps, and a
+    penalty above every feasible score under one it breaks (peak force 6 N: the pd's
+    k_p 10 N/m times the initial 0.6 m error)."""
+    from antiswing.campaign import build_spec, make_design
+    from antiswing.tune import CampaignObjective
+
+    spec = build_spec("exp1", n=2, controllers="pd", t_final=1.0)
+    design = make_design(spec)
+    loose = CampaignObjective(spec.base, "pd", "pd", spec, design, max_force=10.0)({})
+    tight = CampaignObjective(spec.base, "pd", "pd", spec, design, max_force=3.0)({})
+    assert loose.max_force == pytest.approx(6.0, rel=1e-12)
+    assert loose.penalised == loose.objective
+    assert tight.penalised == pytest.approx(tight.objective + 10.0 * (1.0 + 1.0), rel=1e-12)

@@ -520,6 +520,9 @@ def build_parser() -> argparse.ArgumentParser:
                     "nonzero default")
     tu.add_argument("--max-swing-deg", type=_positive_float("--max-swing-deg"), metavar="DEG",
                     help="constraint on the campaign's peak swing [deg]; default: none")
+    tu.add_argument("--max-force", type=_positive_float("--max-force"), metavar="N",
+                    help="constraint on the campaign's peak applied force [N]; default: none "
+                    "(the drive's own limit still applies)")
     tu.add_argument("--validation-n", type=int, default=200, metavar="N",
                     help="samples of the held-out validation campaign (fresh design and "
                     "seeds); default: %(default)s")

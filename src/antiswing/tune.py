@@ -11,9 +11,10 @@ drive?  This module answers it with the campaign engine:
   (the start of the final stretch within 4 mm of x_f; a run that never settles counts as
   the horizon t_final times ``1 + |x(T) - x_f| / p_d``: censored, with a slope
   that leads the search towards settling, and counted in the report);
-* **constraints**: no rail violation in the campaign, and optionally a peak-swing bound;
+* **constraints**: no rail violation in the campaign, and optionally peak-swing and
+  peak-force bounds;
   a candidate that breaks them is penalised by ``t_final x 10 x (violating fraction +
-  relative swing excess)`` above any feasible one, and a candidate the gains model refuses
+  relative swing and force excess)`` above any feasible one, and a candidate the gains model refuses
   (outside a gain's bounds, or a combination the controller refuses) by ``20 t_final``;
 * **optimiser**: CMA-ES from the maintained ``cma`` package (no optimiser of our own), in
   log coordinates around the scenario's gains (``g = g0 exp(u)``, ``|u| <= ln 10`` by
@@ -129,13 +130,15 @@ class CampaignObjective:
     """
 
     def __init__(self, base, controller: str, label: str, spec, design,
-                 max_swing_deg: float | None = None, quantile: float = 0.9) -> None:
+                 max_swing_deg: float | None = None, quantile: float = 0.9,
+                 max_force: float | None = None) -> None:
         self.base = base
         self.controller = controller
         self.label = label
         self.spec = spec
         self.design = design
         self.max_swing_deg = max_swing_deg
+        self.max_force = max_force
         self.quantile = quantile
         self.t_final = float(base.simulation.t_final)
         self.distance = float(base.rail.distance)
@@ -183,6 +186,8 @@ class CampaignObjective:
         excess = violations / len(ms)
         if self.max_swing_deg is not None and swing > self.max_swing_deg:
             excess += (swing - self.max_swing_deg) / self.max_swing_deg
+        if self.max_force is not None and force > self.max_force:
+            excess += (force - self.max_force) / self.max_force
         penalised = obj + (10.0 * self.t_final * (1.0 + excess) if excess > 0 else 0.0)
         return Evaluation(dict(gains), obj, penalised, violations, unsettled, len(ms), swing,
                           force, True)
@@ -197,7 +202,8 @@ def _spec_for(scenario, controller, n, vary, seed, overrides, t_final):
 
 
 def run_tune(scenario, controller: str, out, *, vary=(), n: int = 64, budget: int = 60,
-             gains=None, max_swing_deg: float | None = None, validation_n: int = 200,
+             gains=None, max_swing_deg: float | None = None, max_force: float | None = None,
+             validation_n: int = 200,
              seed: int = 0, overrides: dict | None = None, t_final: float | None = None,
              range_factor: float = DEFAULT_RANGE, overwrite: bool = False,
              progress: bool = True) -> dict:
@@ -221,6 +227,9 @@ def run_tune(scenario, controller: str, out, *, vary=(), n: int = 64, budget: in
         The gains to tune (default: every float gain with a nonzero default).
     max_swing_deg : float, optional
         Constraint on the campaign's peak swing [deg].
+    max_force : float, optional
+        Constraint on the campaign's peak applied force [N] (below the drive's limit: a
+        bound on what the tuned law asks of the drive).
     validation_n : int
         Samples of the held-out validation campaign (fresh design and seeds).
     seed : int
@@ -251,6 +260,8 @@ def run_tune(scenario, controller: str, out, *, vary=(), n: int = 64, budget: in
         raise InputError(f"--range = {range_factor!r}: must be a number > 1")
     if max_swing_deg is not None and not (math.isfinite(max_swing_deg) and max_swing_deg > 0):
         raise InputError(f"--max-swing-deg = {max_swing_deg!r}: must be finite and > 0")
+    if max_force is not None and not (math.isfinite(max_force) and max_force > 0):
+        raise InputError(f"--max-force = {max_force!r}: must be finite and > 0")
     target = check_target(out, "--out", owned=OWNED, overwrite=overwrite)
     spec, design = _spec_for(scenario, controller, n, list(vary), seed, overrides, t_final)
     label = spec.controllers[0]
@@ -271,7 +282,8 @@ def run_tune(scenario, controller: str, out, *, vary=(), n: int = 64, budget: in
     validate_samples(spec, design)
     validate_samples(v_spec, v_design)
 
-    objective = CampaignObjective(base, ref, label, spec, design, max_swing_deg)
+    objective = CampaignObjective(base, ref, label, spec, design, max_swing_deg,
+                                  max_force=max_force)
     half = math.log(range_factor)
     lo_u, hi_u = [], []
     for g in chosen:
@@ -329,13 +341,14 @@ def run_tune(scenario, controller: str, out, *, vary=(), n: int = 64, budget: in
                                "feasible": ev.valid and ev.penalised == ev.objective}
         sens[g.name] = row
     # held-out validation on a fresh design and fresh seeds
-    v_obj = CampaignObjective(v_spec.base, ref, label, v_spec, v_design, max_swing_deg)
+    v_obj = CampaignObjective(v_spec.base, ref, label, v_spec, v_design, max_swing_deg,
+                              max_force=max_force)
     v_default = v_obj(g0)
     v_tuned = v_obj(best.gains)
 
     report = _report(scenario, label, ref, chosen, g0, start, best, history, sens,
                      v_default, v_tuned, n, validation_n, budget, seed, vary, max_swing_deg,
-                     objective, tune_s, base)
+                     objective, tune_s, base, max_force)
     tuned = base.with_overrides({f"controller.{label}.{k}": v for k, v in best.gains.items()})
     if ref == label and isinstance(ref, str):
         tuned = tuned.with_overrides({"controller.kind": ref})
@@ -412,7 +425,7 @@ def _ev_json(ev: Evaluation) -> dict[str, Any]:
 
 def _report(scenario, label, ref, chosen, g0, start, best, history, sens, v_default,
             v_tuned, n, validation_n, budget, seed, vary, max_swing_deg, objective, tune_s,
-            base) -> dict:
+            base, max_force=None) -> dict:
     from .stats import wilson_interval
 
     def val(ev):
@@ -424,7 +437,8 @@ def _report(scenario, label, ref, chosen, g0, start, best, history, sens, v_defa
         "scenario": str(scenario), "controller": label, "reference": ref,
         "objective": "p90 of the settling time [s] (an unsettled run counts as t_final "
                      "(1 + |final error| / p_d))",
-        "constraints": {"rail_violations": 0, "max_swing_deg": max_swing_deg},
+        "constraints": {"rail_violations": 0, "max_swing_deg": max_swing_deg,
+                        "max_force": max_force},
         "t_final": float(base.simulation.t_final), "samples": n, "budget": budget,
         "evaluations": len(history), "seed": seed, "vary": list(vary),
         "gains": [{"name": g.name, "default": g0[g.name], "lower": g.lower,
@@ -447,6 +461,8 @@ def tune_markdown(r: dict) -> str:
              f"Objective: {r['objective']}; constraint: no rail violation"
              + (f", peak swing <= {r['constraints']['max_swing_deg']:g} deg"
                 if r["constraints"]["max_swing_deg"] else "")
+             + (f", peak force <= {r['constraints']['max_force']:g} N"
+                if r["constraints"].get("max_force") else "")
              + f". {r['samples']} samples (common random numbers), {r['evaluations']} "
                f"evaluations (CMA-ES), seed {r['seed']}; {r['wall_s']:.1f} s, "
                f"{(r['periods_per_s'] or 0) / 1e6:.1f} M controller periods/s in the "
@@ -524,7 +540,8 @@ def tune_cli(args) -> int:
                       n=args.n, budget=args.budget,
                       gains=[g.strip() for g in args.gains.split(",")] if args.gains
                       else None,
-                      max_swing_deg=args.max_swing_deg, validation_n=args.validation_n,
+                      max_swing_deg=args.max_swing_deg, max_force=args.max_force,
+                      validation_n=args.validation_n,
                       seed=args.seed or 0, overrides=overrides,
                       t_final=args.t_final, range_factor=args.range,
                       overwrite=args.overwrite)
