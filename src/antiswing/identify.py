@@ -355,38 +355,6 @@ class Identification:
                 "drive": self.drive, "assumptions": self.assumptions}
 
 
-def hac_lag(r: np.ndarray) -> int:
-    """Bartlett bandwidth of one channel's residuals: twice their integrated
-    autocorrelation time (the sum of the autocorrelations up to the first that is not
-    positive, Geyer's initial positive sequence), at least the Newey-West rule
-    ``4 (n/100)^(2/9)`` and at most n/4."""
-    n = r.size
-    nw = int(4.0 * (n / 100.0) ** (2.0 / 9.0))
-    c = r - r.mean()
-    var = float(c @ c) / n
-    if var <= 0.0:
-        return max(1, nw)
-    f = np.fft.rfft(c, 2 * n)
-    acf = np.fft.irfft(f * np.conj(f))[: n // 4 + 1] / (n * var)
-    stop = np.flatnonzero(acf[1:] <= 0.0)
-    tau = 1.0 + 2.0 * float(np.sum(acf[1: 1 + (stop[0] if stop.size else acf.size - 1)]))
-    return int(min(max(nw, math.ceil(2.0 * tau)), n // 4))
-
-
-def _hac_meat(J: np.ndarray, r: np.ndarray, blocks) -> np.ndarray:
-    """``sum_t sum_s w(|t-s|) g_t g_s^T`` with ``g_t = J_t r_t``, Bartlett weights, lags
-    within each channel's block only (:func:`hac_lag` per block)."""
-    g = J * r[:, None]
-    S = g.T @ g
-    for a, b in blocks:
-        gb = g[a:b]
-        L = hac_lag(r[a:b])
-        for lag in range(1, L + 1):
-            G = gb[lag:].T @ gb[:-lag]
-            S += (1.0 - lag / (L + 1.0)) * (G + G.T)
-    return S
-
-
 def _normal_quantile(level: float) -> float:
     from scipy.stats import norm
 
@@ -570,16 +538,7 @@ def identify(log: Log, base, level: float = 0.95, substeps: int | None = None) -
             * math.sqrt(s2)
         corr = np.full((est.size, est.size), np.nan)
     else:
-        # a sandwich with a Newey-West (Bartlett) estimate of the residuals' covariance,
-        # per channel: quantised and filtered sensors give residuals that are correlated
-        # over many rows (a trolley at rest reads the same count), and s^2 (J^T J)^-1,
-        # which assumes white residuals, is then too narrow; for white residuals the two
-        # agree (the meat tends to s^2 J^T J)
-        n_rows = res.size // (2 if has_theta else 1)
-        blocks = [(0, n_rows)] + ([(n_rows, 2 * n_rows)] if has_theta else [])
-        meat = _hac_meat(Js, res, blocks) * (n_res / dof)
-        cov_s = cov_s @ meat @ cov_s
-        cov = cov_s * np.outer(scale, scale)
+        cov = cov_s * np.outer(scale, scale) * s2
         se = np.sqrt(np.diag(cov))
         corr = cov / np.outer(se, se)
     lower = est - z * se
