@@ -291,10 +291,8 @@ def run_tune(scenario, controller: str, out, *, vary=(), n: int = 64, budget: in
         c = g0[g.name]
         # clip the search box to the gain's own bounds (g = c exp(u), sign of c kept)
         for bound, is_lower in ((g.lower, True), (g.upper, False)):
-            if bound is None or (bound <= 0) == (c > 0) and bound != 0:
-                continue
-            if bound == 0:
-                continue
+            if bound is None or bound == 0.0 or (bound > 0) != (c > 0):
+                continue  # never reached by c exp(u): 0, or the other sign
             u = math.log(bound / c)
             if (c > 0) == is_lower:
                 a = max(a, u)
