@@ -688,6 +688,7 @@ def census(lat: dict, t_final: float | None = None) -> dict:
     import antiswing as asw
     from antiswing import engine
     from antiswing.metrics import N_METRICS, metrics_init
+    from antiswing.params import P_l
 
     overrides = {"simulation.t_final": t_final} if t_final else None
     sc = asw.load_scenario("exp1", overrides)
@@ -702,7 +703,7 @@ def census(lat: dict, t_final: float | None = None) -> dict:
     run_sampled = pr.law.loops().run_sampled
     names = list(inspect.signature(run_sampled.py_func).parameters)
     acc0 = np.zeros(N_METRICS)
-    metrics_init(acc0, pr.chi, pr.x_f)
+    metrics_init(acc0, pr.chi, pr.x_f, pr.p[P_l])
     floats = {"p", "cp", "dg", "gp"}
     args = []
     for n in names:

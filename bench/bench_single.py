@@ -106,12 +106,13 @@ def direct_kernel_call(pr, record: bool, acc: np.ndarray):
 
     def call():
         from antiswing.metrics import metrics_init
+        from antiswing.params import P_l
 
         args = dict(fixed)
         args["z"] = pr.z0.copy()
         if "rng" in args:
             args["rng"] = pr.rng.copy()
-        metrics_init(acc, pr.chi, pr.x_f)
+        metrics_init(acc, pr.chi, pr.x_f, pr.p[P_l])
         t0 = time.perf_counter()
         status = run_sampled(*[args[n] for n in names])
         dt = time.perf_counter() - t0

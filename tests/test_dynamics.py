@@ -400,7 +400,7 @@ def test_single_run_and_batch_give_bit_identical_accumulators(kick):
                                                       cfg.control_period)
     ACC = np.zeros((n, N_METRICS))
     for i in range(n):
-        metrics_init(ACC[i], rail.limit, rail.target)
+        metrics_init(ACC[i], rail.limit, rail.target, ENGINE_PLANTS[0][0].rope_length)
     STATUS = np.zeros((n, 3), dtype=np.int64)
     ideal = ideal_digital()
     ctrl.loops().run_sampled_batch(P, CP, Z, S0, cfg.control_period, cfg.substeps,
@@ -519,9 +519,12 @@ XF = 0.25
 DEG = math.pi / 180.0
 
 
-def feed(points, chi=CHI, x_f=XF):
+ROPE = 0.75  # binary-exact
+
+
+def feed(points, chi=CHI, x_f=XF, rope=ROPE):
     acc = np.zeros(N_METRICS)
-    metrics_init(acc, chi, x_f)
+    metrics_init(acc, chi, x_f, rope)
     for t, x, xd, th, F in points:
         metrics_update(acc, t, x, xd, th, F)
     return summarize(acc)
@@ -584,7 +587,7 @@ def test_no_violation_gives_none_not_inf_or_nan():
 
 def test_empty_accumulator_summarizes_to_none():
     acc = np.zeros(N_METRICS)
-    metrics_init(acc, CHI, XF)
+    metrics_init(acc, CHI, XF, ROPE)
     m = summarize(acc)
     assert m["violated"] is False
     assert all(v is None for k, v in m.items() if k != "violated")
@@ -627,6 +630,54 @@ def test_settling_requires_the_swing_band_too_and_none_if_it_ends_outside():
     m2 = feed([(i * dt, XF + e, 0.0, th * DEG, 0.0) for i, (e, th) in enumerate(seq2)])
     assert m2["settling_time"] is None
     assert m2["arrival_time"] == 0.0
+
+
+def test_payload_settling_uses_the_loads_position_not_the_trolleys():
+    """The load at x + l sin(theta) must be within 5 mm of x_f (and |theta| <= 0.5 deg)
+    to the end.  With theta = 0.4 deg the load sits l sin(theta) = 5.24 mm beside the
+    trolley: a trolley on the target does not settle the load, and a trolley 5 mm short
+    with the load swung over the target does."""
+    dt = 0.5
+    th = 0.4 * DEG
+    off = ROPE * math.sin(th)  # 5.236 mm
+    assert 5e-3 < off < 5.5e-3
+    # trolley exactly on target, load 5.24 mm beyond it: trolley settled, load not
+    m = feed([(i * dt, XF, 0.0, th, 0.0) for i in range(4)])
+    assert m["settling_time"] == 0.0
+    assert m["payload_settling_time"] is None
+    # trolley 0.5 mm beyond the 4 mm band short of the target, load swung to within 0.3 mm
+    x = XF - off + 3e-4
+    m = feed([(i * dt, x, 0.0, th, 0.0) for i in range(4)])
+    assert m["settling_time"] is None
+    assert m["payload_settling_time"] == 0.0
+    # the final stretch: leaving the band clears the candidate, re-entering restarts it
+    seq = [(XF, 0.0), (XF + 0.0051, 0.0), (XF + 0.0049, 0.0), (XF, 0.2 * DEG),
+           (XF, 0.6 * DEG), (XF, 0.0), (XF - 0.001, 0.0)]
+    m = feed([(i * dt, x, 0.0, t, 0.0) for i, (x, t) in enumerate(seq)])
+    assert m["payload_settling_time"] == 5 * dt
+    # the same band with l -> 0 is the trolley's own 5 mm band
+    m = feed([(i * dt, x, 0.0, t, 0.0) for i, (x, t) in enumerate(seq)], rope=0.0)
+    assert m["payload_settling_time"] == 5 * dt
+
+
+def test_payload_settles_after_the_trolley_in_a_closed_loop_run():
+    """On exp1 without friction PD settles the load within the horizon, and the compiled
+    accumulator's payload settling time equals the one recomputed from the recording."""
+    import antiswing as asw
+
+    r = asw.simulate_scenario("exp1", kind="pd", overrides={"simulation.t_final": 20.0, "friction.static": 0.0,
+                                                           "friction.quadratic": 0.0})
+    rope = r.scenario.plant.rope_length
+    tp = r.metrics["payload_settling_time"]
+    assert tp is not None
+    # the load at the end is over the target to far better than 5 mm
+    x, th = r.state[-1, 0], r.state[-1, 2]
+    assert abs(x + rope * math.sin(th) - r.rail.target) < 5e-3
+    # recomputed from the recording (an independent path over the same points)
+    load = r.state[:, 0] + rope * np.sin(r.state[:, 2])
+    inside = (np.abs(load - r.rail.target) <= 5e-3) & (np.abs(r.state[:, 2]) <= 0.5 * DEG)
+    last_out = np.flatnonzero(~inside)[-1]
+    assert tp == pytest.approx(r.time[last_out + 1], abs=1e-12)
 
 
 def test_force_energy_and_max_force_left_rectangles():

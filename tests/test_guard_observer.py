@@ -45,6 +45,7 @@ from antiswing.guard import (
     observer_error_bound,
 )
 from antiswing.metrics import M_G_FLAGS, N_METRICS, metrics_init
+from antiswing.params import P_l
 
 #: flags under which the observer's assumptions (ranges, swing bounds) hold
 OBS_FLAGS = 1 | 4 | 8
@@ -106,7 +107,7 @@ def _record_run(pr):
     t_out, s_out, f_out = np.zeros(n), np.zeros((n, 4)), np.zeros(n)
     dig = np.zeros((n, 6))
     acc = np.zeros(N_METRICS)
-    metrics_init(acc, pr.chi, pr.x_f)
+    metrics_init(acc, pr.chi, pr.x_f, pr.p[P_l])
     status = pr.law.loops().run_sampled(
         pr.p, pr.cp, pr.z0.copy(), pr.s0, pr.T, pr.substeps, pr.n_periods, pr.stop,
         pr.max_swing, pr.kick_period, pr.kick_rate, pr.dg, pr.rng.copy(), pr.gp, True, t_out,
@@ -121,7 +122,7 @@ def _replay(pr, t, dig):
     gp = pr.gp
     gw = np.zeros(N_GUARD_WORK)
     acc = np.zeros(N_METRICS)
-    metrics_init(acc, pr.chi, pr.x_f)
+    metrics_init(acc, pr.chi, pr.x_f, pr.p[P_l])
     n_s = int(gp[GP_NS])
     out = np.empty(len(t))
     bounds = np.empty((len(t), 2))

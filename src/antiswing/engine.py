@@ -56,6 +56,7 @@ from .params import (
     FrictionParams,
     InitialParams,
     ModelParams,
+    P_l,
     PlantParams,
     RailParams,
     SimulationSettings,
@@ -575,7 +576,7 @@ def run_packed(runs: list[PackedRun]) -> tuple[np.ndarray, np.ndarray]:
             KR[j, :nk] = runs[i].kick_rate
         acc = np.zeros((len(idx), N_METRICS))
         for j, i in enumerate(idx):
-            metrics_init(acc[j], runs[i].chi, runs[i].x_f)
+            metrics_init(acc[j], runs[i].chi, runs[i].x_f, runs[i].p[P_l])
         st = np.zeros((len(idx), 3), dtype=np.int64)
         # never more threads than samples: an idle OpenMP thread spinning against a busy
         # core made a one-sample batch 10x slower than the bare kernel
@@ -598,7 +599,7 @@ def _simulate_sampled(controller, plant, friction, rail, initial, settings, dist
     acc = np.zeros(N_METRICS)
     # the kernel's own source run by Python: the same numbers (constants written into the
     # array), without loading one more compiled function at start-up
-    metrics_init.py_func(acc, rail.limit, rail.target)
+    metrics_init.py_func(acc, rail.limit, rail.target, plant.rope_length)
     rows = n + 1 if record else 1
     names = controller.telemetry_names
     if controller.is_compiled():
@@ -829,7 +830,7 @@ def _simulate_continuous(controller, p, s0, plant, rail, settings, disturbances,
     kick_times = [d.time for d in dist if d.time < t_final]
     max_swing = math.radians(settings.max_swing_deg)
     acc = np.zeros(N_METRICS)
-    metrics_init(acc, rail.limit, rail.target)
+    metrics_init(acc, rail.limit, rail.target, plant.rope_length)
     t_l, y_l, f_l = [], [], []  # blocks of accepted points
     n_steps = 0
     status, reason, message = STATUS_OK, REASON_NONE, ""

@@ -389,6 +389,7 @@ class VectorCraneEnv(VectorEnv):
         """Draw crane i's episode (scenario values, then its noise seed: the scalar
         environment's order) and zero its loop state."""
         from .metrics import metrics_init
+        from .params import P_l
         from .rng import rng_state
         from .stepping import packed_external
 
@@ -417,7 +418,7 @@ class VectorCraneEnv(VectorEnv):
         self._EW[i] = 0.0
         self._Z[i] = 0.0
         self._CP[i] = 0.0
-        metrics_init(self._ACC[i], pr.chi, pr.x_f)
+        metrics_init(self._ACC[i], pr.chi, pr.x_f, pr.p[P_l])
 
     def _run(self) -> None:
         import numba

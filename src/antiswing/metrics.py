@@ -18,6 +18,11 @@ Definitions (chi the rail limit, x_f the target):
   from then on.
 * ``settling_time``: the start of the final stretch during which ``|x - x_f| <= 4 mm``
   and ``|theta| <= 0.5 deg`` hold at every fed point; None if the run ends outside.
+* ``payload_settling_time``: the start of the final stretch during which the payload's
+  horizontal position ``x + l sin(theta)`` (l the true rope length) is within 5 mm of x_f
+  and ``|theta| <= 0.5 deg`` at every fed point; None if the run ends outside.  The
+  trolley can settle while the load still sways around it, and the load can pass over the
+  target while the trolley is elsewhere: this is the time a crane operator sees.
 * ``force_energy``: integral of F^2 dt (left rectangles; in sampled mode sum F_k^2 T).
 """
 
@@ -31,6 +36,7 @@ from ._jit import kernel
 
 ARRIVAL_TOLERANCE = 4e-3  # [m]
 SWING_TOLERANCE_DEG = 0.5  # [deg]
+PAYLOAD_TOLERANCE = 5e-3  # [m], the payload's horizontal distance to the target
 
 M_CHI = 0
 M_XF = 1
@@ -61,12 +67,16 @@ M_G_INTERVENTIONS = 24
 M_G_FIRST = 25
 M_G_FAILSAFE = 26
 M_G_FLAGS = 27
+# the payload's settling (rope length of the true plant, start of the final stretch)
+M_ROPE = 28
+M_P_SETTLE = 29
 N_METRICS = 32
 
 
 @kernel
-def metrics_init(acc, chi, x_f):
-    """Reset ``acc`` for a run with rail limit ``chi`` [m] and target ``x_f`` [m]."""
+def metrics_init(acc, chi, x_f, rope_length):
+    """Reset ``acc`` for a run with rail limit ``chi`` [m], target ``x_f`` [m] and the true
+    plant's rope length [m] (for the payload's position)."""
     for i in range(acc.shape[0]):
         acc[i] = 0.0
     acc[M_CHI] = chi
@@ -77,6 +87,8 @@ def metrics_init(acc, chi, x_f):
     acc[M_CROSS_SPEED] = np.nan
     acc[M_ARRIVAL] = np.nan
     acc[M_SETTLE] = np.nan
+    acc[M_P_SETTLE] = np.nan
+    acc[M_ROPE] = rope_length
     acc[M_G_FIRST] = np.nan
     acc[M_G_FAILSAFE] = np.nan
     acc[M_POS_TOL] = ARRIVAL_TOLERANCE
@@ -121,6 +133,12 @@ def metrics_update(acc, t, x, xdot, theta, force):
             acc[M_SETTLE] = t
     else:
         acc[M_SETTLE] = np.nan
+    e_load = abs(x + acc[M_ROPE] * math.sin(theta) - acc[M_XF])
+    if e_load <= PAYLOAD_TOLERANCE and ath <= acc[M_TH_TOL]:
+        if math.isnan(acc[M_P_SETTLE]):
+            acc[M_P_SETTLE] = t
+    else:
+        acc[M_P_SETTLE] = np.nan
     af = abs(force)
     if af > acc[M_MAX_ABS_F]:
         acc[M_MAX_ABS_F] = af
@@ -133,7 +151,7 @@ METRIC_KEYS = (
     "max_x", "min_x", "max_abs_x", "upper_margin", "lower_margin", "violated",
     "time_outside", "first_crossing_time", "worst_excursion", "crossing_speed",
     "max_abs_theta_deg", "arrival_time", "residual_swing_deg", "final_error",
-    "settling_time", "max_abs_force", "force_energy",
+    "settling_time", "payload_settling_time", "max_abs_force", "force_energy",
     "guard_interventions", "guard_first_intervention", "guard_failsafe_time",
     "guard_assumptions_ok", "guard_violations",
 )
@@ -191,6 +209,7 @@ def summarize(acc: np.ndarray) -> dict:
         "residual_swing_deg": _opt(math.degrees(acc[M_RESIDUAL])) if arrived else None,
         "final_error": _opt(acc[M_FINAL_X] - acc[M_XF]),
         "settling_time": _opt(acc[M_SETTLE]),
+        "payload_settling_time": _opt(acc[M_P_SETTLE]),
         "max_abs_force": _opt(acc[M_MAX_ABS_F]),
         "force_energy": _opt(acc[M_F2]),
         **_guard_summary(acc),

@@ -48,6 +48,7 @@ from .loop import (
     external_work_size,
 )
 from .metrics import M_G_INTERVENTIONS, M_VIOLATED, N_METRICS, metrics_init, summarize
+from .params import P_l
 from .rng import rng_state
 from .status import REASON_TEXT, STATUS_NAMES
 
@@ -244,7 +245,7 @@ class Crane:
         self._ew[:] = 0.0
         self._z[:] = 0.0
         self._cp[0] = 0.0
-        metrics_init(self._acc, pr.chi, pr.x_f)
+        metrics_init(self._acc, pr.chi, pr.x_f, pr.p[P_l])
         self._started = True
         self._bind()
         self._call()
