@@ -154,3 +154,90 @@ def test_a_force_bound_penalises_a_candidate_that_asks_more():
     assert loose.max_force == pytest.approx(6.0, rel=1e-12)
     assert loose.penalised == loose.objective
     assert tight.penalised == pytest.approx(tight.objective + 10.0 * (1.0 + 1.0), rel=1e-12)
+
+
+def test_min_samples_for_rate_is_the_wilson_boundary():
+    """0 violations in n runs shows a rate P when the Wilson 95 % upper bound
+    z^2 / (n + z^2) <= P: n is the first such, n - 1 is not."""
+    from antiswing.stats import wilson_interval
+    from antiswing.tune import min_samples_for_rate
+
+    for rate, expected in ((0.5, 4), (0.1, 35), (0.05, 73), (0.01, 381)):
+        n = min_samples_for_rate(rate)
+        assert n == expected  # ceil(3.8415 (1 - P) / P)
+        assert wilson_interval(0, n)[1] <= rate < wilson_interval(0, n - 1)[1]
+
+
+def test_a_violation_bound_is_judged_by_its_wilson_upper_bound():
+    """With k of n runs off the rail (0 < k < n), a bound P above the Wilson upper bound of
+    k/n is met (no penalty), one below it is penalised by its relative excess, and the
+    default (no violation at all) by the violating fraction."""
+    from antiswing.campaign import build_spec, make_design
+    from antiswing.stats import wilson_interval
+    from antiswing.tune import CampaignObjective
+
+    spec = build_spec("exp1", n=8, controllers="pd", t_final=3.0,
+                      vary=["plant.payload_mass=0.5:3"], overrides={"friction.static": 0.0})
+    design = make_design(spec)
+    gains = {"k_p": 10.0, "k_d": 12.5}  # on the edge: the heavy payloads overshoot the rail
+    zero = CampaignObjective(spec.base, "pd", "pd", spec, design)(gains)
+    k, n = zero.violations, zero.n
+    assert 0 < k < n, "the case needs some but not all runs off the rail"
+    upper = wilson_interval(k, n)[1]
+    assert zero.violation_upper == upper
+    assert zero.penalised == pytest.approx(zero.objective + 30.0 * (1.0 + k / n), rel=1e-12)
+    above = CampaignObjective(spec.base, "pd", "pd", spec, design,
+                              max_violation_rate=min(0.99, upper + 0.01))(gains)
+    assert above.penalised == above.objective == zero.objective
+    p = upper - 0.05
+    below = CampaignObjective(spec.base, "pd", "pd", spec, design,
+                              max_violation_rate=p)(gains)
+    assert below.penalised == pytest.approx(
+        below.objective + 30.0 * (1.0 + (upper - p) / p), rel=1e-12)
+
+
+def test_a_run_that_diverges_off_the_rail_counts_once():
+    """A violation count never exceeds the number of runs (a run that leaves the rail and
+    then diverges is one violating run)."""
+    from antiswing.campaign import build_spec, make_design
+    from antiswing.tune import CampaignObjective
+
+    spec = build_spec("exp1", n=8, controllers="pd", t_final=3.0,
+                      vary=["plant.payload_mass=0.5:3"], overrides={"friction.static": 0.0})
+    ev = CampaignObjective(spec.base, "pd", "pd", spec, make_design(spec))(
+        {"k_p": 1000.0, "k_d": 2.0})
+    assert ev.violations == ev.n == 8
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--max-violation-rate", "0.01", "--n", "64"],
+     "--max-violation-rate = 0.01: --n = 64 samples cannot show it (0 violations in 64 runs "
+     "has a Wilson 95 % upper bound of 5.66 %); use --n >= 381"),
+    (["--max-violation-rate", "0.1", "--n", "40", "--validation-n", "20"],
+     "--max-violation-rate = 0.1: --validation-n = 20 samples cannot show it"),
+    (["--max-violation-rate", "1.5"],
+     "--max-violation-rate = 1.5: must be a number in (0, 1)"),
+    (["--max-violation-rate", "0"], "--max-violation-rate = '0': must be finite and > 0"),
+])
+def test_bad_violation_bound_is_one_line_exit_2(tmp_path, capsys, args, message):
+    code = main(["tune", "exp1", "--controller", "pd", "--out", str(tmp_path / "t"), *args])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert message in err
+    assert os.listdir(tmp_path) == []
+
+
+def test_a_tuning_under_a_violation_bound_reports_it(tmp_path):
+    """The report states the bound, and whether the validation campaign shows it."""
+    from antiswing.stats import wilson_interval
+
+    r = run_tune("exp1", "pd", tmp_path / "v", seed=3, progress=False,
+                 max_violation_rate=0.5, **SMALL)
+    assert r["constraints"]["max_violation_rate"] == 0.5
+    assert r["constraints"]["rail_violations"] is None
+    for e in (r["validation"]["default"], r["validation"]["tuned"]):
+        up = wilson_interval(e["violations"], e["n"])[1]
+        assert e["violation_bound_shown"] == (up <= 0.5)
+    md = (tmp_path / "v" / "tune.md").read_text()
+    assert "violation rate <= 50 % (its Wilson 95 % upper bound)" in md

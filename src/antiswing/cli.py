@@ -523,6 +523,11 @@ def build_parser() -> argparse.ArgumentParser:
     tu.add_argument("--max-force", type=_positive_float("--max-force"), metavar="N",
                     help="constraint on the campaign's peak applied force [N]; default: none "
                     "(the drive's own limit still applies)")
+    tu.add_argument("--max-violation-rate", type=_positive_float("--max-violation-rate"),
+                    metavar="P",
+                    help="allow rail violations at a rate P in (0, 1), shown by the Wilson "
+                    "95 %% upper bound over the tuning campaign (needs --n and --validation-n "
+                    ">= 3.84 (1 - P) / P); default: no violation at all")
     tu.add_argument("--validation-n", type=int, default=200, metavar="N",
                     help="samples of the held-out validation campaign (fresh design and "
                     "seeds); default: %(default)s")

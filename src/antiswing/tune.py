@@ -11,8 +11,12 @@ drive?  This module answers it with the campaign engine:
   (the start of the final stretch within 4 mm of x_f; a run that never settles counts as
   the horizon t_final times ``1 + |x(T) - x_f| / p_d``: censored, with a slope
   that leads the search towards settling, and counted in the report);
-* **constraints**: no rail violation in the campaign, and optionally peak-swing and
-  peak-force bounds;
+* **constraints**: no rail violation in the campaign (default), or a stated violation
+  bound P (``max_violation_rate``): the Wilson 95 % upper bound of the campaign's
+  violation rate must be <= P, so the bound is *shown* by the samples, not only met by
+  their count (with 0 violations in n runs the upper bound is about 3.84 / (n + 3.84),
+  so P needs n >= 3.84 (1 - P) / P samples: 380 for 1 %, refused up front with fewer);
+  and optionally peak-swing and peak-force bounds;
   a candidate that breaks them is penalised by ``t_final x 10 x (violating fraction +
   relative swing and force excess)`` above any feasible one, and a candidate the gains model refuses
   (outside a gain's bounds, or a combination the controller refuses) by ``20 t_final``;
@@ -110,6 +114,13 @@ class Evaluation:
     valid: bool
     note: str = ""
 
+    @property
+    def violation_upper(self) -> float:
+        """Wilson 95 % upper bound of the violation rate on this evaluation's samples."""
+        from .stats import wilson_interval
+
+        return wilson_interval(self.violations, self.n)[1] if self.n else math.nan
+
 
 class CampaignObjective:
     """Evaluate gain vectors of one controller on one fixed design (common random numbers).
@@ -127,11 +138,17 @@ class CampaignObjective:
         Peak-swing bound of the constraint [deg].
     quantile : float
         Quantile of the settling time that is minimised (0.9).
+    max_force : float, optional
+        Peak-force bound of the constraint [N].
+    max_violation_rate : float, optional
+        Violation bound P: feasible when the Wilson 95 % upper bound of the violation rate
+        is <= P; None (default): no violation at all.
     """
 
     def __init__(self, base, controller: str, label: str, spec, design,
                  max_swing_deg: float | None = None, quantile: float = 0.9,
-                 max_force: float | None = None) -> None:
+                 max_force: float | None = None,
+                 max_violation_rate: float | None = None) -> None:
         self.base = base
         self.controller = controller
         self.label = label
@@ -139,6 +156,7 @@ class CampaignObjective:
         self.design = design
         self.max_swing_deg = max_swing_deg
         self.max_force = max_force
+        self.max_violation_rate = max_violation_rate
         self.quantile = quantile
         self.t_final = float(base.simulation.t_final)
         self.distance = float(base.rail.distance)
@@ -178,12 +196,20 @@ class CampaignObjective:
                                                 / self.distance)
                            for m in ms])
         unsettled = int(sum(m["settling_time"] is None for m in ms))
-        diverged = int(np.sum(status[:, 0] != 0))
-        violations = int(sum(bool(m["violated"]) for m in ms)) + diverged
+        # a run that left the rail or diverged (which may also have left it) counts once
+        violations = int(sum(bool(m["violated"]) or int(st[0]) != 0
+                             for m, st in zip(ms, status, strict=True)))
         swing = max((m["max_abs_theta_deg"] or 0.0) for m in ms)
         force = max((m["max_abs_force"] or 0.0) for m in ms)
         obj = float(np.quantile(settle, self.quantile))
-        excess = violations / len(ms)
+        if self.max_violation_rate is None:
+            excess = violations / len(ms)
+        else:
+            from .stats import wilson_interval
+
+            upper = wilson_interval(violations, len(ms))[1]
+            p = self.max_violation_rate
+            excess = (upper - p) / p if upper > p else 0.0
         if self.max_swing_deg is not None and swing > self.max_swing_deg:
             excess += (swing - self.max_swing_deg) / self.max_swing_deg
         if self.max_force is not None and force > self.max_force:
@@ -203,7 +229,7 @@ def _spec_for(scenario, controller, n, vary, seed, overrides, t_final):
 
 def run_tune(scenario, controller: str, out, *, vary=(), n: int = 64, budget: int = 60,
              gains=None, max_swing_deg: float | None = None, max_force: float | None = None,
-             validation_n: int = 200,
+             max_violation_rate: float | None = None, validation_n: int = 200,
              seed: int = 0, overrides: dict | None = None, t_final: float | None = None,
              range_factor: float = DEFAULT_RANGE, overwrite: bool = False,
              progress: bool = True) -> dict:
@@ -230,6 +256,11 @@ def run_tune(scenario, controller: str, out, *, vary=(), n: int = 64, budget: in
     max_force : float, optional
         Constraint on the campaign's peak applied force [N] (below the drive's limit: a
         bound on what the tuned law asks of the drive).
+    max_violation_rate : float, optional
+        Violation bound P in (0, 1): the Wilson 95 % upper bound of the violation rate on
+        the tuning design must be <= P (and the report says whether the validation
+        campaign shows it too).  Default: no violation at all.  ``n`` and
+        ``validation_n`` must be large enough for 0 violations to show P.
     validation_n : int
         Samples of the held-out validation campaign (fresh design and seeds).
     seed : int
@@ -262,6 +293,22 @@ def run_tune(scenario, controller: str, out, *, vary=(), n: int = 64, budget: in
         raise InputError(f"--max-swing-deg = {max_swing_deg!r}: must be finite and > 0")
     if max_force is not None and not (math.isfinite(max_force) and max_force > 0):
         raise InputError(f"--max-force = {max_force!r}: must be finite and > 0")
+    if max_violation_rate is not None:
+        P = max_violation_rate
+        if isinstance(P, bool) or not isinstance(P, (int, float)) or not (
+                math.isfinite(P) and 0.0 < P < 1.0):
+            raise InputError(f"--max-violation-rate = {short_repr(P)}: must be a number in "
+                             "(0, 1) (a rate, e.g. 0.01 for 1 %)")
+        need = min_samples_for_rate(P)
+        for name, value in (("--n", n), ("--validation-n", validation_n)):
+            if value < need:
+                from .stats import wilson_interval
+
+                up = wilson_interval(0, value)[1]
+                raise InputError(
+                    f"--max-violation-rate = {P:g}: {name} = {value} samples cannot show it "
+                    f"(0 violations in {value} runs has a Wilson 95 % upper bound of "
+                    f"{100 * up:.2f} %); use {name} >= {need}")
     target = check_target(out, "--out", owned=OWNED, overwrite=overwrite)
     spec, design = _spec_for(scenario, controller, n, list(vary), seed, overrides, t_final)
     label = spec.controllers[0]
@@ -283,7 +330,7 @@ def run_tune(scenario, controller: str, out, *, vary=(), n: int = 64, budget: in
     validate_samples(v_spec, v_design)
 
     objective = CampaignObjective(base, ref, label, spec, design, max_swing_deg,
-                                  max_force=max_force)
+                                  max_force=max_force, max_violation_rate=max_violation_rate)
     half = math.log(range_factor)
     lo_u, hi_u = [], []
     for g in chosen:
@@ -340,13 +387,13 @@ def run_tune(scenario, controller: str, out, *, vary=(), n: int = 64, budget: in
         sens[g.name] = row
     # held-out validation on a fresh design and fresh seeds
     v_obj = CampaignObjective(v_spec.base, ref, label, v_spec, v_design, max_swing_deg,
-                              max_force=max_force)
+                              max_force=max_force, max_violation_rate=max_violation_rate)
     v_default = v_obj(g0)
     v_tuned = v_obj(best.gains)
 
     report = _report(scenario, label, ref, chosen, g0, start, best, history, sens,
                      v_default, v_tuned, n, validation_n, budget, seed, vary, max_swing_deg,
-                     objective, tune_s, base, max_force)
+                     objective, tune_s, base, max_force, max_violation_rate)
     tuned = base.with_overrides({f"controller.{label}.{k}": v for k, v in best.gains.items()})
     if ref == label and isinstance(ref, str):
         tuned = tuned.with_overrides({"controller.kind": ref})
@@ -423,20 +470,23 @@ def _ev_json(ev: Evaluation) -> dict[str, Any]:
 
 def _report(scenario, label, ref, chosen, g0, start, best, history, sens, v_default,
             v_tuned, n, validation_n, budget, seed, vary, max_swing_deg, objective, tune_s,
-            base, max_force=None) -> dict:
+            base, max_force=None, max_violation_rate=None) -> dict:
     from .stats import wilson_interval
 
     def val(ev):
         d = _ev_json(ev)
         d["violation_ci95"] = list(wilson_interval(ev.violations, ev.n))
+        d["violation_bound_shown"] = (ev.violations == 0 if max_violation_rate is None
+                                      else d["violation_ci95"][1] <= max_violation_rate)
         return d
 
     return {
         "scenario": str(scenario), "controller": label, "reference": ref,
         "objective": "p90 of the settling time [s] (an unsettled run counts as t_final "
                      "(1 + |final error| / p_d))",
-        "constraints": {"rail_violations": 0, "max_swing_deg": max_swing_deg,
-                        "max_force": max_force},
+        "constraints": {"rail_violations": 0 if max_violation_rate is None else None,
+                        "max_violation_rate": max_violation_rate,
+                        "max_swing_deg": max_swing_deg, "max_force": max_force},
         "t_final": float(base.simulation.t_final), "samples": n, "budget": budget,
         "evaluations": len(history), "seed": seed, "vary": list(vary),
         "gains": [{"name": g.name, "default": g0[g.name], "lower": g.lower,
@@ -456,7 +506,10 @@ def tune_markdown(r: dict) -> str:
     b, s = r["best"], r["start"]
     v = r["validation"]
     lines = [f"# Tuning {r['controller']} on {r['scenario']}", "",
-             f"Objective: {r['objective']}; constraint: no rail violation"
+             f"Objective: {r['objective']}; constraint: "
+             + ("no rail violation" if not r["constraints"].get("max_violation_rate") else
+                "violation rate <= {:g} % (its Wilson 95 % upper bound)".format(
+                    100 * r["constraints"]["max_violation_rate"]))
              + (f", peak swing <= {r['constraints']['max_swing_deg']:g} deg"
                 if r["constraints"]["max_swing_deg"] else "")
              + (f", peak force <= {r['constraints']['max_force']:g} N"
@@ -477,6 +530,13 @@ def tune_markdown(r: dict) -> str:
                                                  if ci else "")
         lines.append(f"| {name} | {_fmt(e['objective'])} | {viol} | {e['unsettled']} | "
                      f"{_fmt(e['max_swing_deg'])} | {_fmt(e['max_force'])} |")
+    shown = v["tuned"].get("violation_bound_shown")
+    if shown is not None:
+        lines += ["", "Rail constraint on the held-out validation campaign (tuned gains): "
+                  + ("shown" if shown else "**not shown**")
+                  + (" (no violation)" if not r["constraints"].get("max_violation_rate")
+                     else " (Wilson 95 % upper bound of the violation rate <= the bound)")
+                  + "."]
     lines += ["", "Sensitivity (tuning design, one gain at a time):", "",
               "| gain | -20 % | +20 % |", "|---|---|---|"]
     for name, row in r["sensitivity"].items():
@@ -487,6 +547,20 @@ def tune_markdown(r: dict) -> str:
                  for c in row.values()]
         lines.append(f"| {name} | {cells[0]} | {cells[1]} |")
     return "\n".join(lines) + "\n"
+
+
+def min_samples_for_rate(rate: float) -> int:
+    """Fewest samples n for which 0 violations in n runs shows a violation rate <= ``rate``:
+    the Wilson 95 % upper bound of 0/n, ``z^2 / (n + z^2)``, is <= rate."""
+    from .stats import wilson_interval
+
+    z2 = 1.959963984540054 ** 2
+    n = max(1, math.ceil(z2 * (1.0 - rate) / rate))
+    while wilson_interval(0, n)[1] > rate:  # rounding at the boundary
+        n += 1
+    while n > 1 and wilson_interval(0, n - 1)[1] <= rate:
+        n -= 1
+    return n
 
 
 def _progress(enabled: bool, total: int):
@@ -539,6 +613,7 @@ def tune_cli(args) -> int:
                       gains=[g.strip() for g in args.gains.split(",")] if args.gains
                       else None,
                       max_swing_deg=args.max_swing_deg, max_force=args.max_force,
+                      max_violation_rate=args.max_violation_rate,
                       validation_n=args.validation_n,
                       seed=args.seed or 0, overrides=overrides,
                       t_final=args.t_final, range_factor=args.range,
