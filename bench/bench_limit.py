@@ -703,7 +703,8 @@ def census(lat: dict, t_final: float | None = None) -> dict:
     run_sampled = pr.law.loops().run_sampled
     names = list(inspect.signature(run_sampled.py_func).parameters)
     acc0 = np.zeros(N_METRICS)
-    metrics_init(acc0, pr.chi, pr.x_f, pr.p[P_l])
+    metrics_init(acc0, pr.chi, pr.x_f, pr.p[P_l], pr.release, pr.quiet,
+                     pr.sway_band)
     floats = {"p", "cp", "dg", "gp"}
     args = []
     for n in names:

@@ -112,7 +112,8 @@ def direct_kernel_call(pr, record: bool, acc: np.ndarray):
         args["z"] = pr.z0.copy()
         if "rng" in args:
             args["rng"] = pr.rng.copy()
-        metrics_init(acc, pr.chi, pr.x_f, pr.p[P_l])
+        metrics_init(acc, pr.chi, pr.x_f, pr.p[P_l], pr.release, pr.quiet,
+                     pr.sway_band)
         t0 = time.perf_counter()
         status = run_sampled(*[args[n] for n in names])
         dt = time.perf_counter() - t0

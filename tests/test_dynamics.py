@@ -400,7 +400,8 @@ def test_single_run_and_batch_give_bit_identical_accumulators(kick):
                                                       cfg.control_period)
     ACC = np.zeros((n, N_METRICS))
     for i in range(n):
-        metrics_init(ACC[i], rail.limit, rail.target, ENGINE_PLANTS[0][0].rope_length)
+        metrics_init(ACC[i], rail.limit, rail.target, ENGINE_PLANTS[0][0].rope_length,
+                     math.nan, math.nan, 5e-3)
     STATUS = np.zeros((n, 3), dtype=np.int64)
     ideal = ideal_digital()
     ctrl.loops().run_sampled_batch(P, CP, Z, S0, cfg.control_period, cfg.substeps,
@@ -522,9 +523,9 @@ DEG = math.pi / 180.0
 ROPE = 0.75  # binary-exact
 
 
-def feed(points, chi=CHI, x_f=XF, rope=ROPE):
+def feed(points, chi=CHI, x_f=XF, rope=ROPE, release=math.nan, quiet=math.nan, band=5e-3):
     acc = np.zeros(N_METRICS)
-    metrics_init(acc, chi, x_f, rope)
+    metrics_init(acc, chi, x_f, rope, release, quiet, band)
     for t, x, xd, th, F in points:
         metrics_update(acc, t, x, xd, th, F)
     return summarize(acc)
@@ -587,7 +588,7 @@ def test_no_violation_gives_none_not_inf_or_nan():
 
 def test_empty_accumulator_summarizes_to_none():
     acc = np.zeros(N_METRICS)
-    metrics_init(acc, CHI, XF, ROPE)
+    metrics_init(acc, CHI, XF, ROPE, math.nan, math.nan, 5e-3)
     m = summarize(acc)
     assert m["violated"] is False
     assert all(v is None for k, v in m.items() if k != "violated")

@@ -438,7 +438,8 @@ def test_guard_works_for_a_python_controller():
     n = pr.n_periods + 1
     t_out, s_out, f_out = np.zeros(n), np.zeros((n, 4)), np.zeros(n)
     acc = np.zeros(N_METRICS)
-    metrics_init(acc, pr.chi, pr.x_f, pr.p[P_l])
+    metrics_init(acc, pr.chi, pr.x_f, pr.p[P_l], pr.release, pr.quiet,
+                     pr.sway_band)
     status = pr.law.loops().run_sampled(
         pr.p, pr.cp, pr.z0.copy(), pr.s0, pr.T, pr.substeps, pr.n_periods, pr.stop,
         pr.max_swing, pr.kick_period, pr.kick_rate, pr.dg, pr.rng.copy(), pr.gp, True, t_out,

@@ -107,7 +107,8 @@ def _record_run(pr):
     t_out, s_out, f_out = np.zeros(n), np.zeros((n, 4)), np.zeros(n)
     dig = np.zeros((n, 6))
     acc = np.zeros(N_METRICS)
-    metrics_init(acc, pr.chi, pr.x_f, pr.p[P_l])
+    metrics_init(acc, pr.chi, pr.x_f, pr.p[P_l], pr.release, pr.quiet,
+                     pr.sway_band)
     status = pr.law.loops().run_sampled(
         pr.p, pr.cp, pr.z0.copy(), pr.s0, pr.T, pr.substeps, pr.n_periods, pr.stop,
         pr.max_swing, pr.kick_period, pr.kick_rate, pr.dg, pr.rng.copy(), pr.gp, True, t_out,
@@ -122,7 +123,8 @@ def _replay(pr, t, dig):
     gp = pr.gp
     gw = np.zeros(N_GUARD_WORK)
     acc = np.zeros(N_METRICS)
-    metrics_init(acc, pr.chi, pr.x_f, pr.p[P_l])
+    metrics_init(acc, pr.chi, pr.x_f, pr.p[P_l], pr.release, pr.quiet,
+                     pr.sway_band)
     n_s = int(gp[GP_NS])
     out = np.empty(len(t))
     bounds = np.empty((len(t), 2))

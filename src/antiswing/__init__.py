@@ -43,6 +43,7 @@ _LAZY = {
     "CTX_SMOOTHING": ".controllers.compiled",
     "N_CTX": ".controllers.compiled",
     "resolve_controller": ".laws", "OpenLoopController": ".controllers.open_loop",
+    "OperatorController": ".controllers.operator",
     "Crane": ".stepping",
 }
 
@@ -53,6 +54,7 @@ __all__ = [
         "CTX_ROPE_LENGTH", "CTX_GRAVITY", "CTX_PIVOT_DAMPING", "CTX_SMOOTHING", "N_CTX"),
     "Disturbance", "FrictionParams", "InitialParams", "InputError", "ModelParams",
     "OpenLoopController",
+    "OperatorController",
     "PDController", "PlantParams", "RailParams", "SMCController", "Scenario",
     "SimulationResult", "SimulationSettings", "as_nlsys", "bundled_scenarios",
     "closed_loop_eigenvalues", "linearize", "load_scenario", "lqr_gains", "plot",

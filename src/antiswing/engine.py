@@ -501,12 +501,25 @@ class PackedRun:
     dg: np.ndarray
     rng: np.ndarray
     gp: np.ndarray
+    #: The operator's release time [s] (NaN: not an operator run) and sway band [m], for
+    #: the accumulator's after-release metrics.
+    release: float = math.nan
+    quiet: float = math.nan
+    sway_band: float = 5e-3
 
     @property
     def group_key(self) -> tuple:
         """Runs with the same key can share one batch call."""
         return (self.law, self.cp.shape[0], self.T, self.substeps, self.n_periods, self.max_swing,
                 self.z0.shape[0])
+
+
+def release_of(controller) -> dict:
+    """The operator mode's release time [s], the time its command is at rest [s] and its
+    sway band [m] for the accumulator (NaN and the default band for other controllers)."""
+    return {"release": float(getattr(controller, "release_time", math.nan)),
+            "quiet": float(getattr(controller, "quiet_time", math.nan)),
+            "sway_band": float(getattr(controller, "sway_band", 5e-3))}
 
 
 def pack_run(controller: Controller, plant: PlantParams, friction: FrictionParams,
@@ -538,7 +551,8 @@ def pack_run(controller: Controller, plant: PlantParams, friction: FrictionParam
         kick_rate=kick_rate, chi=rail.limit, x_f=rail.target,
         dg=pack_digital(drive or DriveParams(), sensors or SensorParams(),
                         timing or TimingParams(), T),
-        rng=rng_state(settings.seed), gp=guard_off() if guard is None else guard)
+        rng=rng_state(settings.seed), gp=guard_off() if guard is None else guard,
+        **release_of(controller))
 
 
 def run_packed(runs: list[PackedRun]) -> tuple[np.ndarray, np.ndarray]:
@@ -576,7 +590,8 @@ def run_packed(runs: list[PackedRun]) -> tuple[np.ndarray, np.ndarray]:
             KR[j, :nk] = runs[i].kick_rate
         acc = np.zeros((len(idx), N_METRICS))
         for j, i in enumerate(idx):
-            metrics_init(acc[j], runs[i].chi, runs[i].x_f, runs[i].p[P_l])
+            metrics_init(acc[j], runs[i].chi, runs[i].x_f, runs[i].p[P_l], runs[i].release,
+                         runs[i].quiet, runs[i].sway_band)
         st = np.zeros((len(idx), 3), dtype=np.int64)
         # never more threads than samples: an idle OpenMP thread spinning against a busy
         # core made a one-sample batch 10x slower than the bare kernel
@@ -599,7 +614,8 @@ def _simulate_sampled(controller, plant, friction, rail, initial, settings, dist
     acc = np.zeros(N_METRICS)
     # the kernel's own source run by Python: the same numbers (constants written into the
     # array), without loading one more compiled function at start-up
-    metrics_init.py_func(acc, rail.limit, rail.target, plant.rope_length)
+    metrics_init.py_func(acc, rail.limit, rail.target, plant.rope_length,
+                         *release_of(controller).values())
     rows = n + 1 if record else 1
     names = controller.telemetry_names
     if controller.is_compiled():
@@ -830,7 +846,8 @@ def _simulate_continuous(controller, p, s0, plant, rail, settings, disturbances,
     kick_times = [d.time for d in dist if d.time < t_final]
     max_swing = math.radians(settings.max_swing_deg)
     acc = np.zeros(N_METRICS)
-    metrics_init(acc, rail.limit, rail.target, plant.rope_length)
+    metrics_init(acc, rail.limit, rail.target, plant.rope_length,
+                 *release_of(controller).values())
     t_l, y_l, f_l = [], [], []  # blocks of accepted points
     n_steps = 0
     status, reason, message = STATUS_OK, REASON_NONE, ""

@@ -418,7 +418,8 @@ class VectorCraneEnv(VectorEnv):
         self._EW[i] = 0.0
         self._Z[i] = 0.0
         self._CP[i] = 0.0
-        metrics_init(self._ACC[i], pr.chi, pr.x_f, pr.p[P_l])
+        metrics_init(self._ACC[i], pr.chi, pr.x_f, pr.p[P_l], pr.release, pr.quiet,
+                     pr.sway_band)
 
     def _run(self) -> None:
         import numba

@@ -23,6 +23,13 @@ Definitions (chi the rail limit, x_f the target):
   and ``|theta| <= 0.5 deg`` at every fed point; None if the run ends outside.  The
   trolley can settle while the load still sways around it, and the load can pass over the
   target while the trolley is elsewhere: this is the time a crane operator sees.
+* after a release time t_r (the operator mode: the stick back at zero; NaN otherwise,
+  and then these are None): ``residual_sway_mm``, the largest sway of the load
+  ``|l sin(theta)|`` [mm] once the command has come to rest (t >= t_q, the release plus
+  the input shaper's length: before it the shaped stop is still under way);
+  ``sway_settling_after_release``, the time from t_r to the start of the final stretch
+  (t >= t_r) during which ``|l sin(theta)|`` <= the sway band (default 5 mm) at every fed
+  point [s], None if the run ends outside.
 * ``force_energy``: integral of F^2 dt (left rectangles; in sampled mode sum F_k^2 T).
 """
 
@@ -70,13 +77,21 @@ M_G_FLAGS = 27
 # the payload's settling (rope length of the true plant, start of the final stretch)
 M_ROPE = 28
 M_P_SETTLE = 29
-N_METRICS = 32
+# the operator mode: release time, sway band, largest sway once the command is at rest,
+# start of the final stretch in the band (NaN release: not an operator run)
+M_RELEASE = 30
+M_BAND = 31
+M_SWAY_MAX = 32
+M_SWAY_SETTLE = 33
+M_QUIET = 34
+N_METRICS = 36
 
 
 @kernel
-def metrics_init(acc, chi, x_f, rope_length):
-    """Reset ``acc`` for a run with rail limit ``chi`` [m], target ``x_f`` [m] and the true
-    plant's rope length [m] (for the payload's position)."""
+def metrics_init(acc, chi, x_f, rope_length, release_time, quiet_time, sway_band):
+    """Reset ``acc`` for a run with rail limit ``chi`` [m], target ``x_f`` [m], the true
+    plant's rope length [m] (for the payload's position), and the operator's release
+    time [s] (NaN: none), the time its command is at rest [s] and its sway band [m]."""
     for i in range(acc.shape[0]):
         acc[i] = 0.0
     acc[M_CHI] = chi
@@ -89,6 +104,10 @@ def metrics_init(acc, chi, x_f, rope_length):
     acc[M_SETTLE] = np.nan
     acc[M_P_SETTLE] = np.nan
     acc[M_ROPE] = rope_length
+    acc[M_RELEASE] = release_time
+    acc[M_BAND] = sway_band
+    acc[M_QUIET] = quiet_time
+    acc[M_SWAY_SETTLE] = np.nan
     acc[M_G_FIRST] = np.nan
     acc[M_G_FAILSAFE] = np.nan
     acc[M_POS_TOL] = ARRIVAL_TOLERANCE
@@ -139,6 +158,15 @@ def metrics_update(acc, t, x, xdot, theta, force):
             acc[M_P_SETTLE] = t
     else:
         acc[M_P_SETTLE] = np.nan
+    if t >= acc[M_RELEASE]:  # False for a NaN release: not an operator run
+        sway = abs(acc[M_ROPE] * math.sin(theta))
+        if t >= acc[M_QUIET] and sway > acc[M_SWAY_MAX]:
+            acc[M_SWAY_MAX] = sway
+        if sway <= acc[M_BAND]:
+            if math.isnan(acc[M_SWAY_SETTLE]):
+                acc[M_SWAY_SETTLE] = t
+        else:
+            acc[M_SWAY_SETTLE] = np.nan
     af = abs(force)
     if af > acc[M_MAX_ABS_F]:
         acc[M_MAX_ABS_F] = af
@@ -152,6 +180,7 @@ METRIC_KEYS = (
     "time_outside", "first_crossing_time", "worst_excursion", "crossing_speed",
     "max_abs_theta_deg", "arrival_time", "residual_swing_deg", "final_error",
     "settling_time", "payload_settling_time", "max_abs_force", "force_energy",
+    "release_time", "residual_sway_mm", "sway_settling_after_release",
     "guard_interventions", "guard_first_intervention", "guard_failsafe_time",
     "guard_assumptions_ok", "guard_violations",
 )
@@ -188,6 +217,7 @@ def summarize(acc: np.ndarray) -> dict:
     """Metrics dict from an accumulator; a quantity that does not exist is ``None``."""
     if acc[M_COUNT] == 0:
         out = {k: (False if k == "violated" else None) for k in METRIC_KEYS}
+        out["release_time"] = _opt(acc[M_RELEASE])
         out.update(_guard_summary(acc))
         return out
     chi = float(acc[M_CHI])
@@ -212,8 +242,21 @@ def summarize(acc: np.ndarray) -> dict:
         "payload_settling_time": _opt(acc[M_P_SETTLE]),
         "max_abs_force": _opt(acc[M_MAX_ABS_F]),
         "force_energy": _opt(acc[M_F2]),
+        **_release_summary(acc),
         **_guard_summary(acc),
     }
+
+
+def _release_summary(acc: np.ndarray) -> dict:
+    t_r = float(acc[M_RELEASE])
+    if math.isnan(t_r) or acc[M_FINAL_T] < t_r:
+        return {"release_time": _opt(t_r), "residual_sway_mm": None,
+                "sway_settling_after_release": None}
+    settle = float(acc[M_SWAY_SETTLE])
+    quiet = acc[M_FINAL_T] >= acc[M_QUIET]
+    return {"release_time": t_r,
+            "residual_sway_mm": 1e3 * float(acc[M_SWAY_MAX]) if quiet else None,
+            "sway_settling_after_release": _opt(settle - t_r)}
 
 
 def _guard_summary(acc: np.ndarray) -> dict:

@@ -36,6 +36,7 @@ from .controllers import CONTROLLERS
 from .controllers.active import ActiveGains
 from .controllers.adaptive import AdaptiveGains
 from .controllers.mpc import MPCGains
+from .controllers.operator import OperatorGains
 from .controllers.pd import PDGains
 from .controllers.shaping import ShaperGains
 from .controllers.smc import SMCGains
@@ -87,6 +88,9 @@ class PlannerSection(PlanBounds):
 #: Controllers of docs/BASELINES.md: Python controllers, so they run in ``simulate`` and
 #: ``animate``, and in campaigns through worker processes (slower than a compiled law).
 BASELINES = ("shaper", "mpc", "planner")
+#: How far [m] a scenario's rail.target may be from where the operator's profile puts the
+#: trolley (below the 4 mm arrival band; TOML decimals of a computed end point fit).
+OPERATOR_TARGET_TOLERANCE = 5e-4
 #: ``cbf:X`` names controller X behind the CBF rail filter (labelled ``X+cbf``).
 CBF_PREFIX = "cbf:"
 
@@ -133,6 +137,7 @@ class ControllerSection(Frozen):
     shaper: ShaperGains = ShaperGains()
     mpc: MPCGains = MPCGains()
     planner: PlannerSection = PlannerSection()
+    operator: OperatorGains = OperatorGains()
 
     @model_validator(mode="after")
     def _user_sections(self) -> ControllerSection:
@@ -166,6 +171,14 @@ class OpenLoopPoint(Frozen):
     force: float = Field(description="[N]")
 
 
+class OperatorPoint(Frozen):
+    """One ``[[operator]]`` breakpoint of the joystick: the trolley velocity demand at
+    ``time`` (linear to the next breakpoint, held after the last)."""
+
+    time: float = Field(ge=0, description="[s]")
+    trolley_velocity: float = Field(description="[m/s]")
+
+
 class Scenario(Frozen):
     """A complete, validated simulation scenario."""
 
@@ -184,6 +197,7 @@ class Scenario(Frozen):
     timing: TimingParams = TimingParams()
     guard: GuardParams = GuardParams()
     open_loop: tuple[OpenLoopPoint, ...] = ()
+    operator: tuple[OperatorPoint, ...] = ()
 
     @model_validator(mode="after")
     def _consistent(self) -> Scenario:
@@ -195,6 +209,7 @@ class Scenario(Frozen):
         if self.controller.kind == "open-loop" and not self.open_loop:
             raise ValueError("controller.kind = 'open-loop' needs [[open_loop]] breakpoints "
                              "(time = ..., force = ...)")
+        self._check_operator()
         T = self.simulation.control_period
         if not self.timing.jitter < T:
             raise ValueError(f"timing.jitter = {self.timing.jitter!r}: must be < "
@@ -206,6 +221,27 @@ class Scenario(Frozen):
         if self.guard.enabled and force_bound(self.guard, self.drive) is None:
             raise ValueError(missing_bound_message(self.name))  # the guard's one rule
         return self
+
+    def _check_operator(self) -> None:
+        times = [p.time for p in self.operator]
+        if any(b <= a for a, b in zip(times, times[1:], strict=False)):
+            raise ValueError(f"operator.time = {short_repr(times)}: the breakpoints must be "
+                             "strictly increasing")
+        if self.controller.kind != "operator":
+            return
+        if not self.operator:
+            raise ValueError("controller.kind = 'operator' needs [[operator]] breakpoints "
+                             "(time = ..., trolley_velocity = ...)")
+        # the load is judged against where the stick puts the trolley: one source of truth
+        ctrl = self.make_controller("operator")
+        start = self.rail.start if self.initial.position is None else self.initial.position
+        end = ctrl.travel(start)
+        if abs(self.rail.target - end) > OPERATOR_TARGET_TOLERANCE:
+            raise ValueError(
+                f"rail.target = {self.rail.target:g}: the [[operator]] profile puts the "
+                f"trolley at x = {end:.6g} m (the start {start:g} m plus the integral of the "
+                "demand, within the slow-down's end points); set rail.target = "
+                f"{end:.6g} (the metrics judge the load against the operator's intent)")
 
     @property
     def digital_effects(self) -> bool:
@@ -248,6 +284,16 @@ class Scenario(Frozen):
             return OpenLoopController([p.time for p in self.open_loop],
                                       [p.force for p in self.open_loop],
                                       model=self.model_params, rail=self.rail)
+        if isinstance(kind, str) and kind == "operator":
+            from .controllers.operator import OperatorController
+
+            if not self.operator:
+                raise InputError("controller 'operator': the scenario has no [[operator]] "
+                                 "breakpoints (time = ..., trolley_velocity = ...)")
+            return OperatorController([p.time for p in self.operator],
+                                      [p.trolley_velocity for p in self.operator],
+                                      model=self.model_params, rail=self.rail,
+                                      gains=self.controller.operator)
         if isinstance(kind, str) and kind in BASELINES:
             return self._baseline(kind)
         if isinstance(kind, str) and kind in CONTROLLERS:

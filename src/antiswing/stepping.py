@@ -245,7 +245,8 @@ class Crane:
         self._ew[:] = 0.0
         self._z[:] = 0.0
         self._cp[0] = 0.0
-        metrics_init(self._acc, pr.chi, pr.x_f, pr.p[P_l])
+        metrics_init(self._acc, pr.chi, pr.x_f, pr.p[P_l], pr.release, pr.quiet,
+                     pr.sway_band)
         self._started = True
         self._bind()
         self._call()

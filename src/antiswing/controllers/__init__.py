@@ -6,6 +6,7 @@ from .adaptive import AdaptiveController, AdaptiveGains
 from .base import BuiltinController, Controller
 from .compiled import CompiledController, gain
 from .open_loop import OpenLoopController
+from .operator import OperatorController
 from .pd import PDController, PDGains
 from .smc import SMCController, SMCGains
 
@@ -19,7 +20,7 @@ CONTROLLERS = {
 
 __all__ = [
     "CONTROLLERS", "ActiveController", "ActiveGains", "AdaptiveController", "AdaptiveGains",
-    "BuiltinController", "CompiledController", "Controller", "OpenLoopController",
+    "BuiltinController", "CompiledController", "Controller", "OpenLoopController", "OperatorController",
     "PDController", "PDGains", "SMCController", "SMCGains",
     "closed_loop_eigenvalues", "gain", "lqr_gains",
 ]

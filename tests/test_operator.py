@@ -1,0 +1,226 @@
+"""The operator mode (issue 14, part 3, fixed rope): a joystick demand, shaped, tracked,
+slowed at the rail's ends; its metrics in the one compiled accumulator."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+import antiswing as asw
+from antiswing.controllers.operator import (
+    OperatorController,
+    operator_command,
+    shaped_demand,
+    shaper_impulses,
+)
+from antiswing.engine import run_packed
+from antiswing.errors import InputError
+from antiswing.metrics import N_METRICS, metrics_init, metrics_update, summarize
+
+G = 9.8
+L = 0.8
+STICK = ([0.0, 0.3, 1.6, 1.8], [0.0, 0.3, 0.3, 0.0])  # operator-stop's profile
+
+
+def _ctrl(shaper="zv", damping=0.0, rope=L, profile=STICK, **gains):
+    model = asw.ModelParams(trolley_mass=7.0, payload_mass=1.0, rope_length=rope, gravity=G,
+                            pivot_damping=damping)
+    return OperatorController(*profile, shaper=shaper, model=model,
+                              rail=asw.RailParams(distance=0.6, limit=0.302), **gains)
+
+
+def _residual_amplitude(ctrl, rope=L, damping=0.0, payload=1.0):
+    """Swing amplitude [rad] left on the linearised pendulum (the trolley's acceleration
+    imposed: theta'' = -(g/l) theta - (c/(m l^2)) theta' - a(t)/l) once the shaped command
+    is at rest, integrated by scipy, independently of the crane's kernels."""
+    cp = ctrl.packed
+    t_end = ctrl.quiet_time
+
+    def rhs(t, y):
+        _, a = shaped_demand(t, cp)
+        return [y[1], -(G / rope) * y[0] - damping / (payload * rope * rope) * y[1] - a / rope]
+
+    # breakpoints of the piecewise-constant acceleration: integrate piece by piece
+    knots = sorted({0.0, t_end, *(float(t + s) for t in ctrl.time
+                                  for s in shaper_impulses(ctrl.gains.shaper, ctrl.model)[1]
+                                  if t + s < t_end)})
+    y = np.zeros(2)
+    for a, b in zip(knots, knots[1:], strict=False):
+        y = solve_ivp(rhs, (a, b), y, method="DOP853", rtol=1e-12, atol=1e-14).y[:, -1]
+    w = math.sqrt(G / rope)
+    return math.hypot(y[0], y[1] / w)
+
+
+def test_zv_and_zvd_leave_the_linear_pendulum_at_rest():
+    """A trolley that follows the shaped velocity exactly leaves the linearised pendulum
+    at rest (to the integrator's accuracy, ~1e-10 rad); the raw demand leaves a swing of
+    the order of a/g (a = 1.5 m/s^2 at the release: ~0.05 rad)."""
+    raw = _residual_amplitude(_ctrl("none"))
+    assert raw > 0.02
+    for kind in ("zv", "zvd"):
+        assert _residual_amplitude(_ctrl(kind)) < 1e-9, kind
+
+
+def test_the_damped_shaper_cancels_a_damped_pendulum():
+    """With pivot damping the shaper's K and T_d are those of the damped pendulum: the
+    residual is zero on it (and the undamped shaper would leave one)."""
+    c = 0.5  # [N m s]: damping ratio c / (2 m l^2 w) = 0.089
+    shaped = _residual_amplitude(_ctrl("zv", damping=c), damping=c)
+    undamped_shaper = _residual_amplitude(_ctrl("zv", damping=0.0), damping=c)
+    assert shaped < 1e-9
+    assert undamped_shaper > 1e3 * shaped + 1e-6
+
+
+def test_zvd_is_more_robust_than_zv_to_a_rope_length_error():
+    """ZVD's residual has zero slope at the nominal frequency: with the true rope 15 %
+    longer or shorter than the shaper's, it leaves less swing than ZV."""
+    for true_rope in (0.85 * L, 1.15 * L):
+        zv = _residual_amplitude(_ctrl("zv"), rope=true_rope)
+        zvd = _residual_amplitude(_ctrl("zvd"), rope=true_rope)
+        assert zvd < 0.5 * zv, (true_rope, zv, zvd)
+
+
+def test_impulses_sum_to_one_and_match_the_pendulum():
+    model = asw.ModelParams(rope_length=L, gravity=G)
+    Td = 2 * math.pi / math.sqrt(G / L)
+    for kind, n, span in (("zv", 2, Td / 2), ("zvd", 3, Td), ("none", 1, 0.0)):
+        amp, tim = shaper_impulses(kind, model)
+        assert amp.size == n and math.isclose(amp.sum(), 1.0, rel_tol=1e-15)
+        assert tim[-1] == pytest.approx(span, rel=1e-15, abs=1e-15)
+
+
+def test_the_slow_down_limits_the_command_towards_the_end_only():
+    """Near +(chi - margin) the command is sqrt(2 a_stop room); moving away is free."""
+    c = _ctrl("none", profile=([0.0, 10.0], [0.5, 0.5]), stop_deceleration=0.3,
+              rail_margin=0.01)
+    end = 0.302 - 0.01
+    for x in (0.0, 0.2, 0.28, end - 1e-6, end, end + 0.005):
+        v, a, cut = operator_command(5.0, x, c.packed)
+        vmax = math.sqrt(2 * 0.3 * max(0.0, end - x))
+        assert v == pytest.approx(min(0.5, vmax), rel=1e-15, abs=1e-15)
+        assert cut == pytest.approx(0.5 - v, rel=1e-15, abs=1e-15)
+        assert a == (-0.3 if vmax < 0.5 else 0.0)
+    back = _ctrl("none", profile=([0.0, 10.0], [-0.5, -0.5]))
+    assert operator_command(5.0, end, back.packed) == (-0.5, 0.0, 0.0)
+
+
+def _feed(points, release, quiet, band=5e-3, rope=0.5):
+    acc = np.zeros(N_METRICS)
+    metrics_init(acc, 1.0, 0.0, rope, release, quiet, band)
+    for t, th in points:
+        metrics_update(acc, t, 0.0, 0.0, th, 0.0)
+    return summarize(acc)
+
+
+def test_after_release_metrics_on_a_known_sequence():
+    """rope 0.5 m: sway = 0.5 sin(theta).  Release at t = 1, command at rest from 2: the
+    residual is the largest sway from t = 2 on, the settling the start of the final stretch
+    within 5 mm, counted from the release."""
+    s = [(0.0, 0.2), (1.0, 0.1), (1.5, 0.05), (2.0, 0.02), (2.5, 0.012), (3.0, 0.009),
+         (3.5, -0.011), (4.0, 0.004), (4.5, -0.002)]
+    m = _feed(s, release=1.0, quiet=2.0)
+    assert m["release_time"] == 1.0
+    assert m["residual_sway_mm"] == pytest.approx(1e3 * 0.5 * math.sin(0.02), rel=1e-14)
+    # 0.5 sin(0.011) = 5.5 mm > 5 mm at t = 3.5; from 4.0 on within: settles 3.0 s after
+    assert m["sway_settling_after_release"] == 3.0
+    # never back in the band: None; a run that ends before the command rests: None
+    assert _feed(s[:-2], 1.0, 2.0)["sway_settling_after_release"] is None
+    assert _feed(s[:3], 1.0, 2.0)["residual_sway_mm"] is None
+    # not an operator run (NaN release): every after-release metric None
+    m = _feed(s, math.nan, math.nan)
+    assert m["release_time"] is None and m["residual_sway_mm"] is None
+    assert m["sway_settling_after_release"] is None
+
+
+def test_release_time_is_the_demand_back_at_zero():
+    assert _ctrl().release_time == 1.8
+    assert math.isnan(_ctrl(profile=([0.0, 1.0], [0.0, 0.3])).release_time)
+    assert _ctrl(profile=([0.0, 1.0, 2.0, 3.0], [0.2, 0.0, 0.0, 0.0])).release_time == 1.0
+    assert _ctrl().quiet_time == pytest.approx(1.8 + math.pi / math.sqrt(G / L), rel=1e-15)
+
+
+def test_operator_stop_meets_the_acceptance_test_and_the_shaper_is_why():
+    """operator-stop (exp1 crane with the paper's friction): with ZV the load's sway is
+    within the 5 mm band within 1 s of the release and stays there, the residual sway is
+    below 5 % of the unshaped stop's, the trolley arrives where the stick put it, and the
+    rail is never left."""
+    shaped = asw.simulate_scenario("operator-stop")
+    raw = asw.simulate_scenario("operator-stop", overrides={"controller.operator.shaper": "none"})
+    m, r = shaped.metrics, raw.metrics
+    assert shaped.status == "ok" and not m["violated"]
+    assert m["sway_settling_after_release"] is not None and m["sway_settling_after_release"] < 1.0
+    assert m["residual_sway_mm"] < 5.0
+    assert m["residual_sway_mm"] < 0.05 * r["residual_sway_mm"]
+    assert abs(m["final_error"]) < 1e-3
+    # the telemetry's load sway is the accumulator's quantity at the recorded instants
+    tq = shaped.scenario.make_controller().quiet_time
+    after = shaped.time >= tq
+    assert 1e3 * np.max(np.abs(shaped.telemetry["load_sway"][after])) <= \
+        m["residual_sway_mm"] * (1 + 1e-12)
+
+
+def test_driving_into_the_end_slows_down_without_leaving_the_rail():
+    """Full stick towards the rail's end for longer than the rail: the slow-down brings
+    the trolley to rest short of chi at the stated deceleration, with no violation."""
+    prof = {"operator": [{"time": 0.0, "trolley_velocity": 0.0},
+                         {"time": 0.3, "trolley_velocity": 0.3},
+                         {"time": 4.0, "trolley_velocity": 0.3},
+                         {"time": 4.2, "trolley_velocity": 0.0}]}
+    import tomllib
+    from importlib import resources
+
+    from antiswing.scenario import scenario_from_dict
+
+    data = tomllib.loads((resources.files("antiswing.scenarios") / "operator-stop.toml")
+                         .read_text(encoding="utf-8"))
+    data["rail"]["target"] = 0.292  # the slow-down's end point chi - margin
+    scen = scenario_from_dict({**data, **prof})
+    res = scen.simulate()
+    m = res.metrics
+    assert not m["violated"] and res.status == "ok"
+    assert m["max_x"] < 0.302
+    # the command never exceeds the slow-down's limit at the measured position
+    x, v = res.state[:, 0], res.telemetry["v_command"]
+    vmax = np.sqrt(2 * 0.3 * np.maximum(0.0, 0.292 - x))
+    assert np.all(v <= vmax + 1e-12)
+    assert np.max(res.telemetry["slowdown_cut"]) > 0.1  # it did act
+
+
+def test_the_batch_path_gives_the_single_runs_accumulator():
+    scen = asw.load_scenario("operator-stop", {"simulation.t_final": 4.0})
+    runs, singles = [], []
+    for m in (0.5, 1.0, 2.5):
+        s = scen.with_overrides({"plant.payload_mass": m})
+        runs.append(s.packed("operator"))
+        singles.append(s.simulate(record=False))
+    acc, status = run_packed(runs)
+    for i, single in enumerate(singles):
+        np.testing.assert_array_equal(acc[i], single.info["accumulator"])
+        assert status[i, 0] == 0
+        assert single.metrics["release_time"] == 1.8
+
+
+@pytest.mark.parametrize("override, message", [
+    ({"rail.target": 0.3}, "rail.target = 0.3: the [[operator]] profile puts the trolley at "
+                           "x = 0.165 m"),
+    ({"controller.operator.shaper": "zvdd"}, "controller.operator.shaper"),
+    ({"controller.operator.rail_margin": 0.5}, "controller.operator.rail_margin = 0.5: must "
+                                               "be < rail.limit = 0.302 m"),
+    ({"controller.operator.stop_deceleration": 0.0}, "controller.operator.stop_deceleration"),
+])
+def test_bad_operator_scenarios_are_refused(override, message):
+    with pytest.raises(InputError) as exc:
+        asw.load_scenario("operator-stop", override)
+    assert message in str(exc.value)
+
+
+def test_operator_kind_needs_a_profile():
+    with pytest.raises(InputError, match=r"controller.kind = 'operator' needs \[\[operator\]\]"):
+        asw.load_scenario("exp1", {"controller.kind": "operator"})
+    with pytest.raises(InputError, match="must be 1-d and of the same length"):
+        OperatorController([0.0, 1.0], [0.0])
+    with pytest.raises(InputError, match="strictly increasing"):
+        OperatorController([0.0, 0.0], [0.0, 1.0])
