@@ -280,8 +280,13 @@ def _status_message(status: int, reason: int, t: float) -> str:
 MAX_RECORD_POINTS = 5_000_000
 
 
-def check_record_size(settings: SimulationSettings, record: bool) -> None:
-    """Refuse (one-line InputError) a run whose recording could not fit in memory."""
+def check_record_size(settings: SimulationSettings, record: bool,
+                      n_telemetry: int = 9) -> None:
+    """Refuse (one-line InputError) a run whose recording could not fit in memory.
+
+    ``n_telemetry`` is the controller's telemetry channels, for the size quoted in the
+    message (default: the widest built-in row, the adaptive law's 9 channels); the limit
+    itself is in points (:data:`MAX_RECORD_POINTS`)."""
     points = int(settings.n_periods) + 1
     continuous = settings.mode == "continuous"
     if not (record or continuous):
@@ -292,8 +297,7 @@ def check_record_size(settings: SimulationSettings, record: bool) -> None:
     from .errors import InputError
 
     if record:
-        # the widest built-in telemetry row (the adaptive law's 9 channels)
-        gib = points * 8 * (1 + N_STATES + 1 + 9 + N_DIGITAL_CHANNELS) / 2**30
+        gib = points * 8 * (1 + N_STATES + 1 + n_telemetry + N_DIGITAL_CHANNELS) / 2**30
         raise InputError(
             f"simulation.t_final / simulation.control_period = {points - 1:,} periods: "
             f"recording {points:,} points needs {gib:.3g} GiB (limit {limit:,} points); "
@@ -361,7 +365,7 @@ def simulate(controller: Controller, plant: PlantParams | dict | None = None,
     timing = None if timing is None else _arg(timing, TimingParams, "timing")
     disturbances = _disturbances(disturbances)
     controller, rail = bind_controller(controller, rail, model, plant, friction)
-    check_record_size(settings, record)
+    check_record_size(settings, record, len(controller.telemetry_names))
     digital = pack_digital(drive or DriveParams(), sensors or SensorParams(),
                            timing or TimingParams(), settings.control_period)
     if settings.mode == "sampled":
