@@ -447,12 +447,18 @@ class _Wrapped(antiswing.Controller):
 
 @pytest.mark.parametrize("mode,inner", [("sampled", AdaptiveController),
                                         ("continuous", PDController)])
-def test_python_loop_matches_compiled_loop(mode, inner):
+def test_python_loop_matches_compiled_loop(mode, inner, monkeypatch):
     # The Python-controller paths must have exactly the semantics of the built-in ones:
     # same force, same Euler update of the internal state, same RK4 nodes fed to the
     # metrics.  (In continuous mode the built-in adaptive RHS also integrates its
     # certificate as an extra ODE state, which changes the solver's step sizes; the PD
-    # law's certificate rate is 0, so there the two ODEs are the same bit for bit.)
+    # law's certificate rate is 0, so there the two ODEs are the same bit for bit.)  In
+    # continuous mode a built-in law runs the compiled DOP853 loop, which agrees with
+    # scipy's to rounding only (tests/test_continuous_compiled.py): the bit-for-bit
+    # comparison is with the built-in law through scipy's solver, the Python law's path.
+    from antiswing import engine
+
+    monkeypatch.setattr(engine, "_FORCE_SCIPY_CONTINUOUS", True)
     inner = inner()
     cfg = SimulationSettings(mode=mode, t_final=1.5, control_period=2e-3, substeps=2)
     dist = [Disturbance(time=0.7, swing_deg=1.0)]

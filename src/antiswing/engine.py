@@ -786,6 +786,11 @@ def _python_stepped_loop(controller, pr: PackedRun, z0, record, acc):
     return status, reason, rows, np.zeros(0), np.zeros((0, 4)), np.zeros(0), tel, None, z
 
 
+#: Run builtin laws' DOP853 continuous runs through scipy's solver (the Python loop)
+#: instead of the compiled one: for tests and benchmarks that compare the two.
+_FORCE_SCIPY_CONTINUOUS = False
+
+
 def _solver_class(method: str):
     from scipy.integrate import BDF, DOP853, LSODA, RK23, RK45, Radau
 
@@ -814,13 +819,15 @@ def _simulate_continuous(controller, p, s0, plant, rail, settings, disturbances,
         out = np.empty_like(y)
         if builtin:
             F = loops.closed_loop_rhs(t, y, p, cp, nz, out)
-            if not math.isfinite(F):
+            if not math.isfinite(F) and np.all(np.isfinite(y)):
+                # the law's own failure (a NaN stage state makes any law's force NaN)
                 bad_force.append(t)
         else:
             F, rate = call_law(controller, t, y[:4], y[4:4 + nz])
-            if not math.isfinite(F):
+            state_ok = bool(np.all(np.isfinite(y)))
+            if not math.isfinite(F) and state_ok:
                 bad_force.append(t)
-            if not np.all(np.isfinite(rate)):
+            if not np.all(np.isfinite(rate)) and state_ok:
                 bad_rate.append(t)
             xdd, thdd = accelerations(y[0], y[1], y[2], y[3], F, p)
             out[0], out[1], out[2], out[3] = y[1], xdd, y[3], thdd
@@ -857,7 +864,6 @@ def _simulate_continuous(controller, p, s0, plant, rail, settings, disturbances,
     status, reason, message = STATUS_OK, REASON_NONE, ""
     y = np.concatenate([s0, z0, [0.0]])
     t = 0.0
-    Solver = _solver_class(settings.method)
     bounds = [*kick_times, t_final]
     t_fail = [0.0]
 
@@ -877,10 +883,34 @@ def _simulate_continuous(controller, p, s0, plant, rail, settings, disturbances,
             else float(ts[n - 1])
         return False
 
-    alive = emit(np.zeros(1), y[None, :])
+    max_steps = max_solver_steps(settings)
+    compiled = builtin and settings.method == "DOP853" and not _FORCE_SCIPY_CONTINUOUS
+    alive = not compiled and emit(np.zeros(1), y[None, :])
+    if compiled:
+        # the whole DOP853 stepping loop compiled with the law (antiswing.loop); the same
+        # algorithm, points and stops as the Python loop below, which stays for Python
+        # controllers and the other methods
+        cap = len(grid) + max_steps + len(kick_times) + 1 if record else 1
+        out_t, out_y, out_f = np.empty(cap), np.empty((cap, y.size)), np.empty(cap)
+        status, reason, rows, n_steps, t_fail_c, fail_kind, t_solver = loops.run_continuous(
+            p, cp, nz, y, grid, np.array(kick_times, dtype=float),
+            np.array(rates[:len(kick_times)], dtype=float), settings.rtol, settings.atol,
+            rail.stop, max_swing, max_steps, acc, record, out_t, out_y, out_f)
+        t_fail[0] = t_fail_c
+        if fail_kind == 1:
+            message = (f"solver_failed at t = {t_solver:.6g} s: Required step size is less "
+                       "than spacing between numbers.")
+        elif fail_kind == 2:
+            message = (f"solver_failed at t = {t_solver:.6g} s: {max_steps:,} solver "
+                       "steps and not done (the closed loop is stiff at these values:"
+                       " use method = 'Radau' or 'BDF', or sampled mode)")
+        if record and rows:
+            t_l.append(out_t[:rows])
+            y_l.append(out_y[:rows])
+            f_l.append(out_f[:rows])
+    Solver = None if compiled else _solver_class(settings.method)
     gi = 1  # next grid index to emit
     seg = 0
-    max_steps = max_solver_steps(settings)
     while alive and seg < len(bounds):
         t_end = bounds[seg]
         if t_end > t:

@@ -28,6 +28,15 @@ import math
 import numpy as np
 from numba import prange
 
+from antiswing._dop853 import E3 as DOP_E3
+from antiswing._dop853 import E5 as DOP_E5
+from antiswing._dop853 import INTERPOLATOR_POWER as DOP_POWER
+from antiswing._dop853 import N_STAGES as DOP_N_STAGES
+from antiswing._dop853 import N_STAGES_EXTENDED as DOP_N_EXT
+from antiswing._dop853 import A as DOP_A
+from antiswing._dop853 import B as DOP_B
+from antiswing._dop853 import C as DOP_C
+from antiswing._dop853 import D as DOP_D
 from antiswing._jit import kernel, parallel_kernel
 from antiswing.digital import (
     DG_DELAY,
@@ -55,9 +64,11 @@ from antiswing.rng import uniform
 from antiswing.status import (
     REASON_NONE,
     REASON_NONFINITE_FORCE,
+    REASON_NONFINITE_RHS,
     REASON_NONFINITE_STATE,
     STATUS_DIVERGED,
     STATUS_OK,
+    STATUS_SOLVER_FAILED,
     stop_reason,
 )
 
@@ -517,3 +528,294 @@ def telemetry_rows(ts, Y, cp, nz, p, out):
         y = Y[i]
         z = y[4:4 + nz] if nz > 0 else z_empty
         LAW_TELEMETRY(ts[i], y[0], y[1], y[2], y[3], cp, z, p, out[i])
+
+
+# --------------------------------------------------------------------------------------
+# Continuous mode, compiled: DOP853 with scipy's step-size control and dense output
+# --------------------------------------------------------------------------------------
+# The same algorithm as scipy.integrate.DOP853 (Hairer's DOP853 coefficients, scipy's error
+# norm, safety factor, step bounds, initial step and dense output), stepped inside one
+# compiled loop instead of one Python call per step, and feeding the metric accumulator as
+# the Python path does (output-grid points inside a step by dense output, then the step's
+# end; kicks end a segment and the integrator restarts after them).  Sums are taken in
+# index order, where numpy's dot may block them: the two paths agree to rounding, not to
+# the bit (tests/test_continuous_compiled.py bounds the difference).
+
+CF_NONE = 0
+CF_TOO_SMALL_STEP = 1
+CF_MAX_STEPS = 2
+_DOP_SAFETY = 0.9
+_DOP_MIN_FACTOR = 0.2
+_DOP_MAX_FACTOR = 10.0
+_DOP_ERROR_EXPONENT = -1.0 / 8.0  # -1 / (error estimator order 7 + 1)
+
+
+@kernel
+def _rms_scaled(v, scale):
+    s = 0.0
+    for j in range(v.shape[0]):
+        q = v[j] / scale[j]
+        s += q * q
+    return math.sqrt(s / v.shape[0])
+
+
+@kernel
+def _rhs_flagged(t, y, p, cp, nz, out, flags):
+    """closed_loop_rhs, noting a non-finite force at a finite state (flags[0] = 1,
+    flags[1] = the earliest such t): the law's own failure, not a NaN stage state's."""
+    F = closed_loop_rhs(t, y, p, cp, nz, out)
+    if not math.isfinite(F):
+        for j in range(y.shape[0]):
+            if not math.isfinite(y[j]):
+                return F
+        if flags[0] == 0.0 or t < flags[1]:
+            flags[0] = 1.0
+            flags[1] = t
+    return F
+
+
+@kernel
+def _feed_point(t, y, F, stop, max_swing, acc, record, n, out_t, out_y, out_f):
+    """Feed one point (the rules of engine.feed_points); returns (kept, reason)."""
+    for j in range(y.shape[0]):
+        if not math.isfinite(y[j]):
+            return False, REASON_NONFINITE_STATE
+    r = stop_reason(y[0], y[1], y[2], y[3], stop, max_swing)
+    if not math.isfinite(F):
+        return False, REASON_NONFINITE_FORCE
+    metrics_update(acc, t, y[0], y[1], y[2], F)
+    if record:
+        out_t[n] = t
+        out_y[n, :] = y
+        out_f[n] = F
+    return True, r
+
+
+@kernel
+def run_continuous(p, cp, nz, y0, grid, kick_t, kick_rate, rtol, atol, stop, max_swing,
+                   max_steps, acc, record, out_t, out_y, out_f):
+    """One continuous-mode run of this module's law (see the section comment).
+
+    ``grid`` is the output grid (its last point the horizon); ``kick_t``/``kick_rate`` the
+    kicks before the horizon (thetadot += rate at that time); ``out_*`` receive the
+    recorded points when ``record`` (capacity ``len(grid) + max_steps + len(kick_t) + 1``).
+    ``y0`` is advanced in place: on return it holds the solver's last state (as
+    ``solver.y`` of the Python path: a step's end even when a point inside it stopped the
+    run).
+
+    Returns ``(status, reason, rows, steps, t_fail, fail_kind, t_solver)``: the stop's
+    status and reason codes, the points recorded (or fed), the accepted solver steps, the
+    time of a divergence, the solver failure (``CF_*``) and the solver's time then.
+    """
+    ny = y0.shape[0]
+    n_grid = grid.shape[0]
+    t_final = grid[n_grid - 1]
+    K = np.zeros((DOP_N_EXT, ny))
+    y = y0
+    y_new = np.empty(ny)
+    y_old = np.empty(ny)
+    f = np.empty(ny)
+    ytmp = np.empty(ny)
+    scale = np.empty(ny)
+    err5 = np.empty(ny)
+    err3 = np.empty(ny)
+    Fd = np.zeros((DOP_POWER, ny))
+    yd = np.empty(ny)
+    scratch = np.empty(ny)
+    flags = np.zeros(2)
+    n = 0
+    steps = 0
+    t = 0.0
+    # the start point
+    F0 = _rhs_flagged(t, y, p, cp, nz, scratch, flags)
+    kept, r = _feed_point(t, y, F0, stop, max_swing, acc, record, n, out_t, out_y, out_f)
+    if kept:
+        n += 1
+    if not kept or r != REASON_NONE:
+        return STATUS_DIVERGED, r, n, steps, t, CF_NONE, t
+    gi = 1
+    n_seg = kick_t.shape[0] + 1
+    for seg in range(n_seg):
+        t_end = kick_t[seg] if seg < kick_t.shape[0] else t_final
+        if t_end > t:
+            # the derivative at the segment's start: a NaN would make the first step NaN
+            flags[0] = 0.0
+            F_start = _rhs_flagged(t, y, p, cp, nz, f, flags)
+            finite = True
+            for j in range(ny):
+                if not math.isfinite(f[j]):
+                    finite = False
+            if not finite:
+                if not math.isfinite(F_start):
+                    return STATUS_DIVERGED, REASON_NONFINITE_FORCE, n, steps, t, CF_NONE, t
+                return STATUS_DIVERGED, REASON_NONFINITE_RHS, n, steps, t, CF_NONE, t
+            # scipy's select_initial_step (order 7)
+            interval = t_end - t
+            for j in range(ny):
+                scale[j] = atol + abs(y[j]) * rtol
+            d0 = _rms_scaled(y, scale)
+            d1 = _rms_scaled(f, scale)
+            h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
+            h0 = min(h0, interval)
+            for j in range(ny):
+                ytmp[j] = y[j] + h0 * f[j]
+            _rhs_flagged(t + h0, ytmp, p, cp, nz, scratch, flags)
+            for j in range(ny):
+                err5[j] = scratch[j] - f[j]
+            d2 = _rms_scaled(err5, scale) / h0
+            if d1 <= 1e-15 and d2 <= 1e-15:
+                h1 = max(1e-6, h0 * 1e-3)
+            else:
+                h1 = (0.01 / max(d1, d2)) ** (1.0 / 8.0)
+            h_abs = min(100.0 * h0, h1, interval)
+            running = True
+            while running:
+                # scipy's RungeKutta._step_impl
+                min_step = 10.0 * abs(np.nextafter(t, np.inf) - t)
+                if h_abs < min_step:
+                    h_abs = min_step
+                accepted = False
+                rejected = False
+                F_new = 0.0
+                t_new = t
+                h = 0.0
+                while not accepted:
+                    if h_abs < min_step:
+                        if flags[0] != 0.0:
+                            return (STATUS_DIVERGED, REASON_NONFINITE_FORCE, n, steps,
+                                    flags[1], CF_NONE, t)
+                        return STATUS_SOLVER_FAILED, REASON_NONE, n, steps, t, \
+                            CF_TOO_SMALL_STEP, t
+                    t_new = t + h_abs
+                    if t_new - t_end > 0.0:
+                        t_new = t_end
+                    h = t_new - t
+                    h_abs = abs(h)
+                    # rk_step: stages 1..11, then y_new and f_new (stage 12)
+                    for j in range(ny):
+                        K[0, j] = f[j]
+                    for s in range(1, DOP_N_STAGES):
+                        for j in range(ny):
+                            acc_s = 0.0
+                            for q in range(s):
+                                acc_s += K[q, j] * DOP_A[s, q]
+                            ytmp[j] = y[j] + acc_s * h
+                        _rhs_flagged(t + DOP_C[s] * h, ytmp, p, cp, nz, scratch, flags)
+                        for j in range(ny):
+                            K[s, j] = scratch[j]
+                    for j in range(ny):
+                        acc_s = 0.0
+                        for q in range(DOP_N_STAGES):
+                            acc_s += K[q, j] * DOP_B[q]
+                        y_new[j] = y[j] + h * acc_s
+                    F_new = _rhs_flagged(t + h, y_new, p, cp, nz, scratch, flags)
+                    for j in range(ny):
+                        K[DOP_N_STAGES, j] = scratch[j]
+                    # the error norm of DOP853 (scipy's _estimate_error_norm)
+                    for j in range(ny):
+                        scale[j] = atol + max(abs(y[j]), abs(y_new[j])) * rtol
+                        e5 = 0.0
+                        e3 = 0.0
+                        for q in range(DOP_N_STAGES + 1):
+                            e5 += K[q, j] * DOP_E5[q]
+                            e3 += K[q, j] * DOP_E3[q]
+                        err5[j] = e5 / scale[j]
+                        err3[j] = e3 / scale[j]
+                    n5 = 0.0
+                    n3 = 0.0
+                    for j in range(ny):
+                        n5 += err5[j] * err5[j]
+                        n3 += err3[j] * err3[j]
+                    if n5 == 0.0 and n3 == 0.0:
+                        err = 0.0
+                    else:
+                        err = abs(h) * n5 / math.sqrt((n5 + 0.01 * n3) * ny)
+                    if err < 1.0:
+                        if err == 0.0:
+                            factor = _DOP_MAX_FACTOR
+                        else:
+                            factor = min(_DOP_MAX_FACTOR,
+                                         _DOP_SAFETY * err ** _DOP_ERROR_EXPONENT)
+                        if rejected:
+                            factor = min(1.0, factor)
+                        h_abs *= factor
+                        accepted = True
+                    else:
+                        g = _DOP_SAFETY * err ** _DOP_ERROR_EXPONENT
+                        # Python's max(0.2, nan) is 0.2: a NaN error shrinks the step
+                        h_abs *= g if g > _DOP_MIN_FACTOR else _DOP_MIN_FACTOR
+                        rejected = True
+                steps += 1
+                for j in range(ny):
+                    y_old[j] = y[j]
+                t_old = t
+                # output-grid points strictly inside (t_old, t_new), by dense output
+                g_end = gi
+                while g_end < n_grid and grid[g_end] < t_new:
+                    g_end += 1
+                if g_end > gi:
+                    for s in range(DOP_N_STAGES + 1, DOP_N_EXT):
+                        for j in range(ny):
+                            acc_s = 0.0
+                            for q in range(s):
+                                acc_s += K[q, j] * DOP_A[s, q]
+                            ytmp[j] = y_old[j] + acc_s * h
+                        _rhs_flagged(t_old + DOP_C[s] * h, ytmp, p, cp, nz, scratch, flags)
+                        for j in range(ny):
+                            K[s, j] = scratch[j]
+                    for j in range(ny):
+                        dy = y_new[j] - y_old[j]
+                        Fd[0, j] = dy
+                        Fd[1, j] = h * K[0, j] - dy
+                        Fd[2, j] = 2.0 * dy - h * (K[DOP_N_STAGES, j] + K[0, j])
+                        for i in range(DOP_POWER - 3):
+                            acc_s = 0.0
+                            for q in range(DOP_N_EXT):
+                                acc_s += DOP_D[i, q] * K[q, j]
+                            Fd[3 + i, j] = h * acc_s
+                    for g in range(gi, g_end):
+                        xg = (grid[g] - t_old) / h
+                        for j in range(ny):
+                            v = 0.0
+                            for i in range(DOP_POWER):
+                                v += Fd[DOP_POWER - 1 - i, j]
+                                if i % 2 == 0:
+                                    v *= xg
+                                else:
+                                    v *= 1.0 - xg
+                            yd[j] = v + y_old[j]
+                        Fg = _rhs_flagged(grid[g], yd, p, cp, nz, scratch, flags)
+                        kept, r = _feed_point(grid[g], yd, Fg, stop, max_swing, acc, record,
+                                              n, out_t, out_y, out_f)
+                        if kept:
+                            n += 1
+                        if not kept or r != REASON_NONE:
+                            y[:] = y_new
+                            return STATUS_DIVERGED, r, n, steps, grid[g], CF_NONE, t_new
+                kept, r = _feed_point(t_new, y_new, F_new, stop, max_swing, acc, record, n,
+                                      out_t, out_y, out_f)
+                if kept:
+                    n += 1
+                if not kept or r != REASON_NONE:
+                    y[:] = y_new
+                    return STATUS_DIVERGED, r, n, steps, t_new, CF_NONE, t_new
+                gi = g_end + 1 if (g_end < n_grid and grid[g_end] == t_new) else g_end
+                t = t_new
+                for j in range(ny):
+                    y[j] = y_new[j]
+                    f[j] = K[DOP_N_STAGES, j]
+                if t_new == t_end:
+                    running = False
+                elif steps >= max_steps:
+                    return STATUS_SOLVER_FAILED, REASON_NONE, n, steps, t, CF_MAX_STEPS, t
+        if seg < kick_t.shape[0]:
+            # a kick at the end of this segment: the post-kick state is a new point
+            y[3] += kick_rate[seg]
+            Fk = _rhs_flagged(t, y, p, cp, nz, scratch, flags)
+            kept, r = _feed_point(t, y, Fk, stop, max_swing, acc, record, n, out_t, out_y,
+                                  out_f)
+            if kept:
+                n += 1
+            if not kept or r != REASON_NONE:
+                return STATUS_DIVERGED, r, n, steps, t, CF_NONE, t
+    return STATUS_OK, REASON_NONE, n, steps, t, CF_NONE, t
