@@ -390,8 +390,12 @@ def test_record_limit_in_the_library():
     from antiswing.engine import MAX_RECORD_POINTS
 
     scen = asw.load_scenario("exp1", {"simulation.t_final": 1e5})
-    with pytest.raises(InputError, match=r"100,000,001 points needs 15\.6 GiB"):
+    # pd has no telemetry: time, 4 states, force and 6 digital channels, 12 x 8 bytes a
+    # point; the adaptive law's 9 channels make it 21 x 8 bytes
+    with pytest.raises(InputError, match=r"100,000,001 points needs 8\.94 GiB"):
         scen.simulate("pd")
+    with pytest.raises(InputError, match=r"100,000,001 points needs 15\.6 GiB"):
+        scen.simulate("adaptive")
     # exactly at the limit is allowed (checked without running: the grid is the limit)
     from antiswing.engine import check_record_size
 
