@@ -22,10 +22,15 @@ REASON_SWING_LIMIT = 3
 REASON_NONFINITE_FORCE = 4
 REASON_NONFINITE_RATE = 5
 REASON_NONFINITE_RHS = 6
+REASON_SLACK_ROPE = 7  # the hoisting plant (antiswing.hoist): rope tension (H7) <= 0
+REASON_ROPE_RANGE = 8  # the hoisting plant: l left [hoist.min_length, hoist.max_length]
 REASON_TEXT = ("", "non-finite state", "|x| reached the hard stop",
                "|theta| reached max_swing_deg", "non-finite control force",
                "non-finite internal rate dz/dt of the controller",
-               "non-finite state derivative (the model overflows at these values)")
+               "non-finite state derivative (the model overflows at these values)",
+               "slack rope: the rope tension (H7) reached <= 0, where the taut-rope model "
+               "of antiswing.hoist no longer holds",
+               "the rope length left [hoist.min_length, hoist.max_length]")
 
 
 @kernel
