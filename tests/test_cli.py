@@ -80,7 +80,10 @@ def test_scenarios_lists_the_bundled_ones(capsys):
     code, out, _ = run(["scenarios"], capsys)
     assert code == 0
     names = [ln.split()[0] for ln in out.strip().splitlines()]
-    assert names == ["exp1", "exp2-case1", "exp2-case2", "exp2-case3"]
+    assert names == ["exp1", "exp2-case1", "exp2-case2", "exp2-case3", "transport-lift",
+                     "transport-lower"]
+    # the descriptions start in one column
+    assert len({ln.index(ln.split()[1]) for ln in out.strip().splitlines()}) == 1
 
 
 def test_design_lqr_reproduces_the_published_gains_with_M_5(capsys):

@@ -177,8 +177,10 @@ def cmd_scenarios(args) -> int:
         return EXIT_OK
     from .scenario import bundled_scenarios
 
-    for name, desc in bundled_scenarios().items():
-        print(f"{name:12s} {desc}")
+    found = bundled_scenarios()
+    width = max([12, *map(len, found)])  # names longer than 12 (transport-lower) still align
+    for name, desc in found.items():
+        print(f"{name:{width}s} {desc}")
     return EXIT_OK
 
 

@@ -134,12 +134,25 @@ class HoistParams(Frozen):
         eps_h [m/s], > 0: velocity scale of its tanh.
     min_length, max_length : float
         [m]: a run ends as ``diverged`` when l leaves [min_length, max_length].
+    locked : bool
+        The brake holds the rope at ``initial_length`` for the whole run (default false):
+        the run is then the fixed-rope plant's, bit for bit, with the brake's reaction and
+        the rope tension recorded.
+    speed : float
+        [m/s], > 0: the hoist position loop's reference moves from ``initial_length`` to
+        ``target_length`` at this constant speed, starting at t = 0.
+    position_gain, velocity_gain : float
+        k_pl [N/m] > 0 and k_dl [N s/m] >= 0 of the hoist position loop
+        ``F_l = -m_nom g + k_pl (l_ref - l) + k_dl (ldot_ref - ldot)`` (m_nom the
+        ``[model]`` payload mass), then clipped to ``|F_l| <= force_limit``.
 
     Notes
     -----
     The defaults are a laboratory hoist of the paper's testbed size (M = 7 kg, m = 1 kg),
     not measured values: a drum of 2 kg equivalent mass, a 30 N drive (three times the
-    payload's weight), 2 N s/m viscous and 0.5 N Coulomb friction.
+    payload's weight), 2 N s/m viscous and 0.5 N Coulomb friction.  The position loop's
+    defaults (400 N/m, 80 N s/m) put the rope axis (mass m + m_h = 3 kg) at 11.5 rad/s with
+    damping ratio 1.15.
     """
 
     present: bool = False
@@ -152,6 +165,10 @@ class HoistParams(Frozen):
     smoothing: float = Field(0.01, gt=0, description="eps_h [m/s]")
     min_length: float = Field(0.1, gt=0, description="[m]")
     max_length: float = Field(3.0, gt=0, description="[m]")
+    locked: bool = False
+    speed: float = Field(0.25, gt=0, description="[m/s]")
+    position_gain: float = Field(400.0, gt=0, description="k_pl [N/m]")
+    velocity_gain: float = Field(80.0, ge=0, description="k_dl [N s/m]")
 
     @model_validator(mode="after")
     def _lengths(self) -> HoistParams:

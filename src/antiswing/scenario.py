@@ -16,6 +16,9 @@ paper's Experiment 1)::
     [simulation]  mode, t_final, control_period, substeps, method, rtol, atol, seed,
                   max_swing_deg
     [[disturbance]] time, swing_deg
+    [hoist]       present, initial_length, target_length, equivalent_mass, force_limit,
+                  viscous, static, smoothing, min_length, max_length, locked, speed,
+                  position_gain, velocity_gain (antiswing.hoist; absent: the fixed rope)
 
 An unknown key names itself; a bad value names the field, the value and the allowed
 range (:class:`antiswing.errors.InputError`, one line).
@@ -42,6 +45,7 @@ from .controllers.smc import SMCGains
 from .digital import DriveParams, SensorParams, TimingParams
 from .errors import InputError, short_repr
 from .guard import GuardParams, force_bound, missing_bound_message
+from .hoist import HoistParams
 from .params import (
     Disturbance,
     FrictionParams,
@@ -184,10 +188,16 @@ class Scenario(Frozen):
     timing: TimingParams = TimingParams()
     guard: GuardParams = GuardParams()
     open_loop: tuple[OpenLoopPoint, ...] = ()
+    # None (absent), not HoistParams(): a scenario without [hoist] dumps exactly as before
+    hoist: HoistParams | None = None
 
     @model_validator(mode="after")
     def _consistent(self) -> Scenario:
         check_initial(self.rail, self.initial)
+        if self.has_hoist:
+            from .hoist_run import check_hoist_scenario
+
+            check_hoist_scenario(self)
         times = [p.time for p in self.open_loop]
         if any(b <= a for a, b in zip(times, times[1:], strict=False)):
             raise ValueError(f"open_loop.time = {short_repr(times)}: the breakpoints must be "
@@ -206,6 +216,11 @@ class Scenario(Frozen):
         if self.guard.enabled and force_bound(self.guard, self.drive) is None:
             raise ValueError(missing_bound_message(self.name))  # the guard's one rule
         return self
+
+    @property
+    def has_hoist(self) -> bool:
+        """Whether the crane has a hoist (``[hoist] present = true``)."""
+        return self.hoist is not None and self.hoist.present
 
     @property
     def digital_effects(self) -> bool:
@@ -296,6 +311,10 @@ class Scenario(Frozen):
         from .engine import simulate
 
         ctrl = controller if controller is not None else self.make_controller(kind)
+        if self.has_hoist:
+            from .hoist_run import simulate_hoist
+
+            return simulate_hoist(self, ctrl, record=record)
         digital = {}
         if self.digital_effects:
             digital = {"drive": self.drive, "sensors": self.sensors, "timing": self.timing}
@@ -311,6 +330,10 @@ class Scenario(Frozen):
         (sampled mode, every digital effect included)."""
         from .engine import pack_run
 
+        if self.has_hoist:
+            raise InputError(f"scenario '{self.name}': [hoist] present = true runs in "
+                             "simulate only; the batch path (campaigns) has no hoisting "
+                             "plant yet")
         return pack_run(self.make_controller(kind), self.plant, self.friction, self.rail,
                         self.initial, self.simulation, self.disturbance, self.drive,
                         self.sensors, self.timing, self.packed_guard())

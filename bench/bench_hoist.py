@@ -1,0 +1,71 @@
+"""The hoisting crane's sampled loop against the fixed rope's, per controller period.
+
+One run of ``transport-lower`` (the hoisting loop of antiswing.hoist_loop, free hoist with
+its position loop; and with ``hoist.locked = true``) against the same scenario without its
+``[hoist]`` table (the fixed-rope loop of antiswing.loop), each through
+``Scenario.simulate(record=False)`` so both include the same Python packing; round-robin,
+median over repeats after warm-up, ns per controller period, and the ratios.  The issue's
+goal: the hoisting plant at no less than half the fixed-rope throughput.
+
+    python bench/bench_hoist.py [--repeats 21] [--json hoist.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+
+import numpy as np
+
+from antiswing.scenario import load_scenario, scenario_from_dict
+
+
+def _fixed(scn):
+    data = scn.to_dict()
+    del data["hoist"]
+    return scenario_from_dict(data)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=21)
+    ap.add_argument("--json", default=None)
+    args = ap.parse_args()
+    load0 = os.getloadavg()
+    out = {"load_start": load0, "laws": {}}
+    print(f"load average at start: {load0[0]:.2f}")
+    print(f"{'law':10s} {'fixed ns/T':>11s} {'hoist ns/T':>11s} {'locked ns/T':>12s} "
+          f"{'hoist/fixed':>12s} {'locked/fixed':>13s}")
+    for kind in ("adaptive", "pd", "smc", "active"):
+        hoist = load_scenario("transport-lower")
+        contestants = {"fixed": _fixed(hoist), "hoist": hoist,
+                       "locked": load_scenario("transport-lower", {"hoist.locked": True})}
+        n = hoist.simulation.n_periods
+        ctrl = {k: s.make_controller(kind) for k, s in contestants.items()}
+        times = {k: [] for k in contestants}
+        for k, s in contestants.items():  # warm-up: compile or load the cache
+            s.simulate(record=False, controller=ctrl[k])
+        for _ in range(args.repeats):
+            for k, s in contestants.items():
+                t0 = time.perf_counter()
+                s.simulate(record=False, controller=ctrl[k])
+                times[k].append(time.perf_counter() - t0)
+        med = {k: float(np.median(v)) / n * 1e9 for k, v in times.items()}
+        out["laws"][kind] = {"ns_per_period": med,
+                             "p10_p90": {k: [float(np.percentile(v, q)) / n * 1e9
+                                             for q in (10, 90)] for k, v in times.items()},
+                             "hoist_over_fixed": med["hoist"] / med["fixed"],
+                             "locked_over_fixed": med["locked"] / med["fixed"]}
+        print(f"{kind:10s} {med['fixed']:11.1f} {med['hoist']:11.1f} {med['locked']:12.1f} "
+              f"{med['hoist'] / med['fixed']:12.2f} {med['locked'] / med['fixed']:13.2f}")
+    out["load_end"] = os.getloadavg()
+    print(f"load average at end: {out['load_end'][0]:.2f}")
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(out, fh, indent=1)
+
+
+if __name__ == "__main__":
+    main()

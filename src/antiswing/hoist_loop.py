@@ -1,0 +1,236 @@
+"""The sampled loop of the hoisting crane, generic over one trolley control law.
+
+Like :mod:`antiswing.loop`, this file is a template: :func:`antiswing.laws.loops_for` with
+``source="hoist_loop.py"`` writes a copy of it whose ``LAW``/``LAW_TELEMETRY``/
+``LAW_CERTIFICATE`` are one law's kernels (the same binding block and the same law
+convention as :mod:`antiswing.loop`), and numba compiles and caches that copy.
+
+What it runs (the first hoisting path; see ``docs`` of :mod:`antiswing.hoist_run`): an
+ideal digital loop (no drive, sensor or timing effects, no guard), the law once per control
+period at the true state with the force held (ZOH), a hoist position loop in the same
+period (reference ramp and PD with gravity feed-forward, :func:`hoist_command`), and the
+plant of :mod:`antiswing.hoist` by ``substeps`` RK4 steps.  With ``ph[H_LOCKED]`` set the
+rope is held by the brake and the plant steps are :func:`antiswing.dynamics.rk4_step_c`'s
+at the locked length, in exactly the order of :func:`antiswing.loop.run_sampled`'s ideal
+path, so such a run equals the fixed-rope run bit for bit.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from antiswing._jit import kernel
+from antiswing.dynamics import plant_constants, rk4_step_c
+from antiswing.hoist import (
+    H_LMAX,
+    H_LMIN,
+    H_LOCKED,
+    brake_force_c,
+    hoist_constants,
+    hoist_force_applied,
+    hoist_rk4_step_c,
+    hoist_tension_c,
+)
+from antiswing.metrics import metrics_update
+from antiswing.params import P_l
+from antiswing.status import (
+    REASON_NONE,
+    REASON_NONFINITE_FORCE,
+    REASON_NONFINITE_STATE,
+    REASON_ROPE_RANGE,
+    REASON_SLACK_ROPE,
+    STATUS_DIVERGED,
+    STATUS_OK,
+    stop_reason,
+)
+
+# Slots of the hoist position loop's packed array ``hc``.
+HC_L0 = 0  # reference start l(0) [m]
+HC_LF = 1  # reference end (target_length) [m]
+HC_SPEED = 2  # reference speed [m/s], > 0
+HC_KP = 3  # position gain [N/m]
+HC_KD = 4  # velocity gain [N s/m]
+HC_WEIGHT = 5  # gravity feed-forward m_nom g [N]
+N_HC = 6
+
+#: Columns of the hoist record ``h_out``: l, ldot, applied hoist force, rope tension.
+HOIST_CHANNELS = ("rope_length", "rope_rate", "hoist_force", "rope_tension")
+HOIST_UNITS = ("m", "m/s", "N", "N")
+
+# --- the law's kernels: this block is replaced in each generated copy ---
+# LAW-BINDING-BEGIN
+LAW = LAW_TELEMETRY = LAW_CERTIFICATE = None
+# LAW-BINDING-END
+
+
+@kernel
+def hoist_reference(t, hc):
+    """Reference ``(l_ref [m], ldot_ref [m/s])`` at ``t`` [s]: from ``hc[HC_L0]`` to
+    ``hc[HC_LF]`` at the constant speed ``hc[HC_SPEED]``, then held."""
+    l0 = hc[HC_L0]
+    lf = hc[HC_LF]
+    v = hc[HC_SPEED]
+    if t * v >= abs(lf - l0):
+        return lf, 0.0
+    if lf >= l0:
+        return l0 + v * t, v
+    return l0 - v * t, -v
+
+
+@kernel
+def hoist_command(t, l, ldot, hc, ph):
+    """Hoist force [N] the drive applies at ``t``:
+    ``F_l = -m_nom g + k_pl (l_ref - l) + k_dl (ldot_ref - ldot)`` clipped to the force
+    limit (:func:`antiswing.hoist.hoist_force_applied`)."""
+    l_ref, v_ref = hoist_reference(t, hc)
+    f = -hc[HC_WEIGHT] + hc[HC_KP] * (l_ref - l) + hc[HC_KD] * (v_ref - ldot)
+    return hoist_force_applied(f, ph)
+
+
+@kernel
+def run_hoist_sampled(p, ph, hc, cp, z, s0, T, substeps, n_periods, stop, max_swing,
+                      kick_period, kick_rate, record, t_out, s_out, f_out, h_out, tel_out,
+                      acc):
+    """The compiled sampled loop of the hoisting crane for one run of this module's law.
+
+    Parameters
+    ----------
+    p : float64[8]
+        Packed plant (:func:`antiswing.params.pack_plant`; ``p[P_l]`` is l(0)).
+    ph : float64[N_HOIST]
+        Packed hoist (:func:`antiswing.hoist.pack_hoist`); ``hc`` the position loop.
+    cp, z : float64[:]
+        The law's packed parameters and internal state (updated in place).
+    s0 : float64[6]
+        ``(x, xdot, theta, thetadot, l, ldot)`` at t = 0.
+    T, substeps, n_periods, stop, max_swing, kick_period, kick_rate
+        As in :func:`antiswing.loop.run_sampled`.
+    record : bool
+        Write one row per sampling instant: ``t_out``, ``s_out`` (x, xdot, theta,
+        thetadot), ``f_out`` (trolley force), ``h_out`` (:data:`HOIST_CHANNELS`: the
+        hoist force applied over the period, and the tension (H7) at the row's state under
+        the period's inputs) and ``tel_out`` (the law's telemetry, at the packed ``p``).
+    acc : float64[N_METRICS]
+        Metric accumulator, fed at every integration node with the trolley force.
+
+    Returns
+    -------
+    status, reason, rows : int
+
+    Notes
+    -----
+    After every RK4 step the run checks, in this order: the fixed plant's stop test
+    (:func:`antiswing.status.stop_reason`), the rope length range and the taut rope
+    (tension (H7) > 0 at the new state under the held inputs); the first that fails ends
+    the run as ``diverged`` with its reason, and the state where it failed is the last row.
+    The taut rope is checked again at each sampling instant under the new inputs (a new
+    hoist force changes the tension at once); a slack rope there ends the run at that
+    instant, whose row is the last.
+    """
+    x = s0[0]
+    xd = s0[1]
+    th = s0[2]
+    thd = s0[3]
+    l = s0[4]
+    ld = s0[5]
+    locked = ph[H_LOCKED] != 0.0
+    if locked:
+        ld = 0.0
+    nz = z.shape[0]
+    zdot = np.zeros(nz)
+    h = T / substeps
+    n_kicks = kick_period.shape[0]
+    j_kick = 0
+    status = STATUS_OK
+    reason = REASON_NONE
+    rows = 0
+    c = hoist_constants(p, ph)
+    pl = p.copy()
+    pl[P_l] = l
+    pc = plant_constants(pl)  # the locked rope's fixed plant
+    lmin = ph[H_LMIN]
+    lmax = ph[H_LMAX]
+    slack = False
+    for k in range(n_periods + 1):
+        t0 = k * T
+        last = k == n_periods
+        t_end = (k + 1) * T
+        while j_kick < n_kicks and kick_period[j_kick] <= k:
+            thd += kick_rate[j_kick]
+            j_kick += 1
+        t = t0
+        F = LAW(t, x, xd, th, thd, cp, z, zdot)
+        if not math.isfinite(F):
+            status = STATUS_DIVERGED
+            reason = REASON_NONFINITE_FORCE
+            break
+        if locked:
+            f_l = brake_force_c(x, xd, th, thd, l, F, c)
+        else:
+            f_l = hoist_command(t, l, ld, hc, ph)
+            # the new inputs change the tension at once: check it before integrating
+            slack = not hoist_tension_c(x, xd, th, thd, l, ld, F, f_l, c) > 0.0
+        if record:
+            t_out[k] = t
+            s_out[k, 0] = x
+            s_out[k, 1] = xd
+            s_out[k, 2] = th
+            s_out[k, 3] = thd
+            f_out[k] = F
+            h_out[k, 0] = l
+            h_out[k, 1] = ld
+            h_out[k, 2] = f_l
+            h_out[k, 3] = hoist_tension_c(x, xd, th, thd, l, ld, F, f_l, c)
+            if tel_out is not None:
+                LAW_TELEMETRY(t, x, xd, th, thd, cp, z, p, tel_out[k])
+        rows = k + 1
+        if last or slack:
+            metrics_update(acc, t, x, xd, th, F)
+            if slack:
+                status = STATUS_DIVERGED
+                reason = REASON_SLACK_ROPE
+            break
+        for i in range(nz):
+            z[i] += T * zdot[i]
+        done = False
+        for j in range(substeps):
+            t_next = t_end if j + 1 >= substeps else t0 + (j + 1) * h
+            metrics_update(acc, t, x, xd, th, F)
+            if locked:
+                x, xd, th, thd = rk4_step_c(x, xd, th, thd, F, pc, h)
+            else:
+                x, xd, th, thd, l, ld = hoist_rk4_step_c(x, xd, th, thd, l, ld, F, f_l, c, h)
+            t = t_next
+            reason = stop_reason(x, xd, th, thd, stop, max_swing)
+            if reason == REASON_NONE and not locked:
+                if not (math.isfinite(l) and math.isfinite(ld)):
+                    reason = REASON_NONFINITE_STATE
+                elif l < lmin or l > lmax:
+                    reason = REASON_ROPE_RANGE
+                elif not hoist_tension_c(x, xd, th, thd, l, ld, F, f_l, c) > 0.0:
+                    reason = REASON_SLACK_ROPE
+            if reason != REASON_NONE:
+                status = STATUS_DIVERGED
+                done = True
+                if reason != REASON_NONFINITE_STATE:
+                    metrics_update(acc, t, x, xd, th, F)
+                    if record and k + 1 <= n_periods:
+                        t_out[k + 1] = t
+                        s_out[k + 1, 0] = x
+                        s_out[k + 1, 1] = xd
+                        s_out[k + 1, 2] = th
+                        s_out[k + 1, 3] = thd
+                        f_out[k + 1] = F
+                        h_out[k + 1, 0] = l
+                        h_out[k + 1, 1] = ld
+                        h_out[k + 1, 2] = f_l
+                        h_out[k + 1, 3] = hoist_tension_c(x, xd, th, thd, l, ld, F, f_l, c)
+                        if tel_out is not None:
+                            LAW_TELEMETRY(t, x, xd, th, thd, cp, z, p, tel_out[k + 1])
+                        rows = k + 2
+                break
+        if done:
+            break
+    return status, reason, rows

@@ -1,0 +1,160 @@
+"""Runs on the hoisting crane (antiswing.hoist_run, antiswing.hoist_loop): the [hoist]
+section, the bundled transport scenarios, the locked hoist equal to the fixed rope bit for
+bit, the taut-rope and rope-range stops, and what is refused."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from antiswing.errors import InputError
+from antiswing.scenario import load_scenario, scenario_from_dict
+from antiswing.status import REASON_ROPE_RANGE, REASON_SLACK_ROPE, REASON_TEXT
+
+
+def _without_hoist(scn):
+    data = scn.to_dict()
+    del data["hoist"]
+    return scenario_from_dict(data)
+
+
+def test_absent_hoist_is_the_fixed_rope():
+    """A scenario without [hoist] has ``hoist = None`` and dumps without it (so every
+    existing scenario file, digest and dump is unchanged); ``present = false`` runs the
+    fixed-rope path: the same numbers bit for bit."""
+    exp1 = load_scenario("exp1", {"simulation.t_final": 2.0})
+    assert exp1.hoist is None and not exp1.has_hoist
+    assert "hoist" not in exp1.to_dict() and "[hoist]" not in exp1.to_toml()
+    off = load_scenario("exp1", {"simulation.t_final": 2.0, "hoist.present": False,
+                                 "hoist.target_length": 1.0})
+    a, b = exp1.simulate(), off.simulate()
+    assert np.array_equal(a.state, b.state) and np.array_equal(a.force, b.force)
+    assert a.metrics == b.metrics
+    assert "rope_length" not in b.telemetry
+
+
+@pytest.mark.parametrize("kind", ["adaptive", "pd"])
+def test_locked_hoist_run_equals_fixed_rope_bit_for_bit(kind):
+    """``hoist.locked = true``: the generated hoisting loop steps the fixed plant at the
+    locked length in the fixed loop's order, so the trajectory, force, metrics and
+    telemetry equal the fixed-rope run's exactly; the recorded tension is the brake's
+    reaction (hanging at rest at t = 0: m g), and l never moves."""
+    scn = load_scenario("transport-lower", {"simulation.t_final": 3.0, "hoist.locked": True})
+    fixed = _without_hoist(scn)
+    a = scn.simulate(kind)
+    b = fixed.simulate(kind)
+    assert np.array_equal(a.time, b.time)
+    assert np.array_equal(a.state, b.state) and np.array_equal(a.force, b.force)
+    assert a.metrics == b.metrics
+    for name, col in b.telemetry.items():
+        assert np.array_equal(a.telemetry[name], col), name
+    assert np.all(a.telemetry["rope_length"] == 0.4) and np.all(a.telemetry["rope_rate"] == 0)
+    assert a.telemetry["rope_tension"][0] == pytest.approx(9.8, rel=1e-14)
+    assert np.all(a.telemetry["hoist_force"] == -a.telemetry["rope_tension"])
+
+
+@pytest.mark.parametrize("name, l0, lf", [("transport-lower", 0.4, 0.9),
+                                          ("transport-lift", 0.9, 0.4)])
+def test_transport_scenarios_move_the_rope(name, l0, lf):
+    """The bundled transport scenarios: the trolley goes from -0.3 m within the rail, the
+    rope goes from l0 to lf (within 0.1 mm at 15 s: the smoothed Coulomb friction of the
+    hoist vanishes at rest and the feed-forward is the true weight, so the loop has no
+    steady-state error), at no more than 10 % above the reference speed of 0.25 m/s, and
+    the rope stays taut (tension > 2 N, about a third of the weight, throughout)."""
+    r = load_scenario(name).simulate()
+    assert r.status == "ok"
+    tel = r.telemetry
+    assert tel["rope_length"][0] == l0
+    assert abs(tel["rope_length"][-1] - lf) < 1e-4
+    assert np.max(np.abs(tel["rope_rate"])) < 1.1 * 0.25
+    assert np.min(tel["rope_tension"]) > 2.0
+    assert not r.metrics["violated"] and r.state[0, 0] == -0.3
+    # the drive's limit holds on every row
+    assert np.max(np.abs(tel["hoist_force"])) <= 30.0
+
+
+def test_slack_rope_ends_the_run():
+    """A light drum (m_h = 0.1 kg) whose position loop has no damping, asked to lower at
+    1 m/s from rest: the lag l_ref - l grows and the drive pushes rope out faster than the
+    payload can fall.  Taut, drum and payload move together, lddot = (F_l + m g)/(m + m_h)
+    with F_l = -m g + k_pl e, so by (H7) T_r = m g - k_pl e m/(m + m_h): slack at a lag
+    e = 2.7 cm, which the undamped loop (19 rad/s, amplitude 1 m/s / 19 rad/s = 5.2 cm)
+    reaches after about 0.03 s.  The run ends as diverged with the slack-rope reason, the
+    rows before are taut and the last row is the state where the rope went slack."""
+    scn = load_scenario("transport-lower", {"hoist.equivalent_mass": 0.1,
+                                            "hoist.velocity_gain": 0.0, "hoist.speed": 1.0})
+    r = scn.simulate()
+    assert r.status == "diverged"
+    assert r.info["reason"] == REASON_SLACK_ROPE
+    assert r.message.endswith(REASON_TEXT[REASON_SLACK_ROPE])
+    assert "slack rope" in r.message
+    tension = r.telemetry["rope_tension"]
+    assert tension[-1] <= 0.0 and np.all(tension[:-1] > 0.0)
+    assert 0.02 < r.time[-1] < 0.05
+
+
+def test_slack_rope_at_the_first_instant():
+    """Paying out from rest with F_l = +30 N on a 0.1 kg drum: at rest (H7) gives
+    T_r = (m_h m g - m F_l) / (m + m_h) < 0, so the run ends at t = 0 with one row."""
+    scn = load_scenario("transport-lower", {"hoist.equivalent_mass": 0.1,
+                                            "hoist.speed": 2.0})
+    r = scn.simulate()
+    assert r.info["reason"] == REASON_SLACK_ROPE and r.time.tolist() == [0.0]
+    assert r.telemetry["hoist_force"][0] == 30.0  # -9.8 + 80 * 2 clipped to the limit
+    assert r.telemetry["rope_tension"][0] == pytest.approx((0.1 * 9.8 - 30.0) / 1.1,
+                                                           rel=1e-12)
+
+
+def test_rope_leaving_its_range_ends_the_run():
+    """A hoist loop whose weight feed-forward is far too small (the model says 0.1 kg) and
+    with hardly any stiffness lets the payload pay the rope out: the run ends as diverged
+    with the rope-range reason when l passes max_length, and l at the last row is just past
+    it (less than one step's travel)."""
+    scn = load_scenario("transport-lower", {"model.payload_mass": 0.1,
+                                            "hoist.target_length": 0.4,
+                                            "hoist.position_gain": 1.0,
+                                            "hoist.velocity_gain": 0.0,
+                                            "hoist.max_length": 0.5})
+    r = scn.simulate("pd")
+    assert r.status == "diverged" and r.info["reason"] == REASON_ROPE_RANGE
+    l_col = r.telemetry["rope_length"]
+    assert l_col[-1] > 0.5 >= l_col[-2]
+    assert l_col[-1] - 0.5 < abs(r.telemetry["rope_rate"][-1]) * 1e-3 + 1e-12
+
+
+def test_hoist_refusals_are_one_line():
+    """What the hoisting crane does not run yet is refused with one line naming it."""
+    cases = [
+        ({"simulation.mode": "continuous"}, "simulation.mode must be 'sampled'"),
+        ({"drive.force_limit": 20.0}, "[drive], [sensors], [timing] and [guard]"),
+        ({"hoist.initial_length": 0.1}, "hoist.initial_length = 0.1: must be within"),
+        ({"hoist.foo": 1}, "unknown key 'hoist.foo'"),
+    ]
+    for overrides, msg in cases:
+        with pytest.raises(InputError) as exc:
+            load_scenario("transport-lower", overrides)
+        assert msg in str(exc.value) and "\n" not in str(exc.value), str(exc.value)
+    # plant.rope_length is l(0) when initial_length is absent, and must fit the range
+    with pytest.raises(InputError, match=r"hoist.initial_length \(default plant.rope_length\)"):
+        load_scenario("exp1", {"hoist.present": True, "hoist.max_length": 0.5})
+    scn = load_scenario("transport-lower")
+    with pytest.raises(InputError, match="is a Python controller"):
+        scn.simulate("shaper")
+    with pytest.raises(InputError, match="batch path"):
+        scn.packed()
+
+
+def test_mirror_run():
+    """The mirrored transport (start +0.3, target -0.3) gives the mirrored trajectory
+    exactly (x -> -x, theta -> -theta, F -> -F, the rope unchanged) for a law that is odd
+    in the error (PD)."""
+    base = {"simulation.t_final": 4.0}
+    a = load_scenario("transport-lower", base).simulate("pd")
+    b = load_scenario("transport-lower", {**base, "initial.position": 0.3,
+                                          "rail.target": -0.3}).simulate("pd")
+    assert np.array_equal(a.state * [-1, -1, -1, -1], b.state)
+    assert np.array_equal(-a.force, b.force)
+    assert np.array_equal(a.telemetry["rope_length"], b.telemetry["rope_length"])
+    assert math.isclose(a.telemetry["rope_length"][-1], 0.9, abs_tol=1e-3)
