@@ -158,3 +158,32 @@ def test_mirror_run():
     assert np.array_equal(-a.force, b.force)
     assert np.array_equal(a.telemetry["rope_length"], b.telemetry["rope_length"])
     assert math.isclose(a.telemetry["rope_length"][-1], 0.9, abs_tol=1e-3)
+
+
+def test_open_loop_hoist_force_has_the_known_answer():
+    """``[[open_loop]] hoist_force``: hanging at rest, no trolley force and a frictionless
+    hoist hauling in with F_l = -m g - 2 N: theta and x stay 0 exactly (every term of
+    (H4), (H6) carries sin theta, xdot or thetadot) and by (H5) lddot = -2 N / (m + m_h)
+    = -2/3 m/s^2, so l(t) = l0 - t^2/3, which RK4 integrates exactly (a quadratic): to
+    1e-12 m at every sample of 0.6 s (l: 0.4 -> 0.28 m); the tension is m_h lddot - F_l = 11.8 - 4/3 N."""
+    scn = load_scenario("transport-lower", {
+        "controller.kind": "open-loop", "simulation.t_final": 0.6, "hoist.viscous": 0.0,
+        "hoist.static": 0.0,
+        "open_loop": [{"time": 0.0, "force": 0.0, "hoist_force": -9.8 - 2.0}]})
+    r = scn.simulate()
+    assert r.status == "ok"
+    assert np.all(r.state == 0.0 * r.state + [-0.3, 0.0, 0.0, 0.0])
+    t = r.time
+    assert np.max(np.abs(r.telemetry["rope_length"] - (0.4 - t ** 2 / 3.0))) < 1e-12
+    assert np.max(np.abs(r.telemetry["rope_rate"] + 2.0 * t / 3.0)) < 1e-12
+    assert np.allclose(r.telemetry["rope_tension"], 11.8 - 4.0 / 3.0, rtol=1e-13)
+    assert np.all(r.telemetry["hoist_force"] == -11.8)
+
+
+def test_open_loop_hoist_force_needs_a_hoist_and_every_breakpoint():
+    with pytest.raises(InputError, match="open_loop.hoist_force needs a crane with a hoist"):
+        load_scenario("exp1", {"open_loop": [{"time": 0.0, "force": 1.0,
+                                              "hoist_force": -9.8}]})
+    with pytest.raises(InputError, match="given on 1 of 2 breakpoints"):
+        load_scenario("transport-lower", {"open_loop": [
+            {"time": 0.0, "force": 1.0, "hoist_force": -9.8}, {"time": 1.0, "force": 0.0}]})

@@ -22,6 +22,7 @@ import math
 import numpy as np
 
 from antiswing._jit import kernel
+from antiswing.controllers.open_loop import open_loop_law
 from antiswing.dynamics import plant_constants, rk4_step_c
 from antiswing.hoist import (
     H_LMAX,
@@ -53,7 +54,8 @@ HC_SPEED = 2  # reference speed [m/s], > 0
 HC_KP = 3  # position gain [N/m]
 HC_KD = 4  # velocity gain [N s/m]
 HC_WEIGHT = 5  # gravity feed-forward m_nom g [N]
-N_HC = 6
+HC_OPEN = 6  # 1.0: the hoist force is the open-loop profile ``hp`` instead of the loop
+N_HC = 7
 
 #: Columns of the hoist record ``h_out``: l, ldot, applied hoist force, rope tension.
 HOIST_CHANNELS = ("rope_length", "rope_rate", "hoist_force", "rope_tension")
@@ -80,17 +82,23 @@ def hoist_reference(t, hc):
 
 
 @kernel
-def hoist_command(t, l, ldot, hc, ph):
-    """Hoist force [N] the drive applies at ``t``:
-    ``F_l = -m_nom g + k_pl (l_ref - l) + k_dl (ldot_ref - ldot)`` clipped to the force
-    limit (:func:`antiswing.hoist.hoist_force_applied`)."""
-    l_ref, v_ref = hoist_reference(t, hc)
-    f = -hc[HC_WEIGHT] + hc[HC_KP] * (l_ref - l) + hc[HC_KD] * (v_ref - ldot)
+def hoist_command(t, l, ldot, hc, hp, ph, scratch):
+    """Hoist force [N] the drive applies at ``t``: with ``hc[HC_OPEN]`` the open-loop
+    profile ``hp`` (``[n, t_0..t_{n-1}, F_0..F_{n-1}]``, held from each breakpoint, 0
+    before the first: :func:`antiswing.controllers.open_loop.open_loop_law`), else the
+    position loop ``F_l = -m_nom g + k_pl (l_ref - l) + k_dl (ldot_ref - ldot)``; then
+    clipped to the force limit (:func:`antiswing.hoist.hoist_force_applied`).
+    ``scratch`` is a length-1 work array (the profile kernel's unused internal state)."""
+    if hc[HC_OPEN] != 0.0:
+        f = open_loop_law(t, 0.0, 0.0, 0.0, 0.0, hp, scratch, scratch)
+    else:
+        l_ref, v_ref = hoist_reference(t, hc)
+        f = -hc[HC_WEIGHT] + hc[HC_KP] * (l_ref - l) + hc[HC_KD] * (v_ref - ldot)
     return hoist_force_applied(f, ph)
 
 
 @kernel
-def run_hoist_sampled(p, ph, hc, cp, z, s0, T, substeps, n_periods, stop, max_swing,
+def run_hoist_sampled(p, ph, hc, hp, cp, z, s0, T, substeps, n_periods, stop, max_swing,
                       kick_period, kick_rate, record, t_out, s_out, f_out, h_out, tel_out,
                       acc):
     """The compiled sampled loop of the hoisting crane for one run of this module's law.
@@ -100,7 +108,9 @@ def run_hoist_sampled(p, ph, hc, cp, z, s0, T, substeps, n_periods, stop, max_sw
     p : float64[8]
         Packed plant (:func:`antiswing.params.pack_plant`; ``p[P_l]`` is l(0)).
     ph : float64[N_HOIST]
-        Packed hoist (:func:`antiswing.hoist.pack_hoist`); ``hc`` the position loop.
+        Packed hoist (:func:`antiswing.hoist.pack_hoist`); ``hc`` the position loop
+        (slots ``HC_*``); ``hp`` the open-loop hoist force profile (used when
+        ``hc[HC_OPEN]`` is set; see :func:`hoist_command`).
     cp, z : float64[:]
         The law's packed parameters and internal state (updated in place).
     s0 : float64[6]
@@ -153,6 +163,7 @@ def run_hoist_sampled(p, ph, hc, cp, z, s0, T, substeps, n_periods, stop, max_sw
     lmin = ph[H_LMIN]
     lmax = ph[H_LMAX]
     slack = False
+    scratch = np.zeros(1)
     for k in range(n_periods + 1):
         t0 = k * T
         last = k == n_periods
@@ -169,7 +180,7 @@ def run_hoist_sampled(p, ph, hc, cp, z, s0, T, substeps, n_periods, stop, max_sw
         if locked:
             f_l = brake_force_c(x, xd, th, thd, l, F, c)
         else:
-            f_l = hoist_command(t, l, ld, hc, ph)
+            f_l = hoist_command(t, l, ld, hc, hp, ph, scratch)
             # the new inputs change the tension at once: check it before integrating
             slack = not hoist_tension_c(x, xd, th, thd, l, ld, F, f_l, c) > 0.0
         if record:

@@ -8,7 +8,10 @@ as the fixed-rope loop is (:func:`antiswing.laws.loops_for` with
 state, with its gains and nominal model unchanged (a law that uses l uses the nominal
 ``model.rope_length``, not the moving rope).  The rope length is driven by a hoist position
 loop (:func:`antiswing.hoist_loop.hoist_command`) from ``initial_length`` to
-``target_length`` at ``speed``.
+``target_length`` at ``speed``, or, when the ``[[open_loop]]`` breakpoints carry a
+``hoist_force`` (all of them), by that profile open loop (held from each breakpoint, 0
+before the first, clipped to the force limit); the trolley then follows the
+``controller.kind`` as always (``open-loop``: the breakpoints' ``force``).
 
 The result is the package's :class:`~antiswing.engine.SimulationResult`: ``state`` is the
 fixed plant's four columns, and the hoist adds the channels ``rope_length`` [m],
@@ -98,6 +101,7 @@ def simulate_hoist(scn, controller, record: bool = True):
         HC_KP,
         HC_L0,
         HC_LF,
+        HC_OPEN,
         HC_SPEED,
         HC_WEIGHT,
         HOIST_CHANNELS,
@@ -138,6 +142,13 @@ def simulate_hoist(scn, controller, record: bool = True):
     hc[HC_KP] = hoist.position_gain
     hc[HC_KD] = hoist.velocity_gain
     hc[HC_WEIGHT] = model.payload_mass * model.gravity
+    points = [q for q in scn.open_loop if q.hoist_force is not None]
+    if points:  # [[open_loop]] hoist_force = ...: the hoist is driven open loop
+        hc[HC_OPEN] = 1.0
+        hp = np.array([float(len(points)), *(q.time for q in points),
+                       *(q.hoist_force for q in points)])
+    else:
+        hp = np.zeros(1)
     s0 = np.concatenate([pr.s0, [l0, 0.0]])
     T = pr.T
     n = pr.n_periods
@@ -153,7 +164,7 @@ def simulate_hoist(scn, controller, record: bool = True):
     z = pr.z0.copy()
     mod = _hoist_loops(pr.law)
     status, reason, done = mod.run_hoist_sampled(
-        pr.p, ph, hc, pr.cp, z, s0, T, substeps, n, pr.stop, pr.max_swing, pr.kick_period,
+        pr.p, ph, hc, hp, pr.cp, z, s0, T, substeps, n, pr.stop, pr.max_swing, pr.kick_period,
         pr.kick_rate, record, t_out, s_out, f_out, h_out, tel if record else None, acc)
     if record:
         t_out, s_out, f_out = t_out[:done], s_out[:done], f_out[:done]

@@ -164,10 +164,13 @@ class ControllerSection(Frozen):
 
 
 class OpenLoopPoint(Frozen):
-    """One ``[[open_loop]]`` breakpoint: the force from ``time`` to the next breakpoint."""
+    """One ``[[open_loop]]`` breakpoint: the force from ``time`` to the next breakpoint;
+    ``hoist_force`` [N] (optional, on every breakpoint or none; needs ``[hoist]``) drives
+    the hoist open loop instead of its position loop (:mod:`antiswing.hoist_run`)."""
 
     time: float = Field(ge=0, description="[s]")
     force: float = Field(description="[N]")
+    hoist_force: float | None = Field(None, description="[N], positive pays rope out")
 
 
 class Scenario(Frozen):
@@ -202,6 +205,14 @@ class Scenario(Frozen):
         if any(b <= a for a, b in zip(times, times[1:], strict=False)):
             raise ValueError(f"open_loop.time = {short_repr(times)}: the breakpoints must be "
                              "strictly increasing")
+        with_hoist_force = sum(p.hoist_force is not None for p in self.open_loop)
+        if with_hoist_force and not self.has_hoist:
+            raise ValueError("open_loop.hoist_force needs a crane with a hoist ([hoist] "
+                             "present = true)")
+        if with_hoist_force not in (0, len(self.open_loop)):
+            raise ValueError(f"open_loop.hoist_force: given on {with_hoist_force} of "
+                             f"{len(self.open_loop)} breakpoints; give it on every breakpoint "
+                             "or on none")
         if self.controller.kind == "open-loop" and not self.open_loop:
             raise ValueError("controller.kind = 'open-loop' needs [[open_loop]] breakpoints "
                              "(time = ..., force = ...)")
