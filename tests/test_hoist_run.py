@@ -76,15 +76,14 @@ def test_transport_scenarios_move_the_rope(name, l0, lf):
 
 
 def test_slack_rope_ends_the_run():
-    """A light drum (m_h = 0.1 kg) whose position loop has no damping, asked to lower at
-    1 m/s from rest: the lag l_ref - l grows and the drive pushes rope out faster than the
-    payload can fall.  Taut, drum and payload move together, lddot = (F_l + m g)/(m + m_h)
-    with F_l = -m g + k_pl e, so by (H7) T_r = m g - k_pl e m/(m + m_h): slack at a lag
-    e = 2.7 cm, which the undamped loop (19 rad/s, amplitude 1 m/s / 19 rad/s = 5.2 cm)
-    reaches after about 0.03 s.  The run ends as diverged with the slack-rope reason, the
-    rows before are taut and the last row is the state where the rope went slack."""
-    scn = load_scenario("transport-lower", {"hoist.equivalent_mass": 0.1,
-                                            "hoist.velocity_gain": 0.0, "hoist.speed": 1.0})
+    """Lifting at 0.5 m/s and then braking the rise at 12 m/s^2 (> g): a rising payload
+    cannot be decelerated faster than g by a rope (it would fly on), and with theta ~ 0 the
+    tension (H7) is m (g - lddot).  The reference starts braking at t = t_a + t_c = 1.0 s
+    (t_a = 0.5/12 s of acceleration, 0.958 s of cruise), so the rope is taut before (the
+    lift's own acceleration raises the tension) and goes slack within the next 50 ms; the
+    run ends there as diverged with the slack-rope reason, the last row is the slack
+    state."""
+    scn = load_scenario("transport-lift", {"hoist.acceleration": 12.0, "hoist.speed": 0.5})
     r = scn.simulate()
     assert r.status == "diverged"
     assert r.info["reason"] == REASON_SLACK_ROPE
@@ -92,18 +91,22 @@ def test_slack_rope_ends_the_run():
     assert "slack rope" in r.message
     tension = r.telemetry["rope_tension"]
     assert tension[-1] <= 0.0 and np.all(tension[:-1] > 0.0)
-    assert 0.02 < r.time[-1] < 0.05
+    assert 1.0 <= r.time[-1] < 1.05, r.time[-1]
+    assert np.max(tension) > 9.8  # lifting (accelerating upwards) pulled harder than m g
 
 
 def test_slack_rope_at_the_first_instant():
-    """Paying out from rest with F_l = +30 N on a 0.1 kg drum: at rest (H7) gives
-    T_r = (m_h m g - m F_l) / (m + m_h) < 0, so the run ends at t = 0 with one row."""
+    """Lowering from rest with a reference acceleration of 15 m/s^2 (> g) on a 0.1 kg drum:
+    the first command is F_l = -m g + (m + m_h) 15 = 6.7 N (l_ref = l, ldot_ref = 0 at t = 0)
+    and at rest (H7) gives T_r = (m_h m g - m F_l) / (m + m_h) < 0: the run ends at t = 0
+    with one row."""
     scn = load_scenario("transport-lower", {"hoist.equivalent_mass": 0.1,
-                                            "hoist.speed": 2.0})
+                                            "hoist.acceleration": 15.0})
     r = scn.simulate()
     assert r.info["reason"] == REASON_SLACK_ROPE and r.time.tolist() == [0.0]
-    assert r.telemetry["hoist_force"][0] == 30.0  # -9.8 + 80 * 2 clipped to the limit
-    assert r.telemetry["rope_tension"][0] == pytest.approx((0.1 * 9.8 - 30.0) / 1.1,
+    f_l = -9.8 + 1.1 * 15.0
+    assert r.telemetry["hoist_force"][0] == pytest.approx(f_l, rel=1e-14)
+    assert r.telemetry["rope_tension"][0] == pytest.approx((0.1 * 9.8 - f_l) / 1.1,
                                                            rel=1e-12)
 
 
@@ -187,3 +190,53 @@ def test_open_loop_hoist_force_needs_a_hoist_and_every_breakpoint():
     with pytest.raises(InputError, match="given on 1 of 2 breakpoints"):
         load_scenario("transport-lower", {"open_loop": [
             {"time": 0.0, "force": 1.0, "hoist_force": -9.8}, {"time": 1.0, "force": 0.0}]})
+
+
+def test_figure_shows_the_rope_length():
+    """The result figure of a hoisting run carries the rope length on a twin axis of the
+    swing panel (its line is the recorded l); a fixed-rope figure has no such axis."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    r = load_scenario("transport-lower", {"simulation.t_final": 3.0}).simulate("pd")
+    fig = r.plot()
+    twins = [ax for ax in fig.axes if ax.get_ylabel().startswith("rope length")]
+    assert len(twins) == 1
+    line = twins[0].get_lines()[0]
+    assert np.array_equal(line.get_ydata(), r.telemetry["rope_length"])
+    fixed = load_scenario("exp1", {"simulation.t_final": 1.0}).simulate("pd").plot()
+    assert not [ax for ax in fixed.axes if ax.get_ylabel().startswith("rope length")]
+
+
+@pytest.mark.parametrize("l0, lf, v, a", [(0.4, 0.9, 0.25, 1.0), (0.9, 0.4, 0.25, 1.0),
+                                          (0.4, 0.45, 0.5, 1.0), (0.5, 0.5, 0.3, 2.0)])
+def test_hoist_reference_is_a_consistent_trapezoid(l0, lf, v, a):
+    """The position loop's reference: starts at l0 at rest, ends at lf at rest, |ldot_ref|
+    <= speed and |lddot_ref| <= acceleration, and its columns are consistent (l_ref is the
+    integral of ldot_ref, ldot_ref that of lddot_ref: trapezoid rule on a 0.1 ms grid, to
+    its error at the jumps of lddot_ref, at most a dt/2 each, four of them).  (0.4 -> 0.45 at 0.5 m/s, 1 m/s^2 never reaches the
+    speed: a triangle with peak sqrt(a D) = 0.224 m/s.)"""
+    from antiswing.hoist_loop import (
+        HC_ACCEL,
+        HC_L0,
+        HC_LF,
+        HC_SPEED,
+        N_HC,
+        hoist_reference,
+    )
+
+    hc = np.zeros(N_HC)
+    hc[HC_L0], hc[HC_LF], hc[HC_SPEED], hc[HC_ACCEL] = l0, lf, v, a
+    dt = 1e-4
+    t = np.arange(0.0, 3.0, dt)
+    ref = np.array([hoist_reference(tt, hc) for tt in t])
+    assert ref[0, 0] == l0 and ref[0, 1] == 0.0
+    assert ref[-1, 0] == lf and ref[-1, 1] == 0.0 and ref[-1, 2] == 0.0
+    assert np.max(np.abs(ref[:, 1])) <= v + 1e-15
+    assert np.max(np.abs(ref[:, 2])) <= a
+    l_int = l0 + np.concatenate([[0.0], np.cumsum(0.5 * dt * (ref[1:, 1] + ref[:-1, 1]))])
+    v_int = np.concatenate([[0.0], np.cumsum(0.5 * dt * (ref[1:, 2] + ref[:-1, 2]))])
+    assert np.max(np.abs(l_int - ref[:, 0])) < 1e-7
+    assert np.max(np.abs(v_int - ref[:, 1])) < 4 * a * dt
+    if (lf, v) == (0.45, 0.5):
+        assert np.max(np.abs(ref[:, 1])) == pytest.approx(math.sqrt(a * 0.05), rel=1e-3)

@@ -138,13 +138,15 @@ class HoistParams(Frozen):
         The brake holds the rope at ``initial_length`` for the whole run (default false):
         the run is then the fixed-rope plant's, bit for bit, with the brake's reaction and
         the rope tension recorded.
-    speed : float
-        [m/s], > 0: the hoist position loop's reference moves from ``initial_length`` to
-        ``target_length`` at this constant speed, starting at t = 0.
+    speed, acceleration : float
+        [m/s] and [m/s^2], > 0: the hoist position loop's reference moves from
+        ``initial_length`` to ``target_length`` from t = 0 by a trapezoidal speed profile
+        with this top speed and this acceleration (and deceleration).
     position_gain, velocity_gain : float
         k_pl [N/m] > 0 and k_dl [N s/m] >= 0 of the hoist position loop
-        ``F_l = -m_nom g + k_pl (l_ref - l) + k_dl (ldot_ref - ldot)`` (m_nom the
-        ``[model]`` payload mass), then clipped to ``|F_l| <= force_limit``.
+        ``F_l = -m_nom g + (m_nom + m_h) lddot_ref + k_pl (l_ref - l)
+        + k_dl (ldot_ref - ldot)`` (m_nom the ``[model]`` payload mass), then clipped to
+        ``|F_l| <= force_limit``.
 
     Notes
     -----
@@ -152,7 +154,9 @@ class HoistParams(Frozen):
     not measured values: a drum of 2 kg equivalent mass, a 30 N drive (three times the
     payload's weight), 2 N s/m viscous and 0.5 N Coulomb friction.  The position loop's
     defaults (400 N/m, 80 N s/m) put the rope axis (mass m + m_h = 3 kg) at 11.5 rad/s with
-    damping ratio 1.15.
+    damping ratio 1.15; the reference's 1 m/s^2 stays well below g, so lowering never asks
+    the payload to fall faster than it can (a rope that would be paid out faster goes
+    slack: see the module's taut-rope check).
     """
 
     present: bool = False
@@ -167,6 +171,7 @@ class HoistParams(Frozen):
     max_length: float = Field(3.0, gt=0, description="[m]")
     locked: bool = False
     speed: float = Field(0.25, gt=0, description="[m/s]")
+    acceleration: float = Field(1.0, gt=0, description="[m/s^2]")
     position_gain: float = Field(400.0, gt=0, description="k_pl [N/m]")
     velocity_gain: float = Field(80.0, ge=0, description="k_dl [N s/m]")
 

@@ -8,7 +8,8 @@ convention as :mod:`antiswing.loop`), and numba compiles and caches that copy.
 What it runs (the first hoisting path; see ``docs`` of :mod:`antiswing.hoist_run`): an
 ideal digital loop (no drive, sensor or timing effects, no guard), the law once per control
 period at the true state with the force held (ZOH), a hoist position loop in the same
-period (reference ramp and PD with gravity feed-forward, :func:`hoist_command`), and the
+period (trapezoidal reference, PD with gravity and acceleration feed-forward,
+:func:`hoist_command`), and the
 plant of :mod:`antiswing.hoist` by ``substeps`` RK4 steps.  With ``ph[H_LOCKED]`` set the
 rope is held by the brake and the plant steps are :func:`antiswing.dynamics.rk4_step_c`'s
 at the locked length, in exactly the order of :func:`antiswing.loop.run_sampled`'s ideal
@@ -55,7 +56,9 @@ HC_KP = 3  # position gain [N/m]
 HC_KD = 4  # velocity gain [N s/m]
 HC_WEIGHT = 5  # gravity feed-forward m_nom g [N]
 HC_OPEN = 6  # 1.0: the hoist force is the open-loop profile ``hp`` instead of the loop
-N_HC = 7
+HC_ACCEL = 7  # reference acceleration [m/s^2], > 0
+HC_INERTIA = 8  # acceleration feed-forward m_nom + m_h [kg]
+N_HC = 9
 
 #: Columns of the hoist record ``h_out``: l, ldot, applied hoist force, rope tension.
 HOIST_CHANNELS = ("rope_length", "rope_rate", "hoist_force", "rope_tension")
@@ -69,16 +72,35 @@ LAW = LAW_TELEMETRY = LAW_CERTIFICATE = None
 
 @kernel
 def hoist_reference(t, hc):
-    """Reference ``(l_ref [m], ldot_ref [m/s])`` at ``t`` [s]: from ``hc[HC_L0]`` to
-    ``hc[HC_LF]`` at the constant speed ``hc[HC_SPEED]``, then held."""
+    """Reference ``(l_ref [m], ldot_ref [m/s], lddot_ref [m/s^2])`` at ``t`` [s]: from
+    ``hc[HC_L0]`` to ``hc[HC_LF]`` by a trapezoidal speed profile (acceleration
+    ``hc[HC_ACCEL]`` up to the speed ``hc[HC_SPEED]``, cruise, the same deceleration; a
+    triangle when the distance is too short to reach the speed), then held."""
     l0 = hc[HC_L0]
-    lf = hc[HC_LF]
+    D = abs(hc[HC_LF] - l0)
+    if D == 0.0:
+        return l0, 0.0, 0.0
+    sgn = 1.0 if hc[HC_LF] > l0 else -1.0
     v = hc[HC_SPEED]
-    if t * v >= abs(lf - l0):
-        return lf, 0.0
-    if lf >= l0:
-        return l0 + v * t, v
-    return l0 - v * t, -v
+    a = hc[HC_ACCEL]
+    t_a = v / a
+    if a * t_a * t_a >= D:  # a triangle: the speed is never reached
+        t_a = math.sqrt(D / a)
+        v = a * t_a
+        t_c = 0.0
+    else:
+        t_c = (D - a * t_a * t_a) / v
+    t_total = 2.0 * t_a + t_c
+    if t <= 0.0:
+        return l0, 0.0, sgn * a
+    if t < t_a:
+        return l0 + sgn * 0.5 * a * t * t, sgn * a * t, sgn * a
+    if t < t_a + t_c:
+        return l0 + sgn * (0.5 * a * t_a * t_a + v * (t - t_a)), sgn * v, 0.0
+    if t < t_total:
+        tau = t_total - t
+        return l0 + sgn * (D - 0.5 * a * tau * tau), sgn * a * tau, -sgn * a
+    return hc[HC_LF], 0.0, 0.0
 
 
 @kernel
@@ -86,14 +108,16 @@ def hoist_command(t, l, ldot, hc, hp, ph, scratch):
     """Hoist force [N] the drive applies at ``t``: with ``hc[HC_OPEN]`` the open-loop
     profile ``hp`` (``[n, t_0..t_{n-1}, F_0..F_{n-1}]``, held from each breakpoint, 0
     before the first: :func:`antiswing.controllers.open_loop.open_loop_law`), else the
-    position loop ``F_l = -m_nom g + k_pl (l_ref - l) + k_dl (ldot_ref - ldot)``; then
+    position loop ``F_l = -m_nom g + (m_nom + m_h) lddot_ref + k_pl (l_ref - l)
+    + k_dl (ldot_ref - ldot)`` (gravity and acceleration feed-forward, PD); then
     clipped to the force limit (:func:`antiswing.hoist.hoist_force_applied`).
     ``scratch`` is a length-1 work array (the profile kernel's unused internal state)."""
     if hc[HC_OPEN] != 0.0:
         f = open_loop_law(t, 0.0, 0.0, 0.0, 0.0, hp, scratch, scratch)
     else:
-        l_ref, v_ref = hoist_reference(t, hc)
-        f = -hc[HC_WEIGHT] + hc[HC_KP] * (l_ref - l) + hc[HC_KD] * (v_ref - ldot)
+        l_ref, v_ref, a_ref = hoist_reference(t, hc)
+        f = (-hc[HC_WEIGHT] + hc[HC_INERTIA] * a_ref + hc[HC_KP] * (l_ref - l)
+             + hc[HC_KD] * (v_ref - ldot))
     return hoist_force_applied(f, ph)
 
 

@@ -8,7 +8,7 @@ as the fixed-rope loop is (:func:`antiswing.laws.loops_for` with
 state, with its gains and nominal model unchanged (a law that uses l uses the nominal
 ``model.rope_length``, not the moving rope).  The rope length is driven by a hoist position
 loop (:func:`antiswing.hoist_loop.hoist_command`) from ``initial_length`` to
-``target_length`` at ``speed``, or, when the ``[[open_loop]]`` breakpoints carry a
+``target_length`` (trapezoidal speed profile: ``acceleration``, ``speed``), or, when the ``[[open_loop]]`` breakpoints carry a
 ``hoist_force`` (all of them), by that profile open loop (held from each breakpoint, 0
 before the first, clipped to the force limit); the trolley then follows the
 ``controller.kind`` as always (``open-loop``: the breakpoints' ``force``).
@@ -97,6 +97,8 @@ def simulate_hoist(scn, controller, record: bool = True):
         pack_run,
     )
     from .hoist_loop import (
+        HC_ACCEL,
+        HC_INERTIA,
         HC_KD,
         HC_KP,
         HC_L0,
@@ -142,6 +144,8 @@ def simulate_hoist(scn, controller, record: bool = True):
     hc[HC_KP] = hoist.position_gain
     hc[HC_KD] = hoist.velocity_gain
     hc[HC_WEIGHT] = model.payload_mass * model.gravity
+    hc[HC_ACCEL] = hoist.acceleration
+    hc[HC_INERTIA] = model.payload_mass + hoist.equivalent_mass
     points = [q for q in scn.open_loop if q.hoist_force is not None]
     if points:  # [[open_loop]] hoist_force = ...: the hoist is driven open loop
         hc[HC_OPEN] = 1.0

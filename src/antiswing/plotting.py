@@ -287,6 +287,13 @@ def plot_result(result, path=None, title: str | None = None, fig=None, label=Non
     if kicks:
         ax_th.legend(loc="upper right", fontsize=7.5, framealpha=0.9)
     ax_th.set_ylabel(r"swing $\theta$ [°]")
+    hoisted = [(r, c) for r, c in zip(results, run_colors(results), strict=True)
+               if "rope_length" in r.telemetry]
+    if hoisted:  # the hoisting crane (antiswing.hoist_run): the rope length, dashed
+        ax_l = ax_th.twinx()
+        for r, c in hoisted:
+            ax_l.plot(r.time, r.telemetry["rope_length"], ls="--", lw=1.0, color=c)
+        ax_l.set_ylabel("rope length l [m]\n(dashed)")
     ax_f.set_ylabel("force F [N]")
     ax_f.set_xlabel("time t [s]")
     forces = np.concatenate([r.force for r in results]) if results else np.zeros(0)

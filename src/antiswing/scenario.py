@@ -18,6 +18,7 @@ paper's Experiment 1)::
     [[disturbance]] time, swing_deg
     [hoist]       present, initial_length, target_length, equivalent_mass, force_limit,
                   viscous, static, smoothing, min_length, max_length, locked, speed,
+                  acceleration,
                   position_gain, velocity_gain (antiswing.hoist; absent: the fixed rope)
 
 An unknown key names itself; a bad value names the field, the value and the allowed
