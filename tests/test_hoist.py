@@ -149,6 +149,7 @@ def test_accelerations_match_sympy_lagrange(lagrange):
         for a, b in zip(got, ref, strict=True):
             worst = max(worst, abs(a - b) / (abs(b) + scale))
             assert _close(a, b, scale), (s, got, ref)
+    print("worst relative difference to sympy:", worst)
     assert worst < 1e-12
 
 
@@ -285,9 +286,10 @@ def test_locked_equations_equal_fixed_plant_and_free_equations():
 def test_locked_trajectory_equals_fixed_rk4():
     """10 s of the locked hoist (hoist_rk4_step_c) and of dynamics.rk4_step_c under the same
     force profile, friction on: l stays exactly l0 and ldot exactly 0, and x, theta agree
-    to 1e-11 (m, rad).  Not bit for bit: (H8) orders the arithmetic differently from (28),
-    so each step differs by a few ulp (~1e-16) and 1e4 steps of a damped, non-chaotic
-    system accumulate at most ~1e4 of them."""
+    to 1e-13 (m, rad; measured 9e-16).  Not bit for bit: (H8) orders the arithmetic
+    differently from (28), so a step can differ by a few ulp (~1e-16); the swing is lightly
+    damped and not chaotic, so such differences add up at most linearly, and the bound
+    leaves room for ~1000 of them."""
     p = _plant()
     l0 = 0.8
     cl = hoist_constants(p, pack_hoist(HoistParams(), locked=True))
@@ -302,15 +304,16 @@ def test_locked_trajectory_equals_fixed_rk4():
         f = dynamics.rk4_step_c(*f, F, pc, h)
         worst = max(worst, abs(s[0] - f[0]), abs(s[2] - f[2]))
     assert s[4] == l0 and s[5] == 0.0
-    assert worst < 1e-11, worst
+    assert worst < 1e-13, worst
     assert abs(f[0] + 0.3) > 0.1  # the trolley did move
 
 
 def test_free_hoist_held_by_brake_reaction_follows_fixed_rope():
     """The free equations (H4)-(H6) integrated by RK4 with, at every stage, the hoist
     force the brake would apply (the free hoist held by a perfect position servo): 2 s
-    of x, theta agree with dynamics.rk4_step_c to 1e-11, and l moves < 1e-12 m (lddot
-    is zero to rounding at every stage)."""
+    of x, theta agree with dynamics.rk4_step_c to 1e-13 (measured 1e-16), and l moves
+    < 1e-14 m (lddot is zero to rounding at every stage; the rounding bound as in the
+    locked test)."""
     p = _plant()
     c = hoist_constants(p, pack_hoist(HoistParams()))
     l0 = 0.8
@@ -334,8 +337,8 @@ def test_free_hoist_held_by_brake_reaction_follows_fixed_rope():
         y = y + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
         f = dynamics.rk4_step_c(*f, F, pc, h)
         worst = max(worst, abs(y[0] - f[0]), abs(y[2] - f[2]))
-    assert worst < 1e-11, worst
-    assert abs(y[4] - l0) < 1e-12
+    assert worst < 1e-13, worst
+    assert abs(y[4] - l0) < 1e-14
 
 
 # ------------------------------------------------------------------ other properties
