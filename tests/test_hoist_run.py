@@ -4,6 +4,7 @@ bit, the taut-rope and rope-range stops, and what is refused."""
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -240,3 +241,53 @@ def test_hoist_reference_is_a_consistent_trapezoid(l0, lf, v, a):
     assert np.max(np.abs(v_int - ref[:, 1])) < 4 * a * dt
     if (lf, v) == (0.45, 0.5):
         assert np.max(np.abs(ref[:, 1])) == pytest.approx(math.sqrt(a * 0.05), rel=1e-3)
+
+
+def test_hoisting_campaign_rows_rerun_alone_bit_identical(tmp_path, capsys):
+    """``antiswing campaign transport-lower --vary hoist.target_length=...``: the hoisting
+    runs go one by one (no batch kernel yet), and each row equals its re-run alone
+    (``antiswing simulate ... --json``) in every metric, bit for bit."""
+    from antiswing.campaign import build_spec, rerun_args, run_campaign
+    from antiswing.cli import main
+    from antiswing.metrics import METRIC_KEYS
+
+    spec = build_spec("transport-lower", n=3, vary=["hoist.target_length=0.5:1.1"],
+                      t_final=2.0, seed=5, controllers=("smc", "pd"))
+    res = run_campaign(spec, tmp_path / "hoist", progress=False, figures=False)
+    rows = res.table.to_pylist()
+    assert len(rows) == 6
+    lengths = {row["hoist.target_length"] for row in rows}
+    assert len(lengths) == 3 and all(0.5 <= v <= 1.1 for v in lengths)
+    for row in rows[:3]:
+        values = {k: row[k] for k in spec.keys}
+        assert main([*rerun_args(spec, row["controller"], values, row["seed"]),
+                     "--json"]) in (0, 3)
+        out = json.loads(capsys.readouterr().out)
+        assert out["status"] == row["status"]
+        assert all(out[k] == row[k] for k in METRIC_KEYS), row
+
+
+def test_animation_moves_the_rope(tmp_path):
+    """The animation of a hoisting run draws the payload at the recorded rope length of
+    each frame (and says l in the text); the film is written."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+
+    from antiswing.animation import _Row, frame_times, render_animation
+
+    r = load_scenario("transport-lower", {"simulation.t_final": 3.0}).simulate("pd")
+    t_frames = frame_times(3.0, 5.0)
+    fig = Figure()
+    row = _Row(fig, fig.add_gridspec(1, 1)[0], r, "C0", t_frames, 0.4, -1.0, 5.0, 20.0)
+    for k in (0, len(t_frames) // 2, len(t_frames) - 1):
+        row.update(k)
+        i = row.idx[k]
+        x, th, l = r.x[i], r.state[i, 2], r.telemetry["rope_length"][i]
+        assert row.payload.center == pytest.approx((x + l * math.sin(th), -l * math.cos(th)),
+                                                   abs=1e-15)
+        assert f"l = {l:.3f} m" in row.info.get_text()
+    assert r.telemetry["rope_length"][row.idx[-1]] > 0.85  # it did lower (0.4 -> 0.9 m)
+    info = render_animation([r], tmp_path / "hoist.gif", fps=5.0)
+    assert info["frames"] == len(t_frames) and (tmp_path / "hoist.gif").stat().st_size > 0

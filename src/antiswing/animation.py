@@ -139,6 +139,9 @@ class _Row:
         self.chi = chi = result.rail.limit
         self.l = result.scenario.plant.rope_length if result.scenario is not None else 0.8
         self.idx = frame_indices(result.time, t_frames)
+        # the hoisting crane (antiswing.hoist_run) records l(t): the rope moves in the film
+        rope = result.telemetry.get("rope_length")
+        self.l_at = None if rope is None else np.asarray(rope)[self.idx]
         self.t_frames = t_frames
         self.t_end = float(result.time[-1])
         x_f = result.rail.target
@@ -226,17 +229,19 @@ class _Row:
         """Move every artist to frame ``k``."""
         i = self.idx[k]
         x, th = float(self.r.x[i]), float(self.r.state[i, 2])
-        px, py = x + self.l * math.sin(th), -self.l * math.cos(th)
+        l = self.l if self.l_at is None else float(self.l_at[k])
+        px, py = x + l * math.sin(th), -l * math.cos(th)
         self.trolley.set_xy((x - 0.5 * self.TROLLEY_W, -0.5 * self.TROLLEY_H))
         off = abs(x) >= self.chi
         self.trolley.set_facecolor("red" if off else self.color)
         self.rope.set_data([x, px], [0.0, py])
-        self.plumb.set_data([x, x], [0.0, -self.l])
+        self.plumb.set_data([x, x], [0.0, -l])
         self.payload.center = (px, py)
         stopped = self.t_frames[k] > self.t_end + 1e-9
         self.info.set_text(
             f"θ = {_num(math.degrees(th), '+6.2f')}°\nx = {_num(x, '+.4f')} m\n"
             f"χ − x =\n  {_num(1e3 * (self.chi - x), '+8.3f')} mm"
+            + ("" if self.l_at is None else f"\nl = {_num(l, '.3f')} m")
             + ("\nOFF THE RAIL" if off else "")
             + (f"\nstopped:\n{self.r.status}" if stopped else ""))
         self.info.set_color("red" if off else "black")
@@ -403,7 +408,9 @@ def _render(results, path: Path, fps: float, title: str | None) -> dict:
     t0 = time.perf_counter()
     t_frames = frame_times(max(_horizon(r) for r in results), fps)
     n = len(results)
-    ropes = [r.scenario.plant.rope_length if r.scenario is not None else 0.8 for r in results]
+    ropes = [float(np.max(r.telemetry["rope_length"])) if "rope_length" in r.telemetry
+             else r.scenario.plant.rope_length if r.scenario is not None else 0.8
+             for r in results]
     chi = max(r.rail.limit for r in results)
     height = ROW_HEIGHT * n + HEAD_HEIGHT
     fig = Figure(figsize=(FIG_WIDTH, height), dpi=FRAME_DPI)

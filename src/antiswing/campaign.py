@@ -572,7 +572,10 @@ def pack_chunk(task: ChunkTask) -> list:
         ov = sample_overrides(task.keys, task.integer, task.values[j], task.seeds[j])
         scen = scenario_of(task.first + j, ov)
         for kind in task.controllers:
-            runs.append(PythonRun(scen, kind) if kind in python else scen.packed(kind))
+            # the hoisting crane has no batch kernel yet: its runs go one by one, like a
+            # Python controller's (antiswing.hoist_run)
+            runs.append(PythonRun(scen, kind) if kind in python or scen.has_hoist
+                        else scen.packed(kind))
     return runs
 
 
