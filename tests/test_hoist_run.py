@@ -56,6 +56,28 @@ def test_locked_hoist_run_equals_fixed_rope_bit_for_bit(kind):
     assert np.all(a.telemetry["hoist_force"] == -a.telemetry["rope_tension"])
 
 
+@pytest.mark.parametrize("base, overrides, kind", [
+    ("exp2-case3", {}, "adaptive"),  # swing kicks at 5 s and 8.5 s
+    ("exp1", {"controller.kind": "open-loop",  # pushed into the hard stop: the stop row
+              "open_loop": [{"time": 0.0, "force": 40.0}]}, None),
+    ("exp2-case1", {"simulation.substeps": 3}, "smc"),  # several RK4 steps per period
+])
+def test_locked_hoist_equals_fixed_rope_on_kicks_stops_and_substeps(base, overrides, kind):
+    """The bit-for-bit claim of the locked hoist, attacked where the loops differ most:
+    disturbance kicks, a run that ends at the hard stop (its stop row and metrics), and
+    substeps > 1."""
+    over = {**overrides, "simulation.t_final": 10.0, "hoist.present": True,
+            "hoist.locked": True}
+    scn = load_scenario(base, over)
+    fixed = _without_hoist(scn)
+    a, b = scn.simulate(kind), fixed.simulate(kind)
+    assert a.status == b.status and a.message == b.message
+    assert np.array_equal(a.time, b.time) and np.array_equal(a.state, b.state)
+    assert np.array_equal(a.force, b.force) and a.metrics == b.metrics
+    if base == "exp1":
+        assert a.status == "diverged" and "hard stop" in a.message
+
+
 @pytest.mark.parametrize("name, l0, lf", [("transport-lower", 0.4, 0.9),
                                           ("transport-lift", 0.9, 0.4)])
 def test_transport_scenarios_move_the_rope(name, l0, lf):
@@ -131,7 +153,6 @@ def test_rope_leaving_its_range_ends_the_run():
 def test_hoist_refusals_are_one_line():
     """What the hoisting crane does not run yet is refused with one line naming it."""
     cases = [
-        ({"simulation.mode": "continuous"}, "simulation.mode must be 'sampled'"),
         ({"drive.force_limit": 20.0}, "[drive], [sensors], [timing] and [guard]"),
         ({"hoist.initial_length": 0.1}, "hoist.initial_length = 0.1: must be within"),
         ({"hoist.foo": 1}, "unknown key 'hoist.foo'"),
@@ -291,3 +312,61 @@ def test_animation_moves_the_rope(tmp_path):
     assert r.telemetry["rope_length"][row.idx[-1]] > 0.85  # it did lower (0.4 -> 0.9 m)
     info = render_animation([r], tmp_path / "hoist.gif", fps=5.0)
     assert info["frames"] == len(t_frames) and (tmp_path / "hoist.gif").stat().st_size > 0
+
+
+@pytest.mark.parametrize("kind", ["pd", "adaptive"])
+def test_sampled_converges_to_continuous_at_first_order(kind):
+    """The sampled loop holds the law's force and the hoist force over each period (ZOH);
+    the continuous mode puts both inside the ODE.  So the sampled trajectory converges to
+    the continuous one as O(T): over 3 s of transport-lower, max |x_s - x_c|,
+    |theta_s - theta_c| and |l_s - l_c| on a 2 ms grid halve when T halves (ratio in
+    [1.8, 2.2]; measured 2.00), and are small (< 1e-3 at T = 1 ms)."""
+    base = {"simulation.t_final": 3.0}
+    c = load_scenario("transport-lower", {**base, "simulation.mode": "continuous"}).simulate(kind)
+    assert c.status == "ok" and c.mode == "continuous"
+    errs = []
+    for T in (2e-3, 1e-3, 5e-4):
+        s = load_scenario("transport-lower", {**base, "simulation.control_period": T}
+                          ).simulate(kind)
+        step = int(round(2e-3 / T))
+        e = [np.max(np.abs(s.state[::step, 0] - c.state[::2, 0])),
+             np.max(np.abs(s.state[::step, 2] - c.state[::2, 2])),
+             np.max(np.abs(s.telemetry["rope_length"][::step]
+                           - c.telemetry["rope_length"][::2]))]
+        errs.append(e)
+    errs = np.array(errs)
+    ratios = errs[:-1] / errs[1:]
+    assert np.all((ratios > 1.8) & (ratios < 2.2)), ratios
+    assert np.all(errs[1] < 1e-3), errs
+
+
+@pytest.mark.parametrize("kind", ["pd", "smc"])
+def test_continuous_locked_hoist_matches_fixed_rope_continuous(kind):
+    """Continuous mode, hoist locked: (H8) inside solve_ivp against the fixed plant's
+    continuous mode; both at rtol 1e-10, atol 1e-12 with their own step sequences, so
+    they agree to the solver's accuracy, not bit for bit: 1e-8 on the states over 5 s
+    (measured 2e-10), the rope fixed."""
+    scn = load_scenario("transport-lower", {"simulation.mode": "continuous",
+                                            "simulation.t_final": 5.0, "hoist.locked": True})
+    a, b = scn.simulate(kind), _without_hoist(scn).simulate(kind)
+    idx = np.searchsorted(b.time, a.time)  # b adds the solver's own steps to the grid
+    assert np.array_equal(b.time[idx], a.time)
+    assert np.max(np.abs(a.state - b.state[idx])) < 1e-8
+    assert np.all(a.telemetry["rope_length"] == 0.4)
+    assert abs(a.metrics["final_error"] - b.metrics["final_error"]) < 1e-8
+
+
+def test_continuous_slack_rope_and_refusals():
+    """The slack rope of test_slack_rope_ends_the_run in continuous mode: the reference
+    starts braking the rise at exactly t = 1.0 s and the tension jumps below 0 there (the
+    acceleration feed-forward is a step), so the run ends at the grid point t = 1.0 s.
+    An open-loop hoist force (a step profile) is refused in continuous mode."""
+    r = load_scenario("transport-lift", {"simulation.mode": "continuous",
+                                         "hoist.acceleration": 12.0, "hoist.speed": 0.5}
+                      ).simulate()
+    assert r.info["reason"] == REASON_SLACK_ROPE and r.time[-1] == pytest.approx(1.0)
+    assert r.telemetry["rope_tension"][-1] <= 0.0 < r.telemetry["rope_tension"][-2]
+    with pytest.raises(InputError, match="not smooth enough for an ODE solver"):
+        load_scenario("transport-lower", {
+            "simulation.mode": "continuous",
+            "open_loop": [{"time": 0.0, "force": 0.0, "hoist_force": -9.8}]})

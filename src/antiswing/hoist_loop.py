@@ -30,6 +30,7 @@ from antiswing.hoist import (
     H_LMIN,
     H_LOCKED,
     brake_force_c,
+    hoist_accelerations_c,
     hoist_constants,
     hoist_force_applied,
     hoist_rk4_step_c,
@@ -269,3 +270,49 @@ def run_hoist_sampled(p, ph, hc, hp, cp, z, s0, T, substeps, n_periods, stop, ma
         if done:
             break
     return status, reason, rows
+
+
+@kernel
+def hoist_closed_loop_rhs(t, y, p, ph, hc, c, cp, nz, out):
+    """Right side of the continuous closed loop of the hoisting crane,
+    ``y = [x, xdot, theta, thetadot, l, ldot, z(nz)]``: the law and the hoist position
+    loop inside the ODE (no hold).  Writes dy/dt into ``out`` and returns the force."""
+    z = y[6:6 + nz]
+    zdot = out[6:6 + nz]
+    F = LAW(t, y[0], y[1], y[2], y[3], cp, z, zdot)
+    if ph[H_LOCKED] != 0.0:
+        f_l = 0.0
+    else:
+        scratch = np.zeros(1)
+        f_l = hoist_command(t, y[4], y[5], hc, scratch, ph, scratch)
+    xdd, thdd, ldd = hoist_accelerations_c(y[0], y[1], y[2], y[3], y[4], y[5], F, f_l, c)
+    out[0] = y[1]
+    out[1] = xdd
+    out[2] = y[3]
+    out[3] = thdd
+    out[4] = y[5]
+    out[5] = ldd
+    return F
+
+
+@kernel
+def hoist_closed_loop_rows(ts, Y, p, ph, hc, c, cp, nz, F, H, tel):
+    """At each row of ``Y`` (the continuous state): the force into ``F``, the hoist
+    channels (:data:`HOIST_CHANNELS` at the row's l, ldot, hoist force and tension) into
+    ``H`` and the law's telemetry into ``tel`` (``tel.shape[1] == 0``: none)."""
+    out = np.empty(Y.shape[1])
+    scratch = np.zeros(1)
+    for i in range(Y.shape[0]):
+        y = Y[i]
+        F[i] = hoist_closed_loop_rhs(ts[i], y, p, ph, hc, c, cp, nz, out)
+        if ph[H_LOCKED] != 0.0:
+            f_l = brake_force_c(y[0], y[1], y[2], y[3], y[4], F[i], c)
+        else:
+            f_l = hoist_command(ts[i], y[4], y[5], hc, scratch, ph, scratch)
+        H[i, 0] = y[4]
+        H[i, 1] = y[5]
+        H[i, 2] = f_l
+        H[i, 3] = hoist_tension_c(y[0], y[1], y[2], y[3], y[4], y[5], F[i], f_l, c)
+        if tel.shape[1] > 0:
+            z = y[6:6 + nz] if nz > 0 else scratch
+            LAW_TELEMETRY(ts[i], y[0], y[1], y[2], y[3], cp, z, p, tel[i])

@@ -19,10 +19,15 @@ fixed plant's four columns, and the hoist adds the channels ``rope_length`` [m],
 ``to_csv``, ``to_pandas`` and ``to_npz`` carry them).  The metrics are the fixed plant's,
 on the trolley and the swing angle.
 
+``simulation.mode = "continuous"`` puts the law and the hoist position loop inside the ODE
+(:func:`_continuous`; its stop tests and rows are on the output grid only).  Campaigns run
+hoisting samples one by one (:mod:`antiswing.campaign` sends them the way of a Python
+controller's runs).
+
 Not (yet) on the hoisting crane, each refused with a one-line error naming it: the
-continuous mode, the digital loop's drive, sensor and timing effects, the rail guard,
-Python controllers (the baselines ``shaper``, ``mpc``, ``planner`` and ``cbf:``), and the
-batch path (campaigns).
+digital loop's drive, sensor and timing effects, the rail guard, Python controllers (the
+baselines ``shaper``, ``mpc``, ``planner`` and ``cbf:``), the parallel batch kernel
+(``Scenario.packed``), and an open-loop hoist force in continuous mode.
 """
 
 from __future__ import annotations
@@ -32,7 +37,7 @@ import math
 import numpy as np
 
 from .errors import InputError
-from .hoist import H_LMIN, HoistParams, pack_hoist
+from .hoist import H_LMIN, H_LOCKED, HoistParams, pack_hoist
 from .metrics import M_T_PREV, N_METRICS, metrics_init, summarize
 from .params import P_M, P_g, P_m, pack_plant
 
@@ -44,9 +49,10 @@ def check_hoist_scenario(scn) -> None:
     """Refuse (``ValueError``, one line: the scenario's validator reports it) what the
     hoisting crane does not run yet, and an l(0) outside the hoist's length range."""
     hoist: HoistParams = scn.hoist
-    if scn.simulation.mode != "sampled":
-        raise ValueError("hoist.present = true: simulation.mode must be 'sampled' (the "
-                         "continuous mode has no hoisting plant yet)")
+    if scn.simulation.mode == "continuous" and any(q.hoist_force is not None
+                                                   for q in scn.open_loop):
+        raise ValueError("open_loop.hoist_force is a step profile, not smooth enough for "
+                         "an ODE solver: use simulation.mode = 'sampled'")
     if scn.digital_effects or scn.guard.enabled:
         raise ValueError("hoist.present = true: [drive], [sensors], [timing] and [guard] "
                          "are not available on the hoisting plant yet (remove them)")
@@ -158,6 +164,10 @@ def simulate_hoist(scn, controller, record: bool = True):
     n = pr.n_periods
     acc = np.zeros(N_METRICS)
     metrics_init.py_func(acc, scn.rail.limit, scn.rail.target)
+    units = _telemetry_units(controller)
+    units.update(zip(HOIST_CHANNELS, HOIST_UNITS, strict=True))
+    if settings.mode == "continuous":
+        return _continuous(scn, controller, pr, ph, hc, s0, acc, units, record)
     rows = n + 1 if record else 1
     names = controller.telemetry_names
     t_out = np.zeros(rows)
@@ -184,8 +194,6 @@ def simulate_hoist(scn, controller, record: bool = True):
         if not record and reason in (REASON_HARD_STOP, REASON_SWING_LIMIT,
                                      REASON_SLACK_ROPE, REASON_ROPE_RANGE):
             t_stop = float(acc[M_T_PREV])
-    units = _telemetry_units(controller)
-    units.update(zip(HOIST_CHANNELS, HOIST_UNITS, strict=True))
     return SimulationResult(
         time=t_out, state=s_out, force=f_out, telemetry=telemetry, metrics=summarize(acc),
         status=STATUS_NAMES[status], message=_status_message(status, reason, t_stop),
@@ -200,3 +208,144 @@ def _hoist_loops(law: type):
     from .laws import loops_for
 
     return loops_for(law, source="hoist_loop.py")
+
+
+def _continuous(scn, controller, pr, ph, hc, s0, acc, units, record):
+    """The continuous mode of the hoisting crane: the law and the hoist position loop
+    inside the ODE (:func:`antiswing.hoist_loop.hoist_closed_loop_rhs`), integrated by
+    ``simulation.method`` with ``rtol``/``atol``; kicks split the integration.
+
+    Unlike the fixed-rope continuous mode, the result (and the metrics, and every stop
+    test: the hard stop, the swing limit, the rope range and the taut rope) is taken on the
+    output grid of spacing ``control_period`` only, not at the solver's own steps; the
+    rows stop at the first grid point that fails a test (that row is the last).  The
+    solver gives up (``solver_failed``) after max(50,000, 4 t_final/control_period)
+    steps, as the fixed-rope continuous mode does."""
+    from .engine import SimulationResult, _solver_class, _status_message, max_solver_steps
+    from .hoist import H_LMAX, H_LMIN, hoist_constants
+    from .hoist_loop import HOIST_CHANNELS
+    from .metrics import metrics_update
+    from .status import (
+        REASON_NONE,
+        REASON_NONFINITE_FORCE,
+        REASON_NONFINITE_STATE,
+        REASON_ROPE_RANGE,
+        REASON_SLACK_ROPE,
+        STATUS_DIVERGED,
+        STATUS_NAMES,
+        STATUS_OK,
+        STATUS_SOLVER_FAILED,
+        stop_reason,
+    )
+
+    if not controller.supports_continuous:
+        raise InputError(f"controller '{controller.name}' is not smooth enough for an ODE "
+                         "solver and cannot run in continuous mode; use mode = 'sampled'")
+    settings = scn.simulation
+    mod = _hoist_loops(pr.law)
+    p, cp = pr.p, pr.cp
+    c = hoist_constants(p, ph)
+    nz = len(controller.initial_internal())
+    T = pr.T
+    grid = np.arange(pr.n_periods + 1) * T
+    t_final = grid[-1]
+    kicks = [(int(k) * T, float(r)) for k, r in zip(pr.kick_period, pr.kick_rate,
+                                                    strict=True) if 0 < int(k) * T < t_final]
+    y = np.concatenate([s0, pr.z0[:nz]])
+    if ph[H_LOCKED] != 0.0:
+        y[5] = 0.0
+
+    def fun(t, yy):
+        out = np.empty_like(yy)
+        mod.hoist_closed_loop_rhs(t, yy, p, ph, hc, c, cp, nz, out)
+        return out
+
+    names = controller.telemetry_names
+    rows_t, rows_y = [], []
+    status, reason, message = STATUS_OK, REASON_NONE, ""
+    t_stop = 0.0
+
+    def check(ts, Y):
+        """Feed grid rows in order; False at the first that fails a stop test."""
+        nonlocal status, reason, t_stop
+        F = np.empty(len(ts))
+        H = np.empty((len(ts), len(HOIST_CHANNELS)))
+        mod.hoist_closed_loop_rows(ts, Y, p, ph, hc, c, cp, nz, F, H, np.zeros((len(ts), 0)))
+        for i in range(len(ts)):
+            yy = Y[i]
+            if not np.all(np.isfinite(yy)):
+                r = REASON_NONFINITE_STATE
+            elif not np.isfinite(F[i]):
+                r = REASON_NONFINITE_FORCE
+            else:
+                r = stop_reason(yy[0], yy[1], yy[2], yy[3], pr.stop, pr.max_swing)
+                if r == REASON_NONE and ph[H_LOCKED] == 0.0:
+                    if yy[4] < ph[H_LMIN] or yy[4] > ph[H_LMAX]:
+                        r = REASON_ROPE_RANGE
+                    elif not H[i, 3] > 0.0:
+                        r = REASON_SLACK_ROPE
+            # a row with a finite state and force belongs to the result (and the metrics)
+            if r not in (REASON_NONFINITE_STATE, REASON_NONFINITE_FORCE):
+                metrics_update(acc, ts[i], yy[0], yy[1], yy[2], F[i])
+                rows_t.append(ts[i])
+                rows_y.append(yy.copy())
+            if r != REASON_NONE:
+                status, reason, t_stop = STATUS_DIVERGED, r, float(ts[i])
+                return False
+        return True
+
+    alive = check(grid[:1], y[None, :])
+    gi = 1
+    Solver = _solver_class(settings.method)
+    max_steps = max_solver_steps(settings)
+    n_steps = 0
+    t = 0.0
+    bounds = [*(k for k, _ in kicks), t_final]
+    for seg, t_end in enumerate(bounds):
+        if not alive:
+            break
+        if t_end > t:
+            with np.errstate(all="ignore"):
+                solver = Solver(fun, t, y, t_end, rtol=settings.rtol, atol=settings.atol)
+            while alive and solver.status == "running":
+                with np.errstate(all="ignore"):
+                    msg = solver.step()
+                n_steps += 1
+                if solver.status == "failed" or n_steps >= max_steps:
+                    status = STATUS_SOLVER_FAILED
+                    message = (f"solver_failed at t = {solver.t:.6g} s: "
+                               f"{msg or f'{max_steps:,} solver steps and not done'}")
+                    alive = False
+                    break
+                g_end = int(np.searchsorted(grid, solver.t, side="right"))
+                if g_end > gi:
+                    ts = grid[gi:g_end]
+                    Y = solver.dense_output()(ts).T
+                    Y[ts == solver.t] = solver.y  # a grid point the step ended on
+                    gi = g_end
+                    alive = check(ts, np.ascontiguousarray(Y))
+            t, y = solver.t, solver.y.copy()
+        if seg < len(kicks):
+            y[3] += kicks[seg][1]
+    if status != STATUS_OK and not message:
+        message = _status_message(status, reason, t_stop)
+    if record and rows_t:
+        time = np.array(rows_t)
+        Y = np.array(rows_y)
+        F = np.empty(len(time))
+        H = np.empty((len(time), len(HOIST_CHANNELS)))
+        tel = np.zeros((len(time), len(names)))
+        mod.hoist_closed_loop_rows(time, Y, p, ph, hc, c, cp, nz, F, H, tel)
+        telemetry = {nm: tel[:, i].copy() for i, nm in enumerate(names)}
+        for i, nm in enumerate(HOIST_CHANNELS):
+            telemetry[nm] = H[:, i].copy()
+        state = Y[:, :4].copy()
+    else:
+        time, state, F, telemetry = np.zeros(0), np.zeros((0, 4)), np.zeros(0), {}
+    return SimulationResult(
+        time=time, state=state, force=F, telemetry=telemetry, metrics=summarize(acc),
+        status=STATUS_NAMES[status], message=message, mode="continuous",
+        controller=controller.name, rail=scn.rail, scenario=scn,
+        info={"solver_steps": n_steps, "accumulator": acc, "grid_spacing": T,
+              "internal_final": y[6:6 + nz].copy(), "reason": int(reason),
+              "instants": len(rows_t), "telemetry_units": units, "hoist": ph})
