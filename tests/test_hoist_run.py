@@ -167,7 +167,7 @@ def test_hoist_refusals_are_one_line():
     scn = load_scenario("transport-lower")
     with pytest.raises(InputError, match="is a Python controller"):
         scn.simulate("shaper")
-    with pytest.raises(InputError, match="batch path"):
+    with pytest.raises(InputError, match="packed batch kernel"):
         scn.packed()
 
 

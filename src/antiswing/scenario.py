@@ -344,8 +344,9 @@ class Scenario(Frozen):
 
         if self.has_hoist:
             raise InputError(f"scenario '{self.name}': [hoist] present = true runs in "
-                             "simulate only; the batch path (campaigns) has no hoisting "
-                             "plant yet")
+                             "simulate, animate and campaign; the packed batch kernel (the "
+                             "stepping API, the gym, the leaderboard) has no hoisting plant "
+                             "yet")
         return pack_run(self.make_controller(kind), self.plant, self.friction, self.rail,
                         self.initial, self.simulation, self.disturbance, self.drive,
                         self.sensors, self.timing, self.packed_guard())
