@@ -37,7 +37,7 @@ def main() -> None:
     out = {"load_start": load0, "laws": {}}
     print(f"load average at start: {load0[0]:.2f}")
     print(f"{'law':10s} {'fixed ns/T':>11s} {'hoist ns/T':>11s} {'locked ns/T':>12s} "
-          f"{'hoist/fixed':>12s} {'locked/fixed':>13s}")
+          f"{'hoist/fixed':>12s} {'locked/fixed':>13s} {'cpu hoist/fixed':>16s}")
     for kind in ("adaptive", "pd", "smc", "active"):
         hoist = load_scenario("transport-lower")
         contestants = {"fixed": _fixed(hoist), "hoist": hoist,
@@ -45,21 +45,27 @@ def main() -> None:
         n = hoist.simulation.n_periods
         ctrl = {k: s.make_controller(kind) for k, s in contestants.items()}
         times = {k: [] for k in contestants}
+        cpu = {k: [] for k in contestants}  # process CPU time: less hit by other processes
         for k, s in contestants.items():  # warm-up: compile or load the cache
             s.simulate(record=False, controller=ctrl[k])
         for _ in range(args.repeats):
             for k, s in contestants.items():
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 s.simulate(record=False, controller=ctrl[k])
                 times[k].append(time.perf_counter() - t0)
+                cpu[k].append(time.process_time() - c0)
         med = {k: float(np.median(v)) / n * 1e9 for k, v in times.items()}
+        med_cpu = {k: float(np.median(v)) / n * 1e9 for k, v in cpu.items()}
         out["laws"][kind] = {"ns_per_period": med,
                              "p10_p90": {k: [float(np.percentile(v, q)) / n * 1e9
                                              for q in (10, 90)] for k, v in times.items()},
+                             "cpu_ns_per_period": med_cpu,
+                             "cpu_hoist_over_fixed": med_cpu["hoist"] / med_cpu["fixed"],
                              "hoist_over_fixed": med["hoist"] / med["fixed"],
                              "locked_over_fixed": med["locked"] / med["fixed"]}
         print(f"{kind:10s} {med['fixed']:11.1f} {med['hoist']:11.1f} {med['locked']:12.1f} "
-              f"{med['hoist'] / med['fixed']:12.2f} {med['locked'] / med['fixed']:13.2f}")
+              f"{med['hoist'] / med['fixed']:12.2f} {med['locked'] / med['fixed']:13.2f} "
+              f"{med_cpu['hoist'] / med_cpu['fixed']:16.2f}")
     out["load_end"] = os.getloadavg()
     print(f"load average at end: {out['load_end'][0]:.2f}")
     if args.json:

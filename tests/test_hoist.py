@@ -23,6 +23,7 @@ from antiswing.hoist import (
     hoist_power_balance,
     hoist_rk4_step_c,
     hoist_tension_c,
+    hoist_tension_grad_c,
     pack_hoist,
 )
 from antiswing.params import FrictionParams, PlantParams, build, pack_plant
@@ -161,6 +162,22 @@ def test_tension_matches_payload_balance(lagrange):
         ref = lagrange["tension"](s, F, Fl, p, ph)
         got = hoist_tension_c(*s, F, Fl, hoist_constants(p, ph))
         assert _close(got, ref, p[1] * p[3] + abs(F) + abs(Fl)), (s, got, ref)
+
+
+def test_tension_is_affine_in_the_inputs_with_the_stated_slopes():
+    """hoist_tension_grad_c's slopes: at 200 random states, T_r under other inputs
+    (F', F_l') equals T_r + dT/dF (F' - F) + dT/dF_l (F_l' - F_l) (the sampled loop's
+    re-check under a new period's inputs) to 1e-12 relative, floor m g + |F'| + |F_l'|
+    (and (H7) itself is checked against sympy above)."""
+    rng = np.random.default_rng(21)
+    for s, F, Fl, p, ph in _random_cases(rng, 200):
+        c = hoist_constants(p, ph)
+        t0, g_f, g_l = hoist_tension_grad_c(*s, F, Fl, c)
+        assert t0 == hoist_tension_c(*s, F, Fl, c)
+        F2, Fl2 = rng.uniform(-50, 50), rng.uniform(-50, 50)
+        direct = hoist_tension_c(*s, F2, Fl2, c)
+        affine = t0 + g_f * (F2 - F) + g_l * (Fl2 - Fl)
+        assert _close(affine, direct, p[1] * p[3] + abs(F2) + abs(Fl2)), (s, affine, direct)
 
 
 def test_energy_and_power_identity_match_sympy(lagrange):

@@ -214,12 +214,13 @@ def pack_hoist(hoist: HoistParams, locked: bool = False) -> np.ndarray:
 @kernel
 def hoist_constants(p, ph):
     """Per-run constants of (H1)-(H8) from the packed plant ``p`` and hoist ``ph``:
-    ``(M, m, m_h, g, d, f_r0, k_r, 1/eps, f_h0, b_h, 1/eps_h, mu, 1/(m + m_h), locked)``
-    with ``mu = m m_h / (m + m_h)``."""
+    ``(M, m, m_h, g, d, f_r0, k_r, 1/eps, f_h0, b_h, 1/eps_h, mu, 1/(m + m_h), locked,
+    1/m)`` with ``mu = m m_h / (m + m_h)``."""
     m = p[P_m]
     m_h = ph[H_MH]
     return (p[P_M], m, m_h, p[P_g], p[P_d], p[P_FR0], p[P_KR], 1.0 / p[P_EPS], ph[H_FH0],
-            ph[H_BH], 1.0 / ph[H_EPSH], m * m_h / (m + m_h), 1.0 / (m + m_h), ph[H_LOCKED])
+            ph[H_BH], 1.0 / ph[H_EPSH], m * m_h / (m + m_h), 1.0 / (m + m_h), ph[H_LOCKED],
+            1.0 / m)
 
 
 @kernel
@@ -243,7 +244,7 @@ def hoist_force_applied(f_l, ph):
 @kernel
 def _right_sides(xdot, theta, thetadot, l, ldot, force, f_l, c):
     """``(s, cos, r1, r2, r3)`` of (H1)-(H3)."""
-    M, m, m_h, g, d, f_r0, k_r, inv_eps, f_h0, b_h, inv_eps_h, mu, inv_mmh, locked = c
+    M, m, m_h, g, d, f_r0, k_r, inv_eps, f_h0, b_h, inv_eps_h, mu, inv_mmh, locked, inv_m = c
     s = math.sin(theta)
     co = math.cos(theta)
     f_r = friction_force_c(xdot, f_r0, k_r, inv_eps)  # (3)
@@ -264,16 +265,17 @@ def hoist_accelerations_c(x, xdot, theta, thetadot, l, ldot, force, f_l, c):
     ``lddot = 0``; ``f_l`` is then ignored (the brake's reaction is
     :func:`hoist_tension_c`'s negative).  ``x`` does not enter (the rail is flat).
     """
-    M, m, m_h, g, d, f_r0, k_r, inv_eps, f_h0, b_h, inv_eps_h, mu, inv_mmh, locked = c
+    M, m, m_h, g, d, f_r0, k_r, inv_eps, f_h0, b_h, inv_eps_h, mu, inv_mmh, locked, inv_m = c
+    inv_l = 1.0 / l  # one division for both uses of 1/l (the stage's critical path)
     if locked != 0.0:
         s, co, r1, r2, r3 = _right_sides(xdot, theta, thetadot, l, 0.0, force, 0.0, c)
-        xdd = (r1 - co * r3 / l) / (M + m * s * s)  # (H8)
-        thdd = (r3 - m * l * co * xdd) / (m * l * l)  # (H6)
+        xdd = (r1 - co * r3 * inv_l) / (M + m * s * s)  # (H8)
+        thdd = (r3 * inv_m - l * co * xdd) * inv_l * inv_l  # (H6)
         return xdd, thdd, 0.0
     s, co, r1, r2, r3 = _right_sides(xdot, theta, thetadot, l, ldot, force, f_l, c)
-    xdd = (r1 - m * s * r2 * inv_mmh - co * r3 / l) / (M + mu * s * s)  # (H4)
+    xdd = (r1 - m * s * r2 * inv_mmh - co * r3 * inv_l) / (M + mu * s * s)  # (H4)
     ldd = (r2 - m * s * xdd) * inv_mmh  # (H5)
-    thdd = (r3 - m * l * co * xdd) / (m * l * l)  # (H6)
+    thdd = (r3 * inv_m - l * co * xdd) * inv_l * inv_l  # (H6)
     return xdd, thdd, ldd
 
 
@@ -287,12 +289,32 @@ def hoist_tension_c(x, xdot, theta, thetadot, l, ldot, force, f_l, c):
 
 
 @kernel
+def hoist_tension_grad_c(x, xdot, theta, thetadot, l, ldot, force, f_l, c):
+    """``(T_r, dT_r/dF, dT_r/dF_l)`` of (H7) for the free hoist [N, 1, 1].
+
+    At a given state the accelerations (H4)-(H5), and so T_r, are affine in the inputs:
+    ``dT_r/dF = -mu s / D`` and ``dT_r/dF_l = mu s k / D - m / (m + m_h)`` with
+    ``D = M + mu s^2``, ``k = m s / (m + m_h)``.  The sampled loop uses this to re-check
+    the taut rope under a new period's inputs without evaluating (H4)-(H7) again."""
+    xdd, thdd, ldd = hoist_accelerations_c(x, xdot, theta, thetadot, l, ldot, force, f_l, c)
+    M = c[0]
+    m = c[1]
+    mu = c[11]
+    inv_mmh = c[12]
+    s = math.sin(theta)
+    T = m * (c[3] * math.cos(theta) + l * thetadot * thetadot - s * xdd - ldd)  # (H7)
+    D = M + mu * s * s
+    k = m * s * inv_mmh
+    return T, -mu * s / D, mu * s * k / D - m * inv_mmh
+
+
+@kernel
 def brake_force_c(x, xdot, theta, thetadot, l, force, c):
     """The hoist force [N] that holds the rope still (lddot = 0 with ldot = 0): the
     locked hoist's reaction, ``-T_r`` by (H2) and (H7) (F_h(0) = 0).  ``c`` may be free
     or locked: the brake's reaction is computed from (H8) either way."""
     cl = (c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8], c[9], c[10], c[11], c[12],
-          1.0)
+          1.0, c[14])
     return -hoist_tension_c(x, xdot, theta, thetadot, l, 0.0, force, 0.0, cl)
 
 

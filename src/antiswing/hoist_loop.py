@@ -35,6 +35,7 @@ from antiswing.hoist import (
     hoist_force_applied,
     hoist_rk4_step_c,
     hoist_tension_c,
+    hoist_tension_grad_c,
 )
 from antiswing.metrics import metrics_update
 from antiswing.params import P_l
@@ -189,6 +190,10 @@ def run_hoist_sampled(p, ph, hc, hp, cp, z, s0, T, substeps, n_periods, stop, ma
     lmax = ph[H_LMAX]
     slack = False
     scratch = np.zeros(1)
+    # the tension (H7) at the current state under the inputs of the last step, and its
+    # slopes in F and F_l (valid while have_grad)
+    have_grad = False
+    t_r = g_f = g_l = f_prev = fl_prev = 0.0
     for k in range(n_periods + 1):
         t0 = k * T
         last = k == n_periods
@@ -196,6 +201,7 @@ def run_hoist_sampled(p, ph, hc, hp, cp, z, s0, T, substeps, n_periods, stop, ma
         while j_kick < n_kicks and kick_period[j_kick] <= k:
             thd += kick_rate[j_kick]
             j_kick += 1
+            have_grad = False  # the state moved since the last tension check
         t = t0
         F = LAW(t, x, xd, th, thd, cp, z, zdot)
         if not math.isfinite(F):
@@ -206,8 +212,14 @@ def run_hoist_sampled(p, ph, hc, hp, cp, z, s0, T, substeps, n_periods, stop, ma
             f_l = brake_force_c(x, xd, th, thd, l, F, c)
         else:
             f_l = hoist_command(t, l, ld, hc, hp, ph, scratch)
-            # the new inputs change the tension at once: check it before integrating
-            slack = not hoist_tension_c(x, xd, th, thd, l, ld, F, f_l, c) > 0.0
+            # the new inputs change the tension at once: check it before integrating.  T_r
+            # is affine in the inputs at this state, and the last step's check left its
+            # value and slopes here (hoist_tension_grad_c): no second evaluation
+            if have_grad:
+                t_r = t_r + g_f * (F - f_prev) + g_l * (f_l - fl_prev)
+            else:
+                t_r = hoist_tension_c(x, xd, th, thd, l, ld, F, f_l, c)
+            slack = not t_r > 0.0
         if record:
             t_out[k] = t
             s_out[k, 0] = x
@@ -245,8 +257,13 @@ def run_hoist_sampled(p, ph, hc, hp, cp, z, s0, T, substeps, n_periods, stop, ma
                     reason = REASON_NONFINITE_STATE
                 elif l < lmin or l > lmax:
                     reason = REASON_ROPE_RANGE
-                elif not hoist_tension_c(x, xd, th, thd, l, ld, F, f_l, c) > 0.0:
-                    reason = REASON_SLACK_ROPE
+                else:
+                    t_r, g_f, g_l = hoist_tension_grad_c(x, xd, th, thd, l, ld, F, f_l, c)
+                    have_grad = True
+                    f_prev = F
+                    fl_prev = f_l
+                    if not t_r > 0.0:
+                        reason = REASON_SLACK_ROPE
             if reason != REASON_NONE:
                 status = STATUS_DIVERGED
                 done = True
