@@ -16,6 +16,10 @@ paper's Experiment 1)::
     [simulation]  mode, t_final, control_period, substeps, method, rtol, atol, seed,
                   max_swing_deg
     [[disturbance]] time, swing_deg
+    [hoist]       present, initial_length, target_length, equivalent_mass, force_limit,
+                  viscous, static, smoothing, min_length, max_length, locked, speed,
+                  acceleration,
+                  position_gain, velocity_gain (antiswing.hoist; absent: the fixed rope)
 
 An unknown key names itself; a bad value names the field, the value and the allowed
 range (:class:`antiswing.errors.InputError`, one line).
@@ -43,6 +47,7 @@ from .controllers.smc import SMCGains
 from .digital import DriveParams, SensorParams, TimingParams
 from .errors import InputError, short_repr
 from .guard import GuardParams, force_bound, missing_bound_message
+from .hoist import HoistParams
 from .params import (
     Disturbance,
     FrictionParams,
@@ -165,10 +170,13 @@ class ControllerSection(Frozen):
 
 
 class OpenLoopPoint(Frozen):
-    """One ``[[open_loop]]`` breakpoint: the force from ``time`` to the next breakpoint."""
+    """One ``[[open_loop]]`` breakpoint: the force from ``time`` to the next breakpoint;
+    ``hoist_force`` [N] (optional, on every breakpoint or none; needs ``[hoist]``) drives
+    the hoist open loop instead of its position loop (:mod:`antiswing.hoist_run`)."""
 
     time: float = Field(ge=0, description="[s]")
     force: float = Field(description="[N]")
+    hoist_force: float | None = Field(None, description="[N], positive pays rope out")
 
 
 class OperatorPoint(Frozen):
@@ -198,14 +206,28 @@ class Scenario(Frozen):
     guard: GuardParams = GuardParams()
     open_loop: tuple[OpenLoopPoint, ...] = ()
     operator: tuple[OperatorPoint, ...] = ()
+    # None (absent), not HoistParams(): a scenario without [hoist] dumps exactly as before
+    hoist: HoistParams | None = None
 
     @model_validator(mode="after")
     def _consistent(self) -> Scenario:
         check_initial(self.rail, self.initial)
+        if self.has_hoist:
+            from .hoist_run import check_hoist_scenario
+
+            check_hoist_scenario(self)
         times = [p.time for p in self.open_loop]
         if any(b <= a for a, b in zip(times, times[1:], strict=False)):
             raise ValueError(f"open_loop.time = {short_repr(times)}: the breakpoints must be "
                              "strictly increasing")
+        with_hoist_force = sum(p.hoist_force is not None for p in self.open_loop)
+        if with_hoist_force and not self.has_hoist:
+            raise ValueError("open_loop.hoist_force needs a crane with a hoist ([hoist] "
+                             "present = true)")
+        if with_hoist_force not in (0, len(self.open_loop)):
+            raise ValueError(f"open_loop.hoist_force: given on {with_hoist_force} of "
+                             f"{len(self.open_loop)} breakpoints; give it on every breakpoint "
+                             "or on none")
         if self.controller.kind == "open-loop" and not self.open_loop:
             raise ValueError("controller.kind = 'open-loop' needs [[open_loop]] breakpoints "
                              "(time = ..., force = ...)")
@@ -242,6 +264,11 @@ class Scenario(Frozen):
                 f"trolley at x = {end:.6g} m (the start {start:g} m plus the integral of the "
                 "demand, within the slow-down's end points); set rail.target = "
                 f"{end:.6g} (the metrics judge the load against the operator's intent)")
+
+    @property
+    def has_hoist(self) -> bool:
+        """Whether the crane has a hoist (``[hoist] present = true``)."""
+        return self.hoist is not None and self.hoist.present
 
     @property
     def digital_effects(self) -> bool:
@@ -342,6 +369,10 @@ class Scenario(Frozen):
         from .engine import simulate
 
         ctrl = controller if controller is not None else self.make_controller(kind)
+        if self.has_hoist:
+            from .hoist_run import simulate_hoist
+
+            return simulate_hoist(self, ctrl, record=record)
         digital = {}
         if self.digital_effects:
             digital = {"drive": self.drive, "sensors": self.sensors, "timing": self.timing}
@@ -357,6 +388,11 @@ class Scenario(Frozen):
         (sampled mode, every digital effect included)."""
         from .engine import pack_run
 
+        if self.has_hoist:
+            raise InputError(f"scenario '{self.name}': [hoist] present = true runs in "
+                             "simulate, animate and campaign; the packed batch kernel (the "
+                             "stepping API, the gym, the leaderboard) has no hoisting plant "
+                             "yet")
         return pack_run(self.make_controller(kind), self.plant, self.friction, self.rail,
                         self.initial, self.simulation, self.disturbance, self.drive,
                         self.sensors, self.timing, self.packed_guard())

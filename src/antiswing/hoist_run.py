@@ -1,0 +1,355 @@
+"""Runs on the hoisting crane: a scenario with ``[hoist] present = true``.
+
+:meth:`antiswing.scenario.Scenario.simulate` comes here when the scenario has a hoist.  The
+run is the compiled loop of :mod:`antiswing.hoist_loop`, generated per trolley law exactly
+as the fixed-rope loop is (:func:`antiswing.laws.loops_for` with
+``source="hoist_loop.py"``), so every compiled law (the built-ins, open loop, a user's
+:class:`~antiswing.CompiledController`) runs on it unchanged, at the measured trolley
+state, with its gains and nominal model unchanged (a law that uses l uses the nominal
+``model.rope_length``, not the moving rope).  The rope length is driven by a hoist position
+loop (:func:`antiswing.hoist_loop.hoist_command`) from ``initial_length`` to
+``target_length`` (trapezoidal speed profile: ``acceleration``, ``speed``), or, when the ``[[open_loop]]`` breakpoints carry a
+``hoist_force`` (all of them), by that profile open loop (held from each breakpoint, 0
+before the first, clipped to the force limit); the trolley then follows the
+``controller.kind`` as always (``open-loop``: the breakpoints' ``force``).
+
+The result is the package's :class:`~antiswing.engine.SimulationResult`: ``state`` is the
+fixed plant's four columns, and the hoist adds the channels ``rope_length`` [m],
+``rope_rate`` [m/s], ``hoist_force`` [N] and ``rope_tension`` [N] to ``telemetry`` (so
+``to_csv``, ``to_pandas`` and ``to_npz`` carry them).  The metrics are the fixed plant's,
+on the trolley and the swing angle.
+
+``simulation.mode = "continuous"`` puts the law and the hoist position loop inside the ODE
+(:func:`_continuous`; its stop tests and rows are on the output grid only).  Campaigns run
+hoisting samples one by one (:mod:`antiswing.campaign` sends them the way of a Python
+controller's runs).
+
+Not (yet) on the hoisting crane, each refused with a one-line error naming it: the
+digital loop's drive, sensor and timing effects, the rail guard, Python controllers (the
+baselines ``shaper``, ``mpc``, ``planner`` and ``cbf:``), the parallel batch kernel
+(``Scenario.packed``), and an open-loop hoist force in continuous mode.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .errors import InputError
+from .hoist import H_LMIN, H_LOCKED, HoistParams, pack_hoist
+from .metrics import M_ROPE, M_T_PREV, N_METRICS, metrics_init, summarize
+from .params import P_M, P_g, P_m, pack_plant
+
+#: The engine keeps h * rate <= this (as :data:`antiswing.dynamics.RK4_STABLE_RATE`).
+_STABLE = 2.0
+
+
+def check_hoist_scenario(scn) -> None:
+    """Refuse (``ValueError``, one line: the scenario's validator reports it) what the
+    hoisting crane does not run yet, and an l(0) outside the hoist's length range."""
+    hoist: HoistParams = scn.hoist
+    if scn.simulation.mode == "continuous" and any(q.hoist_force is not None
+                                                   for q in scn.open_loop):
+        raise ValueError("open_loop.hoist_force is a step profile, not smooth enough for "
+                         "an ODE solver: use simulation.mode = 'sampled'")
+    if scn.digital_effects or scn.guard.enabled:
+        raise ValueError("hoist.present = true: [drive], [sensors], [timing] and [guard] "
+                         "are not available on the hoisting plant yet (remove them)")
+    l0, _ = hoist.lengths(scn.plant.rope_length)
+    if not hoist.min_length <= l0 <= hoist.max_length:
+        raise ValueError(f"hoist.initial_length (default plant.rope_length) = {l0:g}: must "
+                         f"be within [hoist.min_length, hoist.max_length] = "
+                         f"[{hoist.min_length:g}, {hoist.max_length:g}]")
+
+
+def hoist_stiffest_rate(p, ph, position_gain: float, velocity_gain: float) -> float:
+    """Largest rate [1/s] of the hoisting crane (with its position loop) RK4 must resolve.
+
+    The rope axis' smallest effective mass is ``m_h + m M / (M + m)`` (the payload's share
+    when the rope is horizontal and the trolley recoils); over it: the hoist friction's
+    slope ``f_h0/eps_h + b_h`` and the loop's ``k_dl`` (real rates), and ``sqrt(k_pl/m)``
+    (an imaginary pair); and the swing at the shortest rope, ``sqrt(g (M + m)/(M l_min))``.
+    """
+    from .hoist import H_BH, H_EPSH, H_FH0, H_MH
+
+    M, m, g = p[P_M], p[P_m], p[P_g]
+    m_eff = ph[H_MH] + m * M / (M + m)
+    lam = (ph[H_FH0] / ph[H_EPSH] + ph[H_BH] + velocity_gain) / m_eff
+    omega = math.sqrt(position_gain / m_eff)
+    swing = math.sqrt(g * (M + m) / (M * ph[H_LMIN]))
+    return max(lam, omega, swing)
+
+
+def simulate_hoist(scn, controller, record: bool = True):
+    """Run the hoisting scenario ``scn`` with the compiled ``controller`` (the trolley law).
+
+    Returns
+    -------
+    SimulationResult
+        With the hoist channels in ``telemetry``; ``info["hoist"]`` holds the packed hoist
+        and ``info["substeps"]`` the RK4 steps per period actually taken.
+
+    Raises
+    ------
+    InputError
+        A Python controller (one line naming it).
+    """
+    from .engine import (
+        SimulationResult,
+        _status_message,
+        _telemetry_units,
+        check_record_size,
+        pack_run,
+    )
+    from .hoist_loop import (
+        HC_ACCEL,
+        HC_INERTIA,
+        HC_KD,
+        HC_KP,
+        HC_L0,
+        HC_LF,
+        HC_OPEN,
+        HC_SPEED,
+        HC_WEIGHT,
+        HOIST_CHANNELS,
+        HOIST_UNITS,
+        N_HC,
+    )
+    from .status import (
+        REASON_HARD_STOP,
+        REASON_NONFINITE_FORCE,
+        REASON_ROPE_RANGE,
+        REASON_SLACK_ROPE,
+        REASON_SWING_LIMIT,
+        STATUS_NAMES,
+    )
+
+    if not controller.is_compiled():
+        raise InputError(f"controller '{controller.name}' ({type(controller).__name__}) is a "
+                         "Python controller: the hoisting plant runs compiled laws only (the "
+                         "built-ins, open-loop and antiswing.CompiledController subclasses)")
+    hoist: HoistParams = scn.hoist
+    settings = scn.simulation
+    check_record_size(settings, record)
+    l0, lf = hoist.lengths(scn.plant.rope_length)
+    plant = scn.plant.model_copy(update={"rope_length": l0})
+    pr = pack_run(controller, plant, scn.friction, scn.rail, scn.initial, settings,
+                  scn.disturbance)
+    p = pack_plant(plant, scn.friction)
+    ph = pack_hoist(hoist, locked=hoist.locked)
+    substeps = pr.substeps
+    if not hoist.locked:
+        rate = hoist_stiffest_rate(p, ph, hoist.position_gain, hoist.velocity_gain)
+        substeps = max(substeps, math.ceil(pr.T * rate / _STABLE - 1e-12))
+    model = scn.model_params
+    hc = np.zeros(N_HC)
+    hc[HC_L0] = l0
+    hc[HC_LF] = lf
+    hc[HC_SPEED] = hoist.speed
+    hc[HC_KP] = hoist.position_gain
+    hc[HC_KD] = hoist.velocity_gain
+    hc[HC_WEIGHT] = model.payload_mass * model.gravity
+    hc[HC_ACCEL] = hoist.acceleration
+    hc[HC_INERTIA] = model.payload_mass + hoist.equivalent_mass
+    points = [q for q in scn.open_loop if q.hoist_force is not None]
+    if points:  # [[open_loop]] hoist_force = ...: the hoist is driven open loop
+        hc[HC_OPEN] = 1.0
+        hp = np.array([float(len(points)), *(q.time for q in points),
+                       *(q.hoist_force for q in points)])
+    else:
+        hp = np.zeros(1)
+    s0 = np.concatenate([pr.s0, [l0, 0.0]])
+    T = pr.T
+    n = pr.n_periods
+    acc = np.zeros(N_METRICS)
+    from .engine import release_of
+
+    metrics_init.py_func(acc, scn.rail.limit, scn.rail.target, l0,
+                         *release_of(controller).values())
+    units = _telemetry_units(controller)
+    units.update(zip(HOIST_CHANNELS, HOIST_UNITS, strict=True))
+    if settings.mode == "continuous":
+        return _continuous(scn, controller, pr, ph, hc, s0, acc, units, record)
+    rows = n + 1 if record else 1
+    names = controller.telemetry_names
+    t_out = np.zeros(rows)
+    s_out = np.zeros((rows, 4))
+    f_out = np.zeros(rows)
+    h_out = np.zeros((rows, len(HOIST_CHANNELS)))
+    tel = np.zeros((rows, max(1, len(names))))
+    z = pr.z0.copy()
+    mod = _hoist_loops(pr.law)
+    status, reason, done = mod.run_hoist_sampled(
+        pr.p, ph, hc, hp, pr.cp, z, s0, T, substeps, n, pr.stop, pr.max_swing, pr.kick_period,
+        pr.kick_rate, record, t_out, s_out, f_out, h_out, tel if record else None, acc)
+    if record:
+        t_out, s_out, f_out = t_out[:done], s_out[:done], f_out[:done]
+        telemetry = {nm: tel[:done, i].copy() for i, nm in enumerate(names)}
+        for i, nm in enumerate(HOIST_CHANNELS):
+            telemetry[nm] = h_out[:done, i].copy()
+    else:
+        t_out, s_out, f_out, telemetry = np.zeros(0), np.zeros((0, 4)), np.zeros(0), {}
+    if reason == REASON_NONFINITE_FORCE:
+        t_stop = done * T
+    else:
+        t_stop = float(t_out[-1]) if record and done else max(done - 1, 0) * T
+        if not record and reason in (REASON_HARD_STOP, REASON_SWING_LIMIT,
+                                     REASON_SLACK_ROPE, REASON_ROPE_RANGE):
+            t_stop = float(acc[M_T_PREV])
+    return SimulationResult(
+        time=t_out, state=s_out, force=f_out, telemetry=telemetry, metrics=summarize(acc),
+        status=STATUS_NAMES[status], message=_status_message(status, reason, t_stop),
+        mode="sampled", controller=controller.name, rail=scn.rail, scenario=scn,
+        info={"internal_final": z[: len(controller.initial_internal())], "accumulator": acc,
+              "periods": int(n), "reason": int(reason), "instants": int(done),
+              "telemetry_units": units, "hoist": ph, "substeps": int(substeps)})
+
+
+def _hoist_loops(law: type):
+    """The hoisting loop module generated for ``law``."""
+    from .laws import loops_for
+
+    return loops_for(law, source="hoist_loop.py")
+
+
+def _continuous(scn, controller, pr, ph, hc, s0, acc, units, record):
+    """The continuous mode of the hoisting crane: the law and the hoist position loop
+    inside the ODE (:func:`antiswing.hoist_loop.hoist_closed_loop_rhs`), integrated by
+    ``simulation.method`` with ``rtol``/``atol``; kicks split the integration.
+
+    Unlike the fixed-rope continuous mode, the result (and the metrics, and every stop
+    test: the hard stop, the swing limit, the rope range and the taut rope) is taken on the
+    output grid of spacing ``control_period`` only, not at the solver's own steps; the
+    rows stop at the first grid point that fails a test (that row is the last).  The
+    solver gives up (``solver_failed``) after max(50,000, 4 t_final/control_period)
+    steps, as the fixed-rope continuous mode does."""
+    from .engine import SimulationResult, _solver_class, _status_message, max_solver_steps
+    from .hoist import H_LMAX, H_LMIN, hoist_constants
+    from .hoist_loop import HOIST_CHANNELS
+    from .metrics import metrics_update
+    from .status import (
+        REASON_NONE,
+        REASON_NONFINITE_FORCE,
+        REASON_NONFINITE_STATE,
+        REASON_ROPE_RANGE,
+        REASON_SLACK_ROPE,
+        STATUS_DIVERGED,
+        STATUS_NAMES,
+        STATUS_OK,
+        STATUS_SOLVER_FAILED,
+        stop_reason,
+    )
+
+    if not controller.supports_continuous:
+        raise InputError(f"controller '{controller.name}' is not smooth enough for an ODE "
+                         "solver and cannot run in continuous mode; use mode = 'sampled'")
+    settings = scn.simulation
+    mod = _hoist_loops(pr.law)
+    p, cp = pr.p, pr.cp
+    c = hoist_constants(p, ph)
+    nz = len(controller.initial_internal())
+    T = pr.T
+    grid = np.arange(pr.n_periods + 1) * T
+    t_final = grid[-1]
+    kicks = [(int(k) * T, float(r)) for k, r in zip(pr.kick_period, pr.kick_rate,
+                                                    strict=True) if 0 < int(k) * T < t_final]
+    y = np.concatenate([s0, pr.z0[:nz]])
+    if ph[H_LOCKED] != 0.0:
+        y[5] = 0.0
+
+    def fun(t, yy):
+        out = np.empty_like(yy)
+        mod.hoist_closed_loop_rhs(t, yy, p, ph, hc, c, cp, nz, out)
+        return out
+
+    names = controller.telemetry_names
+    rows_t, rows_y = [], []
+    status, reason, message = STATUS_OK, REASON_NONE, ""
+    t_stop = 0.0
+
+    def check(ts, Y):
+        """Feed grid rows in order; False at the first that fails a stop test."""
+        nonlocal status, reason, t_stop
+        F = np.empty(len(ts))
+        H = np.empty((len(ts), len(HOIST_CHANNELS)))
+        mod.hoist_closed_loop_rows(ts, Y, p, ph, hc, c, cp, nz, F, H, np.zeros((len(ts), 0)))
+        for i in range(len(ts)):
+            yy = Y[i]
+            if not np.all(np.isfinite(yy)):
+                r = REASON_NONFINITE_STATE
+            elif not np.isfinite(F[i]):
+                r = REASON_NONFINITE_FORCE
+            else:
+                r = stop_reason(yy[0], yy[1], yy[2], yy[3], pr.stop, pr.max_swing)
+                if r == REASON_NONE and ph[H_LOCKED] == 0.0:
+                    if yy[4] < ph[H_LMIN] or yy[4] > ph[H_LMAX]:
+                        r = REASON_ROPE_RANGE
+                    elif not H[i, 3] > 0.0:
+                        r = REASON_SLACK_ROPE
+            # a row with a finite state and force belongs to the result (and the metrics)
+            if r not in (REASON_NONFINITE_STATE, REASON_NONFINITE_FORCE):
+                acc[M_ROPE] = yy[4]  # the payload metrics use the rope's current length
+                metrics_update(acc, ts[i], yy[0], yy[1], yy[2], F[i])
+                rows_t.append(ts[i])
+                rows_y.append(yy.copy())
+            if r != REASON_NONE:
+                status, reason, t_stop = STATUS_DIVERGED, r, float(ts[i])
+                return False
+        return True
+
+    alive = check(grid[:1], y[None, :])
+    gi = 1
+    Solver = _solver_class(settings.method)
+    max_steps = max_solver_steps(settings)
+    n_steps = 0
+    t = 0.0
+    bounds = [*(k for k, _ in kicks), t_final]
+    for seg, t_end in enumerate(bounds):
+        if not alive:
+            break
+        if t_end > t:
+            with np.errstate(all="ignore"):
+                solver = Solver(fun, t, y, t_end, rtol=settings.rtol, atol=settings.atol)
+            while alive and solver.status == "running":
+                with np.errstate(all="ignore"):
+                    msg = solver.step()
+                n_steps += 1
+                if solver.status == "failed" or n_steps >= max_steps:
+                    status = STATUS_SOLVER_FAILED
+                    message = (f"solver_failed at t = {solver.t:.6g} s: "
+                               f"{msg or f'{max_steps:,} solver steps and not done'}")
+                    alive = False
+                    break
+                g_end = int(np.searchsorted(grid, solver.t, side="right"))
+                if g_end > gi:
+                    ts = grid[gi:g_end]
+                    Y = solver.dense_output()(ts).T
+                    Y[ts == solver.t] = solver.y  # a grid point the step ended on
+                    gi = g_end
+                    alive = check(ts, np.ascontiguousarray(Y))
+            t, y = solver.t, solver.y.copy()
+        if seg < len(kicks):
+            y[3] += kicks[seg][1]
+    if status != STATUS_OK and not message:
+        message = _status_message(status, reason, t_stop)
+    if record and rows_t:
+        time = np.array(rows_t)
+        Y = np.array(rows_y)
+        F = np.empty(len(time))
+        H = np.empty((len(time), len(HOIST_CHANNELS)))
+        tel = np.zeros((len(time), len(names)))
+        mod.hoist_closed_loop_rows(time, Y, p, ph, hc, c, cp, nz, F, H, tel)
+        telemetry = {nm: tel[:, i].copy() for i, nm in enumerate(names)}
+        for i, nm in enumerate(HOIST_CHANNELS):
+            telemetry[nm] = H[:, i].copy()
+        state = Y[:, :4].copy()
+    else:
+        time, state, F, telemetry = np.zeros(0), np.zeros((0, 4)), np.zeros(0), {}
+    return SimulationResult(
+        time=time, state=state, force=F, telemetry=telemetry, metrics=summarize(acc),
+        status=STATUS_NAMES[status], message=message, mode="continuous",
+        controller=controller.name, rail=scn.rail, scenario=scn,
+        info={"solver_steps": n_steps, "accumulator": acc, "grid_spacing": T,
+              "internal_final": y[6:6 + nz].copy(), "reason": int(reason),
+              "instants": len(rows_t), "telemetry_units": units, "hoist": ph})
