@@ -49,24 +49,48 @@ CONDITIONS = {
 LEVEL = 0.95
 
 
-def one_run(rng: np.random.Generator, sensors: dict, noise_seed: int):
+def one_run(ci: int, i: int, sensors: dict):
+    """Run ``i`` of condition ``ci``: its own generator (``[SEED, ci, i]``) draws the truth
+    and the initial swing, its own noise seed the sensors; returns the record
+    :func:`intervals` reads (the truth, the estimate and the fit at the optimum)."""
     import antiswing as asw
     from antiswing import identify as idf
 
+    rng = np.random.default_rng([SEED, ci, i])
     truth = {k: float(rng.uniform(lo, hi)) for k, (_, lo, hi) in RANGES.items()}
     ov = {RANGES[k][0]: v for k, v in truth.items()}
     ov.update({"simulation.t_final": 4.0, "simulation.control_period": 0.002,
                "controller.kind": "pd", "initial.swing_deg": float(rng.uniform(-5, 5)),
-               "simulation.seed": noise_seed, **sensors})
+               "simulation.seed": 1000 + 10_000 * ci + i, **sensors})
     cols = asw.load_scenario("exp1", ov).simulate().columns()
     log = idf.Log(time=cols["time"], force=cols["force"], x=cols["x_measured"],
                   theta=cols["theta_measured"])
     base = asw.load_scenario("exp1", {"simulation.control_period": 0.002})
     res = idf.identify(log, base, level=LEVEL)
-    inside = {k: res.interval(k)[0] <= v <= res.interval(k)[1] for k, v in truth.items()}
-    width = {k: (res.interval(k)[1] - res.interval(k)[0]) / 2 / abs(v)
-             for k, v in truth.items()}
-    return inside, width
+    k = len(RANGES)
+    it = res.internals
+    return {"truth": np.array([truth[n] for n in RANGES]), "estimate": res.estimate[:k],
+            "estimate_all": res.estimate, "jac": it["jac"], "residuals": it["residuals"],
+            "scale": it["scale"], "blocks": np.array(it["blocks"]), "dof": it["dof"],
+            "lower": res.lower[:k], "upper": res.upper[:k], "weights": it["weights"],
+            "fitted": it["fitted"], "x_log": log.x, "theta_log": log.theta,
+            "starts": it["starts"], "lag1": np.array(it["lag1"]), "loglik": np.array(it["loglik"])}
+
+
+def record(ci: int, i: int, sensors: dict, cache: Path | None):
+    """:func:`one_run`, through the cache folder if one is given (a record there is the
+    same run: same seeds, same code; delete the folder after changing identify)."""
+    if cache is None:
+        return one_run(ci, i, sensors)
+    f = cache / f"c{ci}_r{i:04d}.npz"
+    if f.exists():
+        with np.load(f) as z:
+            return {k: z[k] for k in z.files}
+    rec = one_run(ci, i, sensors)
+    tmp = f.with_suffix(".tmp.npz")
+    np.savez(tmp, **rec)
+    tmp.replace(f)
+    return rec
 
 
 def table() -> str:

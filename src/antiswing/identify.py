@@ -46,6 +46,7 @@ from pathlib import Path
 import numpy as np
 
 from ._jit import kernel
+from .digital import drive_step
 from .dynamics import plant_constants, rk4_step_c
 from .errors import InputError, short_repr
 from .params import N_PLANT, P_EPS, P_FR0, P_KR, P_M, P_d, P_g, P_l, P_m
@@ -309,6 +310,10 @@ class Identification:
     correlation: np.ndarray
     drive: dict | None = None
     substeps: int = 1
+    #: the fit at the optimum, for other interval methods: ``jac`` (the Jacobian of the
+    #: weighted residuals in the scaled coordinates), ``residuals`` (weighted, x rows then
+    #: theta rows), ``scale``, ``blocks`` (row ranges of each channel), ``dof``
+    internals: dict | None = None
 
     def value(self, name: str) -> float:
         return float(self.estimate[self.names.index(name)])
@@ -353,6 +358,40 @@ class Identification:
                 "correlation": {"names": list(self.names),
                                 "matrix": [[num(v) for v in row] for row in self.correlation]},
                 "drive": self.drive, "assumptions": self.assumptions}
+
+
+#: A fit whose residuals (theta's, else x's) have a lag-1 autocorrelation above this is
+#: refitted from other starting points (white measurement noise gives ~1/sqrt(rows)).
+RESTART_LAG1 = 0.5
+
+
+def _lag1(r: np.ndarray) -> float:
+    """Lag-1 autocorrelation of ``r`` (0 for a constant)."""
+    c = r - r.mean()
+    v = float(c @ c)
+    return float(c[1:] @ c[:-1]) / v if v > 0.0 else 0.0
+
+
+def _other_starts(p0: np.ndarray, base, l_from_spectrum: bool) -> list:
+    """Further starting points for a fit that stopped in a local minimum: the rope length
+    of the swing frequency read as the trolley-free pendulum (``l0 (M+m)/M``), the base
+    scenario's, and the masses at twice and half the base's (the swing frequency pins l,
+    the masses and friction trade against each other along the force's direction)."""
+    M, m = base.plant.trolley_mass, base.plant.payload_mass
+    out = []
+    q = p0.copy()
+    q[0] = p0[0] * (M + m) / M
+    out.append(q)
+    if l_from_spectrum:
+        q = p0.copy()
+        q[0] = base.plant.rope_length
+        out.append(q)
+    for f in (2.0, 0.5):
+        q = p0.copy()
+        q[1:3] = p0[1:3] * f
+        out.append(q)
+    return out
+
 
 
 def _normal_quantile(level: float) -> float:
@@ -489,31 +528,51 @@ def identify(log: Log, base, level: float = 0.95, substeps: int | None = None) -
     # by its noise level (its residual RMS), refitted until the levels settle (a pass 1
     # that stopped short of the optimum overstates them)
     floor_x = 1e-14 * max(float(np.max(np.abs(xm))), x_range)
-    sx, sth = x_range, th_range
-    nfev = 0
-    r2 = None
-    passes = 0
-    while passes < MAX_PASSES:
-        passes += 1
-        r2 = least_squares(residuals, p0 if r2 is None else r2.x, args=(1.0 / sx, 1.0 / sth),
-                           **opts)
-        nfev += r2.nfev
-        o = model(r2.x)
-        ex = o[:, 0] - xm
-        sx_new = max(float(np.sqrt(np.mean(ex * ex))), floor_x)
-        sth_new = sth
-        if has_theta:
-            eth = o[:, 1] - thm
-            sth_new = max(float(np.sqrt(np.mean(eth * eth))), 1e-14 * th_range)
-        settled = abs(sx_new / sx - 1.0) < 0.05 and abs(sth_new / sth - 1.0) < 0.05
-        sx, sth = sx_new, sth_new
-        need = stable(r2.x)
-        if need > sub[0]:  # the estimate is stiffer than the guess: refit with more steps
-            sub[0] = need
-            passes = min(passes, MAX_PASSES - 1)
-            continue
-        if settled:
+
+    def fit_from(start):
+        sx, sth = x_range, th_range
+        nfev = 0
+        r2 = None
+        passes = 0
+        while passes < MAX_PASSES:
+            passes += 1
+            w_fit = (1.0 / sx, 1.0 / sth)
+            r2 = least_squares(residuals, start if r2 is None else r2.x, args=w_fit, **opts)
+            nfev += r2.nfev
+            o = model(r2.x)
+            ex = o[:, 0] - xm
+            sx_new = max(float(np.sqrt(np.mean(ex * ex))), floor_x)
+            sth_new = sth
+            if has_theta:
+                eth = o[:, 1] - thm
+                sth_new = max(float(np.sqrt(np.mean(eth * eth))), 1e-14 * th_range)
+            settled = abs(sx_new / sx - 1.0) < 0.05 and abs(sth_new / sth - 1.0) < 0.05
+            sx, sth = sx_new, sth_new
+            need = stable(r2.x)
+            if need > sub[0]:  # the estimate is stiffer than the guess: more steps, refit
+                sub[0] = need
+                passes = min(passes, MAX_PASSES - 1)
+                continue
+            if settled:
+                break
+        # the Gaussian log-likelihood with each channel's variance at its residual level
+        # (up to constants): the fits from different starts compare on it
+        ll = -n * math.log(sx) - (n * math.log(sth) if has_theta else 0.0)
+        return {"r2": r2, "sx": sx, "sth": sth, "w_fit": w_fit, "nfev": nfev, "ll": ll,
+                "lag1": _lag1(r2.fun[n:] if has_theta else r2.fun[:n])}
+
+    # a fit whose residuals are far from white (lag-1 autocorrelation above
+    # RESTART_LAG1; white noise gives |rho_1| ~ 1/sqrt(n)) has stopped in a local minimum
+    # or the model misses something: refit from the other starts and keep the most likely
+    fits = [fit_from(p0)]
+    for start in _other_starts(p0, base, l_source != "base scenario"):
+        if max(fits, key=lambda fr: fr["ll"])["lag1"] <= RESTART_LAG1:
             break
+        fits.append(fit_from(start))
+    best = max(fits, key=lambda fr: fr["ll"])
+    r2, sx, sth, w_fit = best["r2"], best["sx"], best["sth"], best["w_fit"]
+    nfev = sum(fr["nfev"] for fr in fits)
+    starts_used = len(fits)
     if not has_theta:
         sth = 1.0
     est = r2.x
@@ -555,7 +614,7 @@ def identify(log: Log, base, level: float = 0.95, substeps: int | None = None) -
     fixed = {"gravity": base.plant.gravity, "friction.smoothing": base.friction.smoothing}
     if not has_theta:
         fixed.update({"theta0": 0.0, "thetadot0": 0.0})
-    drive = fit_drive(log) if log.command is not None else None
+    drive = fit_drive(log, level=level) if log.command is not None else None
     if drive is not None:
         assumptions.append("drive: the applied force follows the command through a delay "
                            "(whole log intervals) and a first-order lag, fitted to the "
@@ -569,63 +628,243 @@ def identify(log: Log, base, level: float = 0.95, substeps: int | None = None) -
                        **{k: float(v) for k, v in zip(names[1:n_phys], guess[1:],
                                                       strict=True)}},
         assumptions=assumptions, fitted={"fixed": fixed}, log=log, base=base,
-        cost_evals=int(nfev), correlation=corr, drive=drive, substeps=int(sub[0]))
+        cost_evals=int(nfev), correlation=corr, drive=drive, substeps=int(sub[0]),
+        internals={"jac": Js, "residuals": res, "scale": scale, "dof": dof,
+                   "weights": np.array(w_fit), "fitted": o.copy(), "starts": starts_used,
+                   "lag1": [fr["lag1"] for fr in fits], "loglik": [fr["ll"] for fr in fits],
+                   "blocks": [(0, n)] + ([(n, 2 * n)] if has_theta else [])})
 
 
 @kernel
-def drive_response(u, t, k, tau, f0, out):
-    """Force of a drive with a delay of ``k`` rows and a first-order lag ``tau`` [s]
-    under the command ``u``, on the log's instants ``t``: ``out[0] = f0`` and
-    ``out[i] = v + (out[i-1] - v) exp(-(t_i - t_{i-1})/tau)``, ``v = u[i-k]`` (0 before
-    the log starts), the exact first-order step of :mod:`antiswing.digital`'s drive taken
-    once per log interval."""
-    out[0] = f0
-    for i in range(1, t.shape[0]):
-        v = u[i - k] if i >= k else 0.0
-        a = math.exp(-(t[i] - t[i - 1]) / tau) if tau > 0.0 else 0.0
-        out[i] = v + (out[i - 1] - v) * a
+def drive_response(u, t, k, frac, dg, f0, instant, out):
+    """Logged force of :mod:`antiswing.digital`'s drive under the command ``u``, on the
+    log's instants ``t``, for a delay of ``k`` rows plus ``frac`` [s] and the lag in
+    ``dg`` (``dg[DG_LAG]``, packed by :func:`_drive_dg`).
 
+    Row ``i`` holds the command issued at row ``i`` (``u[i]``; 0 before the log starts).
+    The drive is updated at every node, as the engine does with one substep: the interval
+    after row ``i`` is one segment when ``frac == 0`` (the command ``u[i-k]`` over all of
+    it), else two, split where the delayed command changes: ``frac`` under ``u[i-k-1]``,
+    then the rest under ``u[i-k]``.  Over each segment the drive moves by
+    :func:`antiswing.digital.drive_step` (the exact first-order step, which is also the
+    continuous lag's response at the segment's end).  ``out[i]`` is
 
-def fit_drive(log: Log, max_delay_rows: int = 50) -> dict:
-    """Delay and first-order lag of the drive, from the logged ``command`` to ``force``.
+    * ``instant = False`` (``simulate``'s CSV): the force applied over the first segment
+      after ``t_i``, which is the drive's state at that segment's end;
+    * ``instant = True`` (a force sensor sampled at ``t_i``): the drive's state at ``t_i``.
 
-    For each whole-row delay ``k`` in ``0..max_delay_rows`` the lag ``tau`` is fitted by
-    ``least_squares`` (:func:`drive_response`) and the ``k`` with the smallest residual is
-    kept; the lag's interval is the Wald interval at that ``k`` (the delay's resolution is
-    one log interval).  A log whose command and force agree has no drive dynamics.
+    ``out[0] = f0``.  An applied log's last row is written by the engine after no step
+    (:func:`fit_drive` leaves it out).
     """
-    from scipy.optimize import least_squares
+    n = t.shape[0]
+    f = f0
+    out[0] = f0
+    for i in range(n - 1):
+        h = t[i + 1] - t[i]
+        ua = u[i - k - 1] if i >= k + 1 else 0.0  # the command before the change
+        ub = u[i - k] if i >= k else 0.0  # the command after it
+        if instant:  # the state at t_{i+1}
+            if frac > 0.0:
+                f = drive_step(f, ua, min(frac, h), dg)
+            f = drive_step(f, ub, max(h - frac, 0.0), dg)
+        elif frac > 0.0:
+            # the rest of row i's interval under ub, then row i+1's first segment, under
+            # ub too: one step over h, whatever the fraction
+            f = drive_step(f, ub, max(h - frac, 0.0), dg)
+            f = drive_step(f, ub, min(frac, h), dg)
+        else:  # row i+1's interval under its own delayed command
+            h1 = t[i + 2] - t[i + 1] if i + 2 < n else h
+            f = drive_step(f, u[i + 1 - k] if i + 1 >= k else 0.0, h1, dg)
+        out[i + 1] = f
 
+
+def _drive_dg(tau: float) -> np.ndarray:
+    """The packed digital array of a drive with lag ``tau`` [s] and no limit or slew."""
+    from .digital import DG_FMAX, DG_LAG, DG_SLEW, N_DIGITAL
+
+    dg = np.zeros(N_DIGITAL)
+    dg[DG_FMAX] = np.inf
+    dg[DG_SLEW] = np.inf
+    dg[DG_LAG] = tau
+    return dg
+
+
+#: Points of the delay profile per log interval (then refined by ``least_squares``).
+DELAY_GRID = 16
+
+
+#: How a log's ``force`` column relates to the drive (``identify --force-log``).
+FORCE_LOGS = ("applied", "sampled")
+
+
+def fit_drive(log: Log, max_delay_rows: int = 50, level: float = 0.95,
+              force_log: str = "applied") -> dict:
+    """Delay (any value, not only whole log rows) and first-order lag of the drive, from
+    the logged ``command`` to ``force`` (the model: :func:`drive_response`).
+
+    1. Whole-row delays ``k = 0..max_delay_rows``: the lag fitted by ``least_squares`` for
+       each, the best ``k`` kept.
+    2. The delay's profile likelihood on a grid of :data:`DELAY_GRID` points per log
+       interval over the intervals beside that ``k`` (the lag refitted at each point;
+       the residuals taken as Gaussian of unknown variance, so the profile deviance is
+       ``n log(RSS(D) / RSS_min)``), refined by a joint ``least_squares`` fit of the
+       fraction and the lag in the best cell.  The model is smooth in the delay inside
+       each cell ``(kh, (k+1)h]`` and jumps at whole rows (the logged force is that of the
+       first segment after a sampling instant, which changes command there), so the
+       interval is the profile-likelihood interval (``{D: deviance <= chi2_1(level)}``,
+       its ends found by bisection), not a Wald interval.
+    3. The lag's interval: Wald, from the joint Jacobian of (fraction, lag) at the optimum
+       (the whole-row Jacobian when the delay is whole rows).
+
+    ``force_log`` says what the ``force`` column is (:func:`drive_response`):
+    ``"applied"``, the force applied over the interval after each row, as ``simulate``
+    writes it; ``"sampled"``, a force measured at each row's instant.  **In an
+    "applied" log the fraction of the delay cannot be seen**: the force written for row
+    ``i`` is the drive's state at ``t_i + frac``, and a first-order drive sampled at the
+    command's own change instants gives the same sequence whatever the fraction (the
+    sequence of a delay in ``(k h, (k+1) h]`` is that of ``k + 1`` whole rows).  The
+    profile is then flat over that cell and the interval says so (it spans the cell); the
+    estimate is the cell's whole-row end.  A sampled log sees the fraction (the force at
+    ``t_i`` integrates two commands over the interval before it).  Without a lag the
+    force is the delayed command row by row in both: the delay is known to one interval.
+    A log whose command and force agree has no drive dynamics.
+    """
+    from scipy.optimize import brentq, least_squares
+    from scipy.stats import chi2
+
+    if force_log not in FORCE_LOGS:
+        raise InputError(f"force_log = {short_repr(force_log)}: must be one of "
+                         f"{', '.join(FORCE_LOGS)}")
+    instant = force_log == "sampled"
     u, f, t = log.command, log.force, log.time
     scale = max(float(np.max(np.abs(f))), float(np.max(np.abs(u))), 1e-300)
     dt = float(np.median(np.diff(t)))
+    h_min = float(np.min(np.diff(t)))
     if float(np.max(np.abs(u - f))) <= 1e-12 * scale:
-        return {"delay": 0.0, "lag": 0.0, "lag_interval": [0.0, 0.0],
+        return {"delay": 0.0, "delay_rows": 0, "delay_interval": [0.0, 0.0], "lag": 0.0,
+                "lag_interval": [0.0, 0.0],
                 "note": "command and force agree: no drive delay or lag in the log"}
     out = np.empty_like(f)
+    n = t.size - 1  # residuals: every row but the last
+    k_max = min(max_delay_rows, t.size // 4)
 
-    def resid(par, k):
-        drive_response(u, t, k, par[0], f[0], out)
-        return out - f
+    def resid_at(k, frac, tau, f0):
+        drive_response(u, t, k, frac, _drive_dg(tau), f0, instant, out)
+        # an applied log's last row is left out: its force is written after no interval
+        return out[1:] - f[1:] if instant else out[:-1] - f[:-1]
 
+    lsq = dict(xtol=1e-15, ftol=1e-15, gtol=1e-15)
+    f_sc = max(scale, 1e-12)
+
+    def fit_tau(k, frac, tau0, f00):
+        # the lag and the force at the first row (a nuisance: the logged first value is
+        # as noisy as the rest) for a given delay
+        r = least_squares(lambda p: resid_at(k, frac, p[0], p[1]), [tau0, f00],
+                          bounds=([0.0, -np.inf], [10.0, np.inf]), x_scale=[dt, f_sc], **lsq)
+        return float(r.fun @ r.fun), r
+
+    def cell(D):
+        # D in (k h, (k+1) h] is k whole rows plus a fraction in (0, h]; D = 0 is no delay
+        if D <= 0.0:
+            return 0, 0.0
+        k = int(math.ceil(D / dt - 1e-12)) - 1
+        return k, D - k * dt
+
+    # 1. whole rows (the first row's force at its logged value: a cheap scan)
     best = None
-    for k in range(0, min(max_delay_rows, t.size // 4) + 1):
-        r = least_squares(resid, [2.0 * dt], args=(k,), bounds=([0.0], [10.0]),
-                          x_scale=[dt], xtol=1e-15, ftol=1e-15, gtol=1e-15)
+    for k in range(0, k_max + 1):
+        r = least_squares(lambda p, k=k: resid_at(k, 0.0, p[0], f[0]), [2.0 * dt],
+                          bounds=([0.0], [10.0]), x_scale=[dt], **lsq)
         cost = float(r.fun @ r.fun)
         if best is None or cost < best[0]:
-            best = (cost, k, r)
-    cost, k, r = best
-    tau = float(r.x[0])
-    s2 = cost / max(t.size - 1, 1)
-    jtj = float(r.jac[:, 0] @ r.jac[:, 0])
-    se = math.sqrt(s2 / jtj) if jtj > 0 else math.inf
-    z = _normal_quantile(0.95)
-    return {"delay": k * dt, "delay_rows": k, "lag": tau,
+            best = (cost, k, float(r.x[0]))
+    _, k_w, tau_w = best
+    # 2. the profile over the cells beside k_w, (k_w - 1, k_w] and (k_w, k_w + 1] rows,
+    # on a grid whose points include the whole rows (a cell's right end)
+    prof = {}
+
+    def profile(D, start=None):
+        if D not in prof:
+            k, frac = cell(D)
+            prof[D] = fit_tau(k, frac, *(start or (tau_w, f[0])))
+        return prof[D][0]
+
+    d_lo = max(k_w - 1, 0) * dt
+    d_hi = min(k_w + 1, k_max) * dt
+    grid = np.linspace(d_lo, d_hi, DELAY_GRID * max(int(round((d_hi - d_lo) / dt)), 1) + 1)
+    for D in grid:
+        profile(float(D))
+    D_hat = min(prof, key=lambda D: prof[D][0])
+    cost, r_hat = prof[D_hat]
+    cols = ("lag", "f0")
+    # refine: the fraction, the lag and f0 jointly, inside the best grid point's cell
+    k_c, frac_c = cell(D_hat)
+    if not instant and frac_c > 0.0:
+        # an applied log's model is the same over the whole cell: report its whole-row end
+        D_hat = (k_c + 1) * dt
+        profile(D_hat)
+        cost, r_hat = prof[D_hat]
+    elif frac_c > 0.0:
+        hi_frac = min(dt, h_min)
+        r2 = least_squares(lambda p: resid_at(k_c, p[0], p[1], p[2]),
+                           [min(frac_c, hi_frac), *r_hat.x],
+                           bounds=([1e-12 * dt, 0.0, -np.inf], [hi_frac, 10.0, np.inf]),
+                           x_scale=[dt, dt, f_sc], **lsq)
+        c2 = float(r2.fun @ r2.fun)
+        # the grid point wins ties (a whole row is a cell's right end, bit for bit, and
+        # a fit stops a rounding error short of a bound)
+        if c2 < cost - 1e-9 * cost - (1e-13 * scale) ** 2 * n:
+            D_hat, cost, r_hat, cols = k_c * dt + float(r2.x[0]), c2, r2, ("frac", *cols)
+            prof[D_hat] = (cost, r_hat)
+    tau = float(r_hat.x[cols.index("lag")])
+    # the residuals' round-off floor: a noiseless log's profile is flat where the model is
+    # exact to round-off, not ruled out by the ratio of two round-off errors
+    floor = (1e-13 * scale) ** 2 * n
+    crit = float(chi2.ppf(level, 1))
+
+    def deviance(D):
+        return n * math.log((profile(D) + floor) / (cost + floor)) - crit
+
+    # the interval's ends: walking out from the estimate on the grid's step (further
+    # cells if needed) to the first point whose deviance exceeds chi2_1(level), then
+    # bisection between it and the last point inside
+    def end(direction):
+        step = dt / DELAY_GRID
+        inside = D_hat
+        for _ in range(DELAY_GRID * (k_max + 1)):
+            D = round((inside + direction * step) / step) * step
+            if D < 0.0 or D > k_max * dt * (1.0 + 1e-12):
+                return min(max(D, 0.0), k_max * dt)
+            if deviance(D) > 0.0:
+                a_, b_ = sorted((inside, D))
+                try:
+                    return float(brentq(deviance, a_, b_, xtol=1e-9 * dt))
+                except ValueError:
+                    return D
+            inside = D
+        return inside
+
+    lo_d, hi_d = end(-1.0), end(+1.0)
+    s2 = cost / max(n - len(cols), 1)
+    J = r_hat.jac
+    try:
+        cov = s2 * np.linalg.inv(J.T @ J)
+        v = cov[cols.index("lag"), cols.index("lag")]
+        se = math.sqrt(v) if v >= 0 else math.inf
+    except np.linalg.LinAlgError:
+        se = math.inf
+    z = _normal_quantile(level)
+    k_hat, frac_hat = cell(D_hat)
+    return {"delay": D_hat, "delay_rows": D_hat / dt, "delay_interval": [lo_d, hi_d],
+            "lag": tau,
             "lag_interval": [tau - z * se, tau + z * se] if math.isfinite(se) else None,
-            "residual_rms": math.sqrt(cost / t.size),
-            "note": f"delay in whole log intervals (resolution {dt:g} s); lag as the exact "
-                    "first-order step per log interval"}
+            "residual_rms": math.sqrt(cost / n), "force_log": force_log,
+            "note": "delay: whole log intervals plus a fraction, profile-likelihood "
+                    f"interval (level {level:g}); lag: Wald interval; the model is the "
+                    "digital drive's exact first-order step at every node (one substep)"
+                    + ("; an applied-force log cannot show the fraction of the delay: "
+                       "the interval spans the log interval it lies in"
+                       if not instant else "")}
 
 
 # --- outputs --------------------------------------------------------------------------
