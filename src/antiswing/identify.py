@@ -314,6 +314,8 @@ class Identification:
     #: weighted residuals in the scaled coordinates), ``residuals`` (weighted, x rows then
     #: theta rows), ``scale``, ``blocks`` (row ranges of each channel), ``dof``
     internals: dict | None = None
+    interval_method: str = "quantised"
+    quantisation: list | None = None
 
     def value(self, name: str) -> float:
         return float(self.estimate[self.names.index(name)])
@@ -348,8 +350,14 @@ class Identification:
                             "interval": [num(self.lower[i]), num(self.upper[i])],
                             "unit": self.units[i], "identified": bool(self.identified[i])}
         return {"parameters": params, "level": self.level,
-                "interval_method": "Wald, Gauss-Newton covariance s^2 (J^T J)^-1 at the "
-                                   "optimum, normal quantile",
+                "interval_method": (
+                    "Wald, Gauss-Newton covariance s^2 (J^T J)^-1 at the optimum, normal "
+                    "quantile" if self.interval_method == "gauss-newton" else
+                    "Wald, sandwich covariance with the quantisation-aware error "
+                    "covariance (rounding errors of each channel's count correlated "
+                    "through the signal; white noise on top) at the optimum, normal "
+                    "quantile"),
+                "quantisation": self.quantisation,
                 "residual_rms": self.residual_rms, "noise_sigma": self.noise_sigma,
                 "rows": self.n_rows, "fitted_parameters": self.n_params,
                 "initial_guess": self.initial_guess, "fixed": self.fitted["fixed"],
@@ -358,6 +366,96 @@ class Identification:
                 "correlation": {"names": list(self.names),
                                 "matrix": [[num(v) for v in row] for row in self.correlation]},
                 "drive": self.drive, "assumptions": self.assumptions}
+
+
+#: Harmonics of the rounding error's covariance series (:func:`quantised_covariance`);
+#: the rest of its variance (under 1 % of q^2/12) is counted as white.
+QUANT_HARMONICS = 64
+
+
+def grid_step(y: np.ndarray) -> float:
+    """The count of a quantised signal [its unit]: the smallest nonzero step between
+    rows, if every step is a whole multiple of it (to 1e-6 of a count); else 0 (not
+    quantised, or a count too fine to tell from the values)."""
+    d = np.abs(np.diff(np.asarray(y, dtype=float)))
+    d = d[d > 0.0]
+    if d.size == 0:
+        return 0.0
+    q = float(d.min())
+    k = d / q
+    if float(np.max(np.abs(k - np.round(k)))) > 1e-6:
+        return 0.0
+    return q
+
+
+def quantised_covariance(jac, res, weights, blocks, channels, bread):
+    """Sandwich covariance ``B (J^T W Sigma W J) B`` (``B = (J^T W^2 J)^-1``, the scaled
+    coordinates of the fit) with a quantisation-aware error covariance ``Sigma``.
+
+    Each channel's error is ``e_t = n_t + r(y_t + n_t)``: white noise ``n_t`` (variance
+    ``sigma^2``) and the rounding error ``r`` of a count ``q`` (:func:`grid_step` of the
+    logged channel; 0: no rounding), a sawtooth of period ``q`` in the signal ``y``.  With
+    the count grid's offset uniform (the log does not say where the counts lie), the
+    sawtooth's Fourier series gives, for two rows ``t != s``,
+    ``Cov(e_t, e_s) = sum_k a_k^2 q^2/(2 pi^2 k^2) cos(2 pi k (y_t - y_s)/q)``,
+    ``a_k = exp(-2 pi^2 k^2 sigma^2/q^2)`` (the noise dithers the rounding: a noise well
+    above a count makes it white).  A trolley at rest reads one count for many rows: its
+    errors are then fully correlated, which ``s^2 (J^T J)^-1`` counts as independent.  The
+    diagonal is the channel's residual variance ``s_c^2`` (per degree of freedom);
+    ``sigma^2 = max(s_c^2 - q^2/12, 0)``; ``y`` is the fitted signal.  The series is
+    summed to :data:`QUANT_HARMONICS` terms as ``sum_k c_k (J^T C_k)(J^T C_k)^T`` (and
+    ``S_k``), ``O(rows x parameters x harmonics)``, no rows x rows matrix.
+
+    Parameters
+    ----------
+    jac : ndarray
+        Jacobian of the weighted residuals (scaled coordinates), rows as ``res``.
+    res : ndarray
+        Weighted residuals.
+    weights : sequence of float
+        Each channel's weight (1 / its noise level).
+    blocks : list of (int, int)
+        Row range of each channel in ``res``.
+    channels : list of (ndarray, ndarray)
+        Each channel's logged and fitted signal.
+    bread : ndarray
+        ``(J^T J)^-1`` of ``jac``.
+
+    Returns
+    -------
+    cov : ndarray
+        The covariance, scaled coordinates.
+    info : list of dict
+        Per channel: the count ``q``, the white noise ``sigma`` and the residual RMS
+        ``s`` (its units), and the inflation of each standard error over Gauss-Newton
+        is visible in the JSON's ``stderr``.
+    """
+    n_par = jac.shape[1]
+    n_all = res.size
+    meat = np.zeros((n_par, n_par))
+    info = []
+    for (a, b), w, (logged, fit) in zip(blocks, weights, channels, strict=True):
+        Jc = jac[a:b]
+        rc = res[a:b] / w
+        s2 = float(rc @ rc) / max(rc.size - n_par * rc.size / n_all, 1.0)
+        q = grid_step(logged)
+        diag = s2
+        sig2 = s2
+        if q > 0.0:
+            sig2 = max(s2 - q * q / 12.0, 0.0)
+            for k in range(1, QUANT_HARMONICS + 1):
+                att2 = math.exp(-4.0 * math.pi ** 2 * k * k * sig2 / (q * q))
+                if att2 < 1e-12:
+                    break
+                ck = q * q * att2 / (2.0 * math.pi ** 2 * k * k)
+                ph = (2.0 * math.pi * k / q) * fit
+                g1 = Jc.T @ np.cos(ph)
+                g2 = Jc.T @ np.sin(ph)
+                meat += (w * w * ck) * (np.outer(g1, g1) + np.outer(g2, g2))
+                diag -= ck
+        meat += (w * w * diag) * (Jc.T @ Jc)
+        info.append({"count": q, "white_sigma": math.sqrt(sig2), "rms": math.sqrt(s2)})
+    return bread @ meat @ bread, info
 
 
 #: A fit whose residuals (theta's, else x's) have a lag-1 autocorrelation above this is
@@ -400,7 +498,12 @@ def _normal_quantile(level: float) -> float:
     return float(norm.ppf(0.5 + level / 2.0))
 
 
-def identify(log: Log, base, level: float = 0.95, substeps: int | None = None) -> Identification:
+#: Interval methods of :func:`identify` (the first is the default).
+INTERVALS = ("quantised", "gauss-newton")
+
+
+def identify(log: Log, base, level: float = 0.95, substeps: int | None = None,
+             intervals: str = "quantised") -> Identification:
     """Fit the crane's parameters to ``log`` (see the module docstring for the method).
 
     Parameters
@@ -413,6 +516,11 @@ def identify(log: Log, base, level: float = 0.95, substeps: int | None = None) -
         Confidence level of the intervals, in (0, 1).
     substeps : int, optional
         RK4 steps per log interval; default ``base.simulation.substeps``.
+    intervals : {"quantised", "gauss-newton"}
+        The covariance behind the Wald intervals: ``"quantised"`` (default), the sandwich
+        with the quantisation-aware error covariance of :func:`quantised_covariance`;
+        ``"gauss-newton"``, ``s^2 (J^T J)^-1`` (white errors), kept for comparison
+        (docs/IDENTIFY.md gives the coverage of both).
 
     Returns
     -------
@@ -427,6 +535,9 @@ def identify(log: Log, base, level: float = 0.95, substeps: int | None = None) -
 
     if not 0.0 < level < 1.0:
         raise InputError(f"level = {level!r}: must be in (0, 1)")
+    if intervals not in INTERVALS:
+        raise InputError(f"intervals = {short_repr(intervals)}: must be one of "
+                         f"{', '.join(INTERVALS)}")
     check_excitation(log)
     substeps = int(substeps or base.simulation.substeps)
     t, F, xm, thm = log.time, log.force, log.x, log.theta
@@ -443,13 +554,24 @@ def identify(log: Log, base, level: float = 0.95, substeps: int | None = None) -
         "integration: RK4 steps of antiswing.dynamics per log interval: the base "
         "scenario's substeps, or more where the friction's stiffness needs them (as the "
         "engine's stable_substeps)",
-        "measurement errors of x and theta are independent, zero-mean, white and of "
-        "constant variance per channel (quantisation counts as white); the weight of each "
-        "channel is the inverse of its residual RMS from a first fit",
+        "measurement errors of x and theta are zero-mean, of constant variance per "
+        "channel, and independent between the channels; the fit weights each channel by "
+        "the inverse of its residual RMS",
         "the initial state (x0, xdot0, theta0, thetadot0) is fitted with the parameters",
-        "intervals are Wald intervals from the Gauss-Newton covariance at the optimum "
-        f"(normal quantile, level {level:g}); they assume the model is right and the fit "
-        "locally linear",
+        ("intervals are Wald intervals from the Gauss-Newton covariance s^2 (J^T J)^-1 at "
+         "the optimum (white errors)" if intervals == "gauss-newton" else
+         "intervals are Wald intervals from a sandwich covariance at the optimum whose "
+         "error covariance is quantisation-aware: a channel whose logged values lie on a "
+         "grid (a count q, found from the log) has a rounding error that is a sawtooth of "
+         "its signal, correlated between rows with nearby signal values (a trolley at rest "
+         "reads one count), with the grid's offset taken as uniform; white noise on top "
+         "(variance: the residual variance less q^2/12) dithers it")
+        + f" (normal quantile, level {level:g}); they assume the model is right and the "
+        "fit locally linear",
+        "a fit whose residuals are far from white (lag-1 autocorrelation above "
+        f"{RESTART_LAG1:g}) is taken for a local minimum and refitted from other starting "
+        "points (trolley-free rope length, base rope length, masses x2 and /2); the most "
+        "likely fit is kept",
     ]
     if not has_theta:
         assumptions.append("the log has no swing angle: only x is fitted; theta0 and "
@@ -529,49 +651,51 @@ def identify(log: Log, base, level: float = 0.95, substeps: int | None = None) -
     # that stopped short of the optimum overstates them)
     floor_x = 1e-14 * max(float(np.max(np.abs(xm))), x_range)
 
-    def fit_from(start):
-        sx, sth = x_range, th_range
-        nfev = 0
-        r2 = None
-        passes = 0
-        while passes < MAX_PASSES:
-            passes += 1
-            w_fit = (1.0 / sx, 1.0 / sth)
-            r2 = least_squares(residuals, start if r2 is None else r2.x, args=w_fit, **opts)
-            nfev += r2.nfev
-            o = model(r2.x)
-            ex = o[:, 0] - xm
-            sx_new = max(float(np.sqrt(np.mean(ex * ex))), floor_x)
-            sth_new = sth
-            if has_theta:
-                eth = o[:, 1] - thm
-                sth_new = max(float(np.sqrt(np.mean(eth * eth))), 1e-14 * th_range)
-            settled = abs(sx_new / sx - 1.0) < 0.05 and abs(sth_new / sth - 1.0) < 0.05
-            sx, sth = sx_new, sth_new
-            need = stable(r2.x)
-            if need > sub[0]:  # the estimate is stiffer than the guess: more steps, refit
-                sub[0] = need
-                passes = min(passes, MAX_PASSES - 1)
-                continue
-            if settled:
-                break
-        # the Gaussian log-likelihood with each channel's variance at its residual level
-        # (up to constants): the fits from different starts compare on it
-        ll = -n * math.log(sx) - (n * math.log(sth) if has_theta else 0.0)
-        return {"r2": r2, "sx": sx, "sth": sth, "w_fit": w_fit, "nfev": nfev, "ll": ll,
-                "lag1": _lag1(r2.fun[n:] if has_theta else r2.fun[:n])}
+    def first_pass(start):
+        # pass 1: unit-free weights (each channel by its range), the same for every start,
+        # so that the starts compare on their cost
+        r = least_squares(residuals, start, args=(1.0 / x_range, 1.0 / th_range), **opts)
+        lag1 = _lag1(r.fun[n:] if has_theta else r.fun[:n])
+        return {"r2": r, "nfev": r.nfev, "lag1": lag1, "cost": float(r.cost)}
 
     # a fit whose residuals are far from white (lag-1 autocorrelation above
     # RESTART_LAG1; white noise gives |rho_1| ~ 1/sqrt(n)) has stopped in a local minimum
-    # or the model misses something: refit from the other starts and keep the most likely
-    fits = [fit_from(p0)]
+    # or the model misses something: pass 1 again from the other starts, until one is
+    # white, and the lowest cost goes on
+    fits = [first_pass(p0)]
     for start in _other_starts(p0, base, l_source != "base scenario"):
-        if max(fits, key=lambda fr: fr["ll"])["lag1"] <= RESTART_LAG1:
+        if min(fits, key=lambda fr: fr["cost"])["lag1"] <= RESTART_LAG1:
             break
-        fits.append(fit_from(start))
-    best = max(fits, key=lambda fr: fr["ll"])
-    r2, sx, sth, w_fit = best["r2"], best["sx"], best["sth"], best["w_fit"]
+        fits.append(first_pass(start))
+    r2 = min(fits, key=lambda fr: fr["cost"])["r2"]
     nfev = sum(fr["nfev"] for fr in fits)
+    # then each channel weighted by its noise level (its residual RMS), refitted until
+    # the levels settle (a pass 1 that stopped short of the optimum overstates them)
+    sx, sth = x_range, th_range
+    w_fit = (1.0 / sx, 1.0 / sth)
+    passes = 1
+    while True:
+        o = model(r2.x)
+        ex = o[:, 0] - xm
+        sx_new = max(float(np.sqrt(np.mean(ex * ex))), floor_x)
+        sth_new = sth
+        if has_theta:
+            eth = o[:, 1] - thm
+            sth_new = max(float(np.sqrt(np.mean(eth * eth))), 1e-14 * th_range)
+        settled = passes > 1 and abs(sx_new / sx - 1.0) < 0.05 \
+            and abs(sth_new / sth - 1.0) < 0.05
+        sx, sth = sx_new, sth_new
+        need = stable(r2.x)
+        if need > sub[0]:  # the estimate is stiffer than the guess: more steps, refit
+            sub[0] = need
+            settled = False
+            passes = min(passes, MAX_PASSES - 1)
+        if settled or passes >= MAX_PASSES:
+            break
+        passes += 1
+        w_fit = (1.0 / sx, 1.0 / sth)
+        r2 = least_squares(residuals, r2.x, args=w_fit, **opts)
+        nfev += r2.nfev
     starts_used = len(fits)
     if not has_theta:
         sth = 1.0
@@ -588,6 +712,7 @@ def identify(log: Log, base, level: float = 0.95, substeps: int | None = None) -
     ok = sv > rank_tol
     inv = np.where(ok, 1.0 / np.where(ok, sv, 1.0) ** 2, np.inf)
     cov_s = (Vt.T * inv) @ Vt if np.all(ok) else None
+    quant_info = None
     z = _normal_quantile(level)
     if cov_s is None:
         se = np.full(est.size, np.inf)
@@ -597,7 +722,16 @@ def identify(log: Log, base, level: float = 0.95, substeps: int | None = None) -
             * math.sqrt(s2)
         corr = np.full((est.size, est.size), np.nan)
     else:
-        cov = cov_s * np.outer(scale, scale) * s2
+        # the model's final output at the estimate (the blocks below need the fitted signals)
+        fitted_now = model(est).copy()
+        blocks = [(0, n)] + ([(n, 2 * n)] if has_theta else [])
+        chans = [(xm, fitted_now[:, 0])] + ([(thm, fitted_now[:, 1])] if has_theta else [])
+        if intervals == "gauss-newton":
+            cov_s = cov_s * s2
+        else:
+            cov_s, quant_info = quantised_covariance(Js, res, np.array(w_fit), blocks, chans,
+                                                     cov_s)
+        cov = cov_s * np.outer(scale, scale)
         se = np.sqrt(np.diag(cov))
         corr = cov / np.outer(se, se)
     lower = est - z * se
@@ -629,9 +763,12 @@ def identify(log: Log, base, level: float = 0.95, substeps: int | None = None) -
                                                       strict=True)}},
         assumptions=assumptions, fitted={"fixed": fixed}, log=log, base=base,
         cost_evals=int(nfev), correlation=corr, drive=drive, substeps=int(sub[0]),
+        interval_method=intervals,
+        quantisation=None if quant_info is None else
+        [{"channel": c, **qi} for c, qi in zip(("x", "theta"), quant_info, strict=False)],
         internals={"jac": Js, "residuals": res, "scale": scale, "dof": dof,
                    "weights": np.array(w_fit), "fitted": o.copy(), "starts": starts_used,
-                   "lag1": [fr["lag1"] for fr in fits], "loglik": [fr["ll"] for fr in fits],
+                   "lag1": [fr["lag1"] for fr in fits], "cost1": [fr["cost"] for fr in fits],
                    "blocks": [(0, n)] + ([(n, 2 * n)] if has_theta else [])})
 
 
