@@ -11,6 +11,7 @@ import pytest
 import antiswing as asw
 from antiswing import identify as idf
 from antiswing.cli import main
+from antiswing.errors import InputError
 
 #: The crane the logs come from (every parameter differs from exp1, the base).
 TRUTH = {"rope_length": 0.65, "payload_mass": 1.4, "trolley_mass": 6.0,
@@ -210,7 +211,7 @@ def _csv(path, header, rows):
 
 def _good_rows(n=200):
     t = np.arange(n) * 0.01
-    return [(ti, 5.0, 0.01 * ti * ti, 0.01 * math.sin(3 * ti)) for ti in t]
+    return [(ti, 5.0 * math.cos(2 * ti), 0.01 * ti * ti, 0.01 * math.sin(3 * ti)) for ti in t]
 
 
 @pytest.mark.parametrize("make, expect", [
@@ -233,7 +234,19 @@ def _good_rows(n=200):
      "the log shows no motion"),
     (lambda p: _csv(p / "g.csv", ["time", "force", "x", "theta"],
                     [(r[0], 0.0, r[2], r[3]) for r in _good_rows()]),
-     "the force is zero throughout"),
+     "LOG: force is zero throughout: with no input"),
+    (lambda p: _csv(p / "g2.csv", ["time", "force", "x", "theta"],
+                    [(r[0], 5.0, r[2], r[3]) for r in _good_rows()]),
+     "LOG: force is constant (5 N) throughout: one force level cannot tell the masses"),
+    (lambda p: _csv(p / "g3.csv", ["time", "force", "x", "theta"],
+                    [(r[0], r[1], 0.25, r[3]) for r in _good_rows()]),
+     "LOG: x is constant (0.25 m) while theta moves: the trolley does not move"),
+    (lambda p: _csv(p / "g4.csv", ["time", "force", "x_measured", "theta_measured"],
+                    [(r[0], r[1], r[2], 0.0) for r in _good_rows()]),
+     "LOG: theta_measured is constant (0 rad) while x_measured moves"),
+    (lambda p: _csv(p / "g5.csv", ["time", "command", "x"],
+                    [(r[0], 0.0, r[2]) for r in _good_rows()]),
+     "LOG: command is zero throughout"),
     (lambda p: _csv(p / "h.csv", ["time [ms]", "force", "x", "theta"], _good_rows()),
      "unit 'ms' is not accepted; time must be in [s]"),
 ])
@@ -246,3 +259,130 @@ def test_bad_logs_one_line_exit_2_nothing_written(tmp_path, capsys, make, expect
     assert err.count("\n") == 1
     assert not out.exists()
     assert not [p for p in tmp_path.iterdir() if "antiswing-tmp" in p.name]
+
+
+# --- intervals: the quantisation-aware covariance -------------------------------------
+
+def test_grid_step_finds_the_count_and_refuses_unquantised_signals():
+    rng = np.random.default_rng(3)
+    y = np.cumsum(rng.normal(0.0, 3e-4, 500))
+    q = 1e-4
+    assert idf.grid_step(np.floor(y / q + 0.5) * q) == pytest.approx(q, rel=1e-9)
+    assert idf.grid_step(y) == 0.0  # continuous values: no grid
+    assert idf.grid_step(np.zeros(10)) == 0.0
+
+
+@pytest.mark.parametrize("dither", [0.0, 0.3, 0.5])
+def test_quantised_covariance_matches_the_rounding_errors_it_models(dither):
+    # a signal that moves (a ramp and a swing) and then stands still for a third of the
+    # log, rounded to a count q after Gaussian noise (dither, in counts); the covariance
+    # of the linearised estimate delta = B J^T W e over many random grid offsets (and
+    # noise draws) is what quantised_covariance must predict; Gauss-Newton's s^2 B counts
+    # the still third as independent rows
+    rng = np.random.default_rng(11)
+    n, q = 600, 1e-3
+    t = np.linspace(0.0, 3.0, n)
+    y = np.where(t < 2.0, 0.02 * t + 0.004 * np.sin(7.0 * t), 0.04 + 0.004 * np.sin(14.0))
+    J = np.column_stack([np.ones(n), t, np.sin(3.0 * t), np.minimum(t, 2.0)])
+    w = 1.0 / q  # the channel's weight (1 / noise level), as in identify
+    Jw = J * w
+    B = np.linalg.inv(Jw.T @ Jw)
+    sig = dither * q
+    draws = 4000
+    D = np.empty((draws, J.shape[1]))
+    for i in range(draws):
+        u = rng.uniform(0.0, q)
+        v = y + u + sig * rng.normal(size=n)
+        e = np.floor(v / q + 0.5) * q - (y + u)
+        D[i] = B @ (Jw.T @ (w * e))
+    emp = np.cov(D.T)
+    # residuals with the channel's variance q^2/12 + sig^2 per degree of freedom
+    s2 = q * q / 12.0 + sig * sig
+    r = rng.normal(size=n)
+    r *= math.sqrt(s2 * (n - J.shape[1]) / float(r @ r)) * w
+    logged = np.floor((y + 0.3 * q) / q + 0.5) * q
+    cov, info = idf.quantised_covariance(Jw, r, [w], [(0, n)], [(logged, y)], B)
+    assert info[0]["count"] == pytest.approx(q, rel=1e-9)
+    assert info[0]["white_sigma"] == pytest.approx(sig, abs=1e-6 * q)
+    # the standard errors to the Monte Carlo's precision (4000 draws: ~1.1 % on a
+    # standard error; the series' tail, < 1 % of the variance, is counted as white)
+    assert np.sqrt(np.diag(cov)) == pytest.approx(np.sqrt(np.diag(emp)), rel=0.05)
+    gn = np.sqrt(np.diag(s2 * w * w * B))
+    if dither == 0.0:
+        # the still third reads one count: its errors are one error, and the constant
+        # and the still-level columns are far less certain than white errors say
+        assert np.sqrt(emp[0, 0]) > 2.0 * gn[0]
+    elif dither == 0.5:
+        # noise of half a count whitens the rounding (exp(-4 pi^2 0.25) = 5e-5)
+        assert np.sqrt(np.diag(cov)) == pytest.approx(gn, rel=0.02)
+
+
+def test_intervals_method_choice_and_refusal(noiseless):
+    assert noiseless.interval_method == "quantised"
+    with pytest.raises(InputError, match="intervals = 'wald': must be one of"):
+        idf.identify(noiseless.log, base(), intervals="wald")
+
+
+# --- the drive: a delay that is not whole log rows ------------------------------------
+
+def sampled_drive_log(D, tau, h=0.002, n=600, noise=0.0, seed=0):
+    """Command and force of a first-order drive (tau dF/dt = u(t - D) - F) with the force
+    sampled at each row's instant, written by scipy's DOP853 segment by segment (between
+    the delayed command's changes), not by antiswing's drive_step."""
+    from scipy.integrate import solve_ivp
+
+    t = np.arange(n) * h
+    u = 5.0 * np.sin(2 * math.pi * 0.7 * t) + 3.0 * np.sign(np.sin(2 * math.pi * 1.9 * t + 0.3))
+    # the command of row i acts from t_i + D; before the first one, 0
+    change = t + D
+    F = np.empty(n)
+    y, now = 0.0, 0.0
+    for i in range(n):
+        stops = [c for c in change if now < c < t[i]] + [t[i]]
+        for stop in stops:
+            j = int(np.searchsorted(change, now, side="right")) - 1
+            v = u[j] if j >= 0 else 0.0
+            if stop > now:
+                sol = solve_ivp(lambda _, x, v=v: [(v - x[0]) / tau], (now, stop), [y],
+                                method="DOP853", rtol=1e-12, atol=1e-14)
+                y, now = float(sol.y[0, -1]), stop
+        F[i] = y
+    rng = np.random.default_rng(seed)
+    return idf.Log(time=t, force=F + noise * rng.normal(size=n), x=np.zeros(n), theta=None,
+                   command=u)
+
+
+def test_fractional_delay_from_a_sampled_force_log():
+    h = 0.002
+    # noiseless: the delay of 2.5 log intervals and the lag, to the integrator's accuracy
+    d = idf.fit_drive(sampled_drive_log(2.5 * h, 0.02), force_log="sampled")
+    assert d["delay"] == pytest.approx(2.5 * h, rel=1e-8)
+    assert d["delay_rows"] == pytest.approx(2.5, rel=1e-8)
+    assert d["lag"] == pytest.approx(0.02, rel=1e-8)
+    # with force noise (0.01 N): inside the intervals, which resolve a fraction of a row
+    d = idf.fit_drive(sampled_drive_log(2.5 * h, 0.02, noise=0.01, seed=4),
+                      force_log="sampled")
+    lo, hi = d["delay_interval"]
+    assert lo <= 2.5 * h <= hi and lo <= d["delay"] <= hi
+    assert hi - lo < 0.2 * h
+    lo, hi = d["lag_interval"]
+    assert lo <= 0.02 <= hi
+    # a whole-row delay still comes out whole (exactly, noiseless)
+    d = idf.fit_drive(sampled_drive_log(2 * h, 0.02), force_log="sampled")
+    assert d["delay"] == pytest.approx(2 * h, rel=1e-12)
+
+
+def test_fractional_delay_in_an_applied_force_log_is_known_to_its_row():
+    # simulate's force column is the force applied right after each instant: a delay of
+    # 2.5 periods gives the sequence of 3 whole periods (the fraction cannot be seen),
+    # and the interval says so: it spans (2, 3] periods
+    T = 0.002
+    cols = truth_scenario({"drive.lag": 0.02, "drive.delay": 2.5 * T}).simulate().columns()
+    d = idf.fit_drive(log_of(cols, command=True))
+    lo, hi = d["delay_interval"]
+    assert d["delay"] == pytest.approx(3 * T, abs=1e-12)
+    assert lo <= 2.5 * T <= hi
+    assert lo == pytest.approx(2 * T, abs=1e-6 * T) and hi == pytest.approx(3 * T, abs=1e-12)
+    assert d["lag"] == pytest.approx(0.02, rel=1e-9)
+    with pytest.raises(InputError, match="force_log = 'measured': must be one of"):
+        idf.fit_drive(log_of(cols, command=True), force_log="measured")

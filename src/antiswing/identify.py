@@ -205,17 +205,45 @@ def read_log(path) -> Log:
 
 
 def check_excitation(log: Log) -> None:
-    """Refuse a log that moves nothing (one line saying what is missing)."""
+    """Refuse a log that cannot identify the crane (one line saying what is missing).
+
+    * x and theta constant: no motion;
+    * the force zero throughout: no input (the masses and friction scale with it);
+    * the force constant throughout: one force level moves the trolley at one
+      acceleration, ``(F - f_r0)/(M + m)`` early on, so the masses trade against the
+      static friction (an unidentifiable direction, not a wide interval);
+    * x constant while theta moves: the trolley does not move (braked, or the encoder
+      is not connected), so nothing of the trolley can be identified;
+    * theta constant while x moves: a moving trolley swings its payload, so a constant
+      angle is a sensor that reads nothing (drop the column to fit x alone).
+    """
     f_moves = float(np.max(np.abs(log.force))) > 0.0
     x_moves = float(np.ptp(log.x)) > 0.0
     th_moves = log.theta is not None and float(np.ptp(log.theta)) > 0.0
+    src = log.sources or {}
+    xs, ths, fs = (src.get("x") or "x", src.get("theta") or "theta",
+                   src.get("force") or "force")
     if not x_moves and not th_moves:
-        raise InputError("LOG: x" + (" and theta" if log.theta is not None else "")
+        raise InputError(f"LOG: {xs}" + (f" and {ths}" if log.theta is not None else "")
                          + " are constant: the log shows no motion, so nothing can be "
                          "identified (log a move with the trolley travelling)")
     if not f_moves:
-        raise InputError("LOG: the force is zero throughout: with no input the masses and "
+        raise InputError(f"LOG: {fs} is zero throughout: with no input the masses and "
                          "friction cannot be identified (log a move under a force)")
+    if float(np.ptp(log.force)) == 0.0:
+        raise InputError(f"LOG: {fs} is constant ({float(log.force[0]):.6g} N) throughout: "
+                         "one force level cannot tell the masses from the static friction "
+                         "(log a move whose force changes, e.g. a start and a stop)")
+    if not x_moves:
+        raise InputError(f"LOG: {xs} is constant ({float(log.x[0]):.6g} m) while {ths} "
+                         "moves: the trolley does not move, so its mass and friction cannot "
+                         "be identified (check the encoder; log a move with the trolley "
+                         "travelling)")
+    if log.theta is not None and not th_moves:
+        raise InputError(f"LOG: {ths} is constant ({float(log.theta[0]):.6g} rad) while "
+                         f"{xs} moves: a travelling trolley swings its payload, so the "
+                         "angle sensor reads nothing (check it, or drop the column to fit x "
+                         "alone)")
 
 
 def swing_frequency(t: np.ndarray, theta: np.ndarray) -> float | None:
