@@ -386,3 +386,26 @@ def test_fractional_delay_in_an_applied_force_log_is_known_to_its_row():
     assert d["lag"] == pytest.approx(0.02, rel=1e-9)
     with pytest.raises(InputError, match="force_log = 'measured': must be one of"):
         idf.fit_drive(log_of(cols, command=True), force_log="measured")
+
+
+@pytest.mark.slow
+def test_a_fit_stuck_in_a_local_minimum_is_restarted_and_covers_the_truth():
+    # run 20 of the fine-sensor coverage campaign (docs/make_identify.py draws it from
+    # the generator [20261215, 0, 20]): from the first start the fit stops at l = 0.23 m,
+    # M = 2.2 kg (truth 0.75 m, 8.9 kg) with residuals of 17 mm (the counts are 10 um)
+    ranges = [(0.5, 1.2), (0.5, 2.0), (5.0, 9.0), (1.0, 4.0), (-1.5, -0.2), (0.01, 0.1)]
+    rng = np.random.default_rng([20261215, 0, 20])
+    truth = dict(zip(TRUTH, (float(rng.uniform(lo, hi)) for lo, hi in ranges), strict=True))
+    ov = {KEYS[k]: v for k, v in truth.items()}
+    ov.update({"simulation.t_final": 4.0, "simulation.control_period": 0.002,
+               "controller.kind": "pd", "initial.swing_deg": float(rng.uniform(-5, 5)),
+               "simulation.seed": 1020, **NOISE})
+    cols = asw.load_scenario("exp1", ov).simulate().columns()
+    res = idf.identify(log_of(cols, measured=True), base())
+    lag1 = res.internals["lag1"]
+    assert lag1[0] > idf.RESTART_LAG1  # the first start's residuals are far from white
+    assert res.internals["starts"] >= 2 and abs(lag1[-1]) < 0.1
+    for k, v in truth.items():
+        lo, hi = res.interval(k)
+        assert lo <= v <= hi, (k, lo, v, hi)
+    assert res.residual_rms["x"] < 1e-5  # the counts' level (10 um / sqrt(12) = 2.9 um)

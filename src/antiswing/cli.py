@@ -275,7 +275,7 @@ def cmd_identify(args) -> int:
     from .identify import run
 
     ident = run(args.log, args.scenario, args.out, overwrite=args.overwrite,
-                level=args.level)
+                level=args.level, force_log=args.force_log)
     if args.json:
         print(json_dumps(ident.to_json()))
         return EXIT_OK
@@ -471,6 +471,11 @@ def build_parser() -> argparse.ArgumentParser:
                      "identified.toml, identify.json and residuals.png (required)")
     idn.add_argument("--level", type=_level, default=0.95, help="confidence level of the "
                      "intervals, in (0, 1); default: %(default)s")
+    idn.add_argument("--force-log", choices=("applied", "sampled"), default="applied",
+                     help="with both command and force columns: the force is the one "
+                     "applied over the interval after each row (applied, as simulate "
+                     "writes it) or measured at each row's instant (sampled, a drive's "
+                     "sensor: shows a delay's fraction of a row); default: %(default)s")
     idn.add_argument("--json", action="store_true", help="print identify.json instead of "
                      "the table; default: off")
     overwrite(idn, "an earlier identify output in DIR")

@@ -25,12 +25,16 @@ sampled-mode log of antiswing) and drives the crane of eqs. (1)-(3), integrated 
 one RK4 kernel of :mod:`antiswing.dynamics` with ``substeps`` steps per log interval.
 ``scipy.optimize.least_squares`` minimises the residuals of x and theta, each channel
 weighted by the inverse of its residual RMS (a first pass with unit-free scale weights,
-then weighted passes until the noise levels settle), over the rope length l, the payload mass m, the trolley mass M,
-the friction f_r0 and k_r, the pivot damping d and the initial state (nuisance
-parameters).  eps is fixed at the base scenario's value and g is taken as known.
-Confidence intervals are Wald intervals from the Gauss-Newton covariance
-``s^2 (J^T J)^-1`` at the optimum, ``s^2`` the weighted residual variance per degree of
-freedom.  Both masses are identifiable (not only m/M) because the force is known in
+then weighted passes until the noise levels settle), over the rope length l, the payload
+mass m, the trolley mass M, the friction f_r0 and k_r, the pivot damping d and the
+initial state (nuisance parameters); a first pass whose residuals are far from white (a
+local minimum) is repeated from other starts.  eps is fixed at the base scenario's value
+and g is taken as known.  Confidence intervals are Wald intervals from a sandwich
+covariance whose error covariance is quantisation-aware (:func:`quantised_covariance`:
+a channel on a grid of counts has rounding errors correlated through its signal, e.g.
+one error for all the rows a trolley stands still), or, on request, the Gauss-Newton
+covariance ``s^2 (J^T J)^-1``.  Both masses are identifiable (not only m/M) because the
+force is known in
 newtons.  The fit runs its own compiled loop over the kernel rather than
 ``asw.simulate`` with an ``OpenLoopController``, because it evaluates the model thousands
 of times on the log's own (possibly non-uniform) instants; docs/IDENTIFY.md says why.
@@ -362,8 +366,13 @@ class Identification:
         rms = ", ".join(f"{k} {v:.3g}" for k, v in self.residual_rms.items())
         lines.append(f"residual RMS: {rms} ({self.n_rows} rows)")
         if self.drive is not None:
-            lines.append(f"drive (command -> force): delay {self.drive['delay']:.6g} s, "
-                         f"lag {self.drive['lag']:.6g} s")
+            d = self.drive
+            di = d.get("delay_interval")
+            li = d.get("lag_interval")
+            lines.append(f"drive (command -> force): delay {d['delay']:.6g} s"
+                         + (f" [{di[0]:.6g}, {di[1]:.6g}]" if di else "")
+                         + f", lag {d['lag']:.6g} s"
+                         + (f" [{li[0]:.6g}, {li[1]:.6g}]" if li else ""))
         return "\n".join(lines)
 
     def to_json(self) -> dict:
@@ -531,7 +540,7 @@ INTERVALS = ("quantised", "gauss-newton")
 
 
 def identify(log: Log, base, level: float = 0.95, substeps: int | None = None,
-             intervals: str = "quantised") -> Identification:
+             intervals: str = "quantised", force_log: str = "applied") -> Identification:
     """Fit the crane's parameters to ``log`` (see the module docstring for the method).
 
     Parameters
@@ -549,6 +558,9 @@ def identify(log: Log, base, level: float = 0.95, substeps: int | None = None,
         with the quantisation-aware error covariance of :func:`quantised_covariance`;
         ``"gauss-newton"``, ``s^2 (J^T J)^-1`` (white errors), kept for comparison
         (docs/IDENTIFY.md gives the coverage of both).
+    force_log : {"applied", "sampled"}
+        What the ``force`` column is when the log also has ``command`` (see
+        :func:`fit_drive`).
 
     Returns
     -------
@@ -563,6 +575,9 @@ def identify(log: Log, base, level: float = 0.95, substeps: int | None = None,
 
     if not 0.0 < level < 1.0:
         raise InputError(f"level = {level!r}: must be in (0, 1)")
+    if force_log not in FORCE_LOGS:
+        raise InputError(f"force_log = {short_repr(force_log)}: must be one of "
+                         f"{', '.join(FORCE_LOGS)}")
     if intervals not in INTERVALS:
         raise InputError(f"intervals = {short_repr(intervals)}: must be one of "
                          f"{', '.join(INTERVALS)}")
@@ -776,11 +791,19 @@ def identify(log: Log, base, level: float = 0.95, substeps: int | None = None,
     fixed = {"gravity": base.plant.gravity, "friction.smoothing": base.friction.smoothing}
     if not has_theta:
         fixed.update({"theta0": 0.0, "thetadot0": 0.0})
-    drive = fit_drive(log, level=level) if log.command is not None else None
+    drive = (fit_drive(log, level=level, force_log=force_log) if log.command is not None
+             else None)
     if drive is not None:
-        assumptions.append("drive: the applied force follows the command through a delay "
-                           "(whole log intervals) and a first-order lag, fitted to the "
-                           "force column")
+        assumptions.append(
+            "drive: the force follows the command through a delay (any value: whole log "
+            "intervals plus a fraction) and a first-order lag, the digital drive's exact "
+            "step at every node, fitted to the force column read as "
+            + ("the force applied over the interval after each row (a delay's fraction "
+               "of a row cannot be seen in such a log; its interval spans that row); the "
+               "plant fit holds each row's force over its whole interval, which a "
+               "fractional delay splits" if force_log == "applied" else
+               "the force measured at each row's instant; the plant fit holds each row's "
+               "sampled force over the interval after it (the drive moves within it)"))
     return Identification(
         names=names, units=units, estimate=est, stderr=se, lower=lower, upper=upper,
         identified=ident, level=level, residual_rms=rms,
@@ -1184,7 +1207,7 @@ def plot_residuals(ident: Identification, path) -> None:
 
 
 def run(log_path, scenario="exp1", out=None, overwrite: bool = False,
-        level: float = 0.95) -> Identification:
+        level: float = 0.95, force_log: str = "applied") -> Identification:
     """``antiswing identify``: validate everything, fit, write ``out`` (if given).
 
     Nothing is written when the inputs are refused (the target is checked first, the
@@ -1199,9 +1222,9 @@ def run(log_path, scenario="exp1", out=None, overwrite: bool = False,
     log = read_log(log_path)
     check_excitation(log)
     if target is None:
-        return identify(log, base, level=level)
+        return identify(log, base, level=level, force_log=force_log)
     with StagedDir(target, "--out", owned=OUTPUTS, overwrite=overwrite) as stage:
-        ident = identify(log, base, level=level)
+        ident = identify(log, base, level=level, force_log=force_log)
         write_outputs(ident, stage.path)
         stage.commit()
     return ident
