@@ -463,9 +463,8 @@ def quantised_covariance(jac, res, weights, blocks, channels, bread):
     cov : ndarray
         The covariance, scaled coordinates.
     info : list of dict
-        Per channel: the count ``q``, the white noise ``sigma`` and the residual RMS
-        ``s`` (its units), and the inflation of each standard error over Gauss-Newton
-        is visible in the JSON's ``stderr``.
+        Per channel (in its unit): the count ``q`` (0: none found), the white noise
+        ``sigma`` and the residual RMS ``s``.
     """
     n_par = jac.shape[1]
     n_all = res.size
