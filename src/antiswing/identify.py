@@ -771,8 +771,8 @@ def identify(log: Log, base, level: float = 0.95, substeps: int | None = None,
         if intervals == "gauss-newton":
             cov_s = cov_s * s2
         else:
-            cov_s, quant_info = quantised_covariance(Js, res, np.array(w_fit), blocks, chans,
-                                                     cov_s)
+            cov_s, quant_info = quantised_covariance(Js, res, np.array(w_fit[:len(blocks)]),
+                                                     blocks, chans, cov_s)
         cov = cov_s * np.outer(scale, scale)
         se = np.sqrt(np.diag(cov))
         corr = cov / np.outer(se, se)
