@@ -409,3 +409,19 @@ def test_a_fit_stuck_in_a_local_minimum_is_restarted_and_covers_the_truth():
         lo, hi = res.interval(k)
         assert lo <= v <= hi, (k, lo, v, hi)
     assert res.residual_rms["x"] < 1e-5  # the counts' level (10 um / sqrt(12) = 2.9 um)
+
+
+def test_cli_force_log_flag(tmp_path, capsys):
+    log = write_sim_log(tmp_path, {"drive.lag": 0.02, "drive.delay": 0.005})
+    out = tmp_path / "bad"
+    assert main(["identify", str(log), "--out", str(out), "--force-log", "measured"]) == 2
+    err = capsys.readouterr().err
+    assert "--force-log" in err and "'measured'" in err and err.count("\n") == 1
+    assert not out.exists()
+    out = tmp_path / "id"
+    assert main(["identify", str(log), "--out", str(out), "--force-log", "applied"]) == 0
+    drive = json.loads((out / "identify.json").read_text())["drive"]
+    # simulate's CSV is an applied-force log: a delay of 2.5 periods is known to its row
+    assert drive["force_log"] == "applied"
+    lo, hi = drive["delay_interval"]
+    assert lo <= 0.005 <= hi and hi - lo == pytest.approx(0.002, rel=1e-6)
