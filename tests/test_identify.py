@@ -420,7 +420,11 @@ def test_cli_force_log_flag(tmp_path, capsys):
     assert not out.exists()
     out = tmp_path / "id"
     assert main(["identify", str(log), "--out", str(out), "--force-log", "applied"]) == 0
-    drive = json.loads((out / "identify.json").read_text())["drive"]
+    data = json.loads((out / "identify.json").read_text())
+    drive = data["drive"]
+    # one start sufficed (white residuals from the first)
+    assert data["fit_starts"]["starts"] == 1
+    assert abs(data["fit_starts"]["pass1_lag1"][0]) < idf.RESTART_LAG1
     # simulate's CSV is an applied-force log: a delay of 2.5 periods is known to its row
     assert drive["force_log"] == "applied"
     lo, hi = drive["delay_interval"]

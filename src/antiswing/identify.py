@@ -400,6 +400,10 @@ class Identification:
                 "initial_guess": self.initial_guess, "fixed": self.fitted["fixed"],
                 "sources": self.log.sources, "substeps": self.substeps,
                 "function_evaluations": self.cost_evals,
+                "fit_starts": (None if self.internals is None else
+                               {"starts": int(self.internals["starts"]),
+                                "pass1_lag1": [float(v) for v in self.internals["lag1"]],
+                                "pass1_cost": [float(v) for v in self.internals["cost1"]]}),
                 "correlation": {"names": list(self.names),
                                 "matrix": [[num(v) for v in row] for row in self.correlation]},
                 "drive": self.drive, "assumptions": self.assumptions}
