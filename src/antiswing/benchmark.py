@@ -3,7 +3,7 @@
 Every *cell* is one controller under one safety layer, at one digital-loop *level*:
 
 * controllers: the built-in laws (adaptive, active, smc, pd; compiled), the baselines of
-  docs/BASELINES.md (shaper, mpc, planner; Python controllers) and any user law by
+  docs/BASELINES.md (shaper, mpc, nmpc, planner; Python controllers) and any user law by
   reference (``FILE.py:Class``, ``package.module:Class``);
 * safety layers: ``none``; ``guard`` (the rail guard of :mod:`antiswing.guard`, switched
   on by ``guard.enabled = true`` on the level's drive force limit, the one rule of
@@ -53,7 +53,8 @@ from .io import atomic_write_bytes, atomic_write_text
 #: The varied box of every cell (the paired design of study.py).
 VARY = ("plant.payload_mass=0.5:3", "plant.rope_length=0.4:1.5")
 SAFETY = ("none", "guard", "cbf")
-DEFAULT_CONTROLLERS = ("adaptive", "active", "smc", "pd", "shaper", "mpc", "planner")
+DEFAULT_CONTROLLERS = ("adaptive", "active", "smc", "pd", "shaper", "mpc", "nmpc",
+                       "planner")
 DEFAULT_LEVELS = ("ideal", "drive", "slow")
 FORCE_LIMIT = 50.0  # [N] drive saturation of every level (8 kg crane: 6 m/s^2)
 

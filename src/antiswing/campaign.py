@@ -380,7 +380,7 @@ def _campaign_controller(ref: str) -> tuple[str, str]:
     from .controllers import CONTROLLERS
     from .laws import resolve_controller
 
-    if ref in CONTROLLERS or ref in ("open-loop", "shaper", "mpc", "planner"):
+    if ref in CONTROLLERS or ref in ("open-loop", "shaper", "mpc", "nmpc", "planner"):
         return ref, ref
     if ref.startswith("cbf:"):  # X behind the CBF rail filter (Scenario.make_controller)
         label, inner = _campaign_controller(ref[4:])
@@ -592,7 +592,7 @@ def _python_refs(refs) -> frozenset:
     from .laws import resolve_controller
 
     # the baselines of docs/BASELINES.md are Python controllers the scenario builds
-    return frozenset(r for r in refs if r in ("shaper", "mpc", "planner")
+    return frozenset(r for r in refs if r in ("shaper", "mpc", "nmpc", "planner")
                      or r.startswith("cbf:") or (  # the CBF filter is a Python controller
         r not in CONTROLLERS and r != "open-loop" and not resolve_controller(r).is_compiled()))
 

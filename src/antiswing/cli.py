@@ -338,8 +338,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--controller", metavar="NAME|FILE.py:Class|module:Class",
                    help="control law: adaptive (11)-(12), active (45), smc [36], pd, a "
                    "baseline of docs/BASELINES.md (shaper: ZVD input shaping, mpc: linear "
-                   "MPC with a hard rail bound, planner: tracked minimum-time plan; the last "
-                   "two need the [plan] extra), an installed controller's name, or your own "
+                   "MPC with a hard rail bound, nmpc: nonlinear MPC (IPOPT), planner: tracked "
+                   "minimum-time plan; the last three need the [plan] extra), an installed "
+                   "controller's name, or your own "
                    "(FILE.py:Class or package.module:Class: an antiswing.CompiledController "
                    "or Controller subclass; its gains by --set controller.<name>.<gain>=V); "
                    "default: the scenario's controller.kind (adaptive in exp1)")
@@ -545,14 +546,14 @@ def build_parser() -> argparse.ArgumentParser:
                    "--quick)")
     b.add_argument("--n-slow", type=int, default=None, metavar="N",
                    help="samples of the slow cells (Python controllers: shaper, mpc, "
-                   "planner, every cbf cell), the first of the same design; default: "
+                   "nmpc, planner, every cbf cell), the first of the same design; default: "
                    "min(N, 16) (4 with --quick)")
     b.add_argument("--levels", default=None, metavar="LIST",
                    help="comma-separated digital-loop levels: ideal, drive, slow "
                    "(docs/LEADERBOARD.md); default: all")
     b.add_argument("--controllers", default=None, metavar="LIST",
                    help="comma-separated controllers (built-ins, baselines, FILE.py:Class "
-                   "/ module:Class); default: adaptive,active,smc,pd,shaper,mpc,planner")
+                   "/ module:Class); default: adaptive,active,smc,pd,shaper,mpc,nmpc,planner")
     b.add_argument("--safety", default=None, metavar="LIST",
                    help="comma-separated safety layers: none, guard, cbf; default: all")
     b.add_argument("--reference", default="adaptive/none", metavar="CONTROLLER/SAFETY",

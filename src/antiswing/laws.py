@@ -202,7 +202,7 @@ def known_names() -> tuple[str, ...]:
     builds), then those of installed entry points."""
     from .controllers import CONTROLLERS
 
-    builtin = (*CONTROLLERS, "shaper", "mpc", "planner", "open-loop")
+    builtin = (*CONTROLLERS, "shaper", "mpc", "nmpc", "planner", "open-loop")
     return (*builtin, *sorted(n for n in _entry_points() if n not in builtin))
 
 

@@ -36,6 +36,7 @@ from .controllers import CONTROLLERS
 from .controllers.active import ActiveGains
 from .controllers.adaptive import AdaptiveGains
 from .controllers.mpc import MPCGains
+from .controllers.nmpc import NMPCGains
 from .controllers.pd import PDGains
 from .controllers.shaping import ShaperGains
 from .controllers.smc import SMCGains
@@ -86,7 +87,7 @@ class PlannerSection(PlanBounds):
 
 #: Controllers of docs/BASELINES.md: Python controllers, so they run in ``simulate`` and
 #: ``animate``, and in campaigns through worker processes (slower than a compiled law).
-BASELINES = ("shaper", "mpc", "planner")
+BASELINES = ("shaper", "mpc", "nmpc", "planner")
 #: ``cbf:X`` names controller X behind the CBF rail filter (labelled ``X+cbf``).
 CBF_PREFIX = "cbf:"
 
@@ -132,6 +133,7 @@ class ControllerSection(Frozen):
     smc: SMCGains = SMCGains()
     shaper: ShaperGains = ShaperGains()
     mpc: MPCGains = MPCGains()
+    nmpc: NMPCGains = NMPCGains()
     planner: PlannerSection = PlannerSection()
 
     @model_validator(mode="after")
@@ -284,6 +286,10 @@ class Scenario(Frozen):
             from .controllers.mpc import LinearMPCController
 
             return LinearMPCController(self.model_params, self.rail, **gains)
+        if kind == "nmpc":
+            from .controllers.nmpc import NonlinearMPCController
+
+            return NonlinearMPCController(self.model_params, self.rail, **gains)
         from .planning import PlanBounds, PlannedTrajectoryController, plan_minimum_time
 
         k_p, k_d = gains.pop("k_p"), gains.pop("k_d")

@@ -30,6 +30,7 @@ between them.  ``docs/GUARD.md`` and the leaderboard measure that.
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -119,6 +120,8 @@ class CBFSafetyFilter(Controller):
             raise InputError(f"CBFSafetyFilter: inner must be a Controller, got "
                              f"{type(inner).__name__}")
         self.inner = inner
+        self._model_given = model is not None
+        self._rail_given = rail is not None
         self.model = model or getattr(inner, "model", None) or ModelParams()
         self.rail = rail or getattr(inner, "rail", None) or RailParams()
         self.gains = build(CBFGains, dict(a1=a1, a2=a2, force_limit=force_limit),
@@ -131,6 +134,42 @@ class CBFSafetyFilter(Controller):
 
     def initial_internal(self) -> np.ndarray:
         return self.inner.initial_internal()
+
+    def bind(self, rail: RailParams, model: ModelParams) -> CBFSafetyFilter:
+        """A copy for a run with ``rail`` and nominal ``model`` (the engine calls this).
+
+        The inner controller gets them as it would without the filter: a built-in one
+        built without its rail (model) takes the run's
+        (:meth:`~antiswing.controllers.base.BuiltinController.with_context`), a Python one
+        that defines ``bind`` is bound.  The filter's own rail and model are then the ones
+        given to it, else the bound inner controller's, else the run's (the constructor's
+        rule).  ``self`` is not modified.
+        """
+        from .base import BuiltinController
+
+        inner = self.inner
+        if isinstance(inner, BuiltinController):
+            inner = inner.with_context(rail=None if inner.rail_given else rail,
+                                       model=None if inner.model_given else model)
+        else:
+            inner_bind = getattr(inner, "bind", None)
+            if callable(inner_bind):
+                inner = inner_bind(rail=rail, model=model)
+                if not isinstance(inner, Controller):
+                    raise InputError(f"controller '{self.inner.name}' "
+                                     f"({type(self.inner).__name__}).bind(rail, model) "
+                                     f"returned {type(inner).__name__}: it must return a "
+                                     "Controller")
+        new = copy.copy(self)
+        new.inner = inner
+        if not self._rail_given:
+            new.rail = getattr(inner, "rail", None) or rail
+        if not self._model_given:
+            new.model = getattr(inner, "model", None) or model
+        new._p = pack_nominal(new.model)
+        new.internal_names = inner.internal_names
+        new.reset()
+        return new
 
     @property
     def supports_continuous(self) -> bool:

@@ -60,7 +60,7 @@ CTX_NAMES = ("target", "limit", "distance", "trolley_mass", "payload_mass", "rop
 
 _KERNEL_ARGS = ("t", "x", "xdot", "theta", "thetadot", "gains", "ctx", "z", "zdot")
 _TELEMETRY_ARGS = ("t", "x", "xdot", "theta", "thetadot", "gains", "ctx", "z", "out")
-_RESERVED = ("pd", "adaptive", "active", "smc", "shaper", "mpc", "planner", "attack",
+_RESERVED = ("pd", "adaptive", "active", "smc", "shaper", "mpc", "nmpc", "planner", "attack",
              "custom", "compiled")
 
 

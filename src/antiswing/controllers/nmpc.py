@@ -1,0 +1,324 @@
+"""Nonlinear model predictive control with a hard rail bound, solved by IPOPT through CasADi
+(issue 13, controller 3, the nonlinear variant; the linear one is :mod:`.mpc`).
+
+Model: the nominal crane of eqs. (27)-(28), no friction (the model the linear MPC
+linearises), built on CasADi symbols from the compiled kernel's own arithmetic
+(:func:`antiswing.dynamics.equations_of_motion`'s ``py_func``, as the planner does): there
+is no second copy of the physics.  ``tests/test_nmpc.py`` pins the symbolic model to
+:func:`antiswing.dynamics.accelerations` at random states.
+
+Every ``Ts`` the controller solves, by direct multiple shooting (the input held on each of
+the ``N`` shooting intervals of length ``Ts``, each integrated by ``rk4_steps`` RK4 steps)::
+
+    min  sum_{k=1}^{N-1} e_k' Q e_k + e_N' P e_N + R sum_k u_k^2 + swing_penalty sum_k s_k
+    s.t. y_{k+1} = RK4(y_k, u_k),  y_0 = measured,
+         |x_k| <= chi - rail_margin (hard, k = 1..N),  |u_k| <= F_max,
+         |theta_k| <= theta_max + s_k, s_k >= 0
+
+with ``e = [x - x_f, xdot, theta, thetadot]`` and the same weights, terminal ``P`` (discrete
+Riccati equation of the linearised model), soft swing bound and margins as the linear MPC,
+so the two differ only in the prediction model and the solver.  IPOPT is warm-started from
+the previous solution shifted by one interval (primal and multipliers), and the input
+``u_0`` is held until the next solve.
+
+When IPOPT fails (infeasible, restoration failure, the iteration cap ``max_iter`` or the
+wall-time limit ``time_limit``), the controller holds the last feasible plan's next input
+(or 0 N before any plan, or once the plan is used up) and counts a fallback (telemetry
+``mpc_fallback`` = 1 from then until the next successful solve): the linear MPC's rule.
+The next solve after a failure is warm-started from that last feasible plan, shifted.
+
+State: a stateful sampled controller (plan, held input, solve statistics are public and
+restored by :meth:`initial_internal`, which the engine calls at the start of every run).
+Not for continuous mode.  ``time_limit`` > 0 makes the result depend on the machine's load
+(a solve cut short falls back); the default 0 leaves only the iteration cap, and a run is
+then bit-for-bit repeatable.
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+
+import numpy as np
+from pydantic import Field
+
+from ..errors import InputError
+from ..params import Frozen, ModelParams, RailParams, build
+from .base import Controller
+
+#: IPOPT statuses after which the solution is a plan (CasADi's ``stats()['return_status']``).
+SOLVED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+
+
+def _casadi():
+    try:
+        import casadi
+    except ImportError:
+        raise InputError("the nonlinear MPC (nmpc) needs CasADi: pip install "
+                         "'antiswing[plan]'") from None
+    return casadi
+
+
+class NMPCGains(Frozen):
+    """Parameters of :class:`NonlinearMPCController` (``[controller.nmpc]``)."""
+
+    sample_period: float = Field(0.05, gt=0, le=1, description="MPC period Ts [s]")
+    horizon: int = Field(30, ge=2, le=500, description="shooting intervals N")
+    rk4_steps: int = Field(2, ge=1, le=20, description="RK4 steps per shooting interval")
+    q: tuple[float, float, float, float] = Field(
+        (10.0, 20.0, 150.0, 0.0), description="diagonal of Q for [e_x, xdot, theta, thetadot]")
+    r: float = Field(0.15, gt=0, description="R [1/N^2]")
+    force_limit: float = Field(30.0, gt=0, description="|u| <= F_max [N]")
+    rail_margin: float = Field(0.0005, ge=0, description="|x| <= chi - margin [m]")
+    max_swing_deg: float = Field(10.0, gt=0, lt=90, description="soft |theta| bound [deg]")
+    swing_penalty: float = Field(100.0, gt=0, description="L1 weight of the swing slack [1/rad]")
+    max_iter: int = Field(100, ge=1, le=10000, description="IPOPT iteration cap per solve")
+    time_limit: float = Field(0.0, ge=0, description="IPOPT wall-time limit [s]; 0: none")
+
+
+def symbolic_accelerations(model: ModelParams):
+    """CasADi function ``acc(y[4], F) -> [xddot, thetaddot]`` of the nominal crane (no
+    friction), from the kernel's arithmetic (:func:`~antiswing.dynamics.equations_of_motion`
+    ``.py_func`` and :func:`~antiswing.dynamics.plant_constants` on
+    :func:`~antiswing.controllers.cbf.pack_nominal`)."""
+    ca = _casadi()
+    from ..dynamics import equations_of_motion, plant_constants
+    from .cbf import pack_nominal
+
+    c = plant_constants.py_func(pack_nominal(model))
+    y = ca.SX.sym("y", 4)
+    F = ca.SX.sym("F")
+    # f_r = 0: the nominal model has no friction (f_r0 = k_r = 0 make (3) vanish exactly)
+    xdd, thdd = equations_of_motion.py_func(F, ca.sin(y[2]), ca.cos(y[2]), y[3], 0.0, c)
+    return ca.Function("acc", [y, F], [ca.vertcat(xdd, thdd)])
+
+
+class NonlinearMPCController(Controller):
+    """Nonlinear MPC with hard rail and force bounds and a soft swing bound (see the module
+    docstring).
+
+    Parameters
+    ----------
+    model : ModelParams
+        Nominal crane for the prediction model.
+    rail : RailParams
+        ``chi`` and the target.
+    sample_period : float
+        MPC period Ts [s]; the input is held between solves.
+    horizon : int
+        Shooting intervals N (the horizon is ``N Ts``).
+    rk4_steps : int
+        RK4 steps per shooting interval.
+    q : 4 floats
+        Diagonal of Q.
+    r : float
+        R [1/N^2].
+    force_limit, rail_margin, max_swing_deg : float
+        Bounds [N, m, deg]; the swing bound is soft (exact L1 penalty ``swing_penalty``).
+    max_iter : int
+        IPOPT iteration cap per solve (reaching it is a failure: fallback).
+    time_limit : float
+        IPOPT wall-time limit per solve [s] (0: none).
+    """
+
+    name = "nmpc"
+    telemetry_names = ("mpc_fallback",)
+    telemetry_units = ("",)
+
+    def __init__(self, model: ModelParams | None = None, rail: RailParams | None = None, *,
+                 sample_period: float = 0.05, horizon: int = 30, rk4_steps: int = 2,
+                 q=(10.0, 20.0, 150.0, 0.0), r: float = 0.15, force_limit: float = 30.0,
+                 rail_margin: float = 0.0005, max_swing_deg: float = 10.0,
+                 swing_penalty: float = 100.0, max_iter: int = 100,
+                 time_limit: float = 0.0) -> None:
+        ca = _casadi()
+        from scipy.linalg import solve_discrete_are
+
+        from ..interop import jacobians
+        from .cbf import pack_nominal
+        from .mpc import discretize
+
+        self.model = model if model is not None else ModelParams()
+        self.rail = rail if rail is not None else RailParams()
+        self.gains = g = build(NMPCGains, dict(
+            sample_period=sample_period, horizon=horizon, rk4_steps=rk4_steps, q=tuple(q),
+            r=r, force_limit=force_limit, rail_margin=rail_margin,
+            max_swing_deg=max_swing_deg, swing_penalty=swing_penalty, max_iter=max_iter,
+            time_limit=time_limit), "controller.nmpc")
+        self.name = f"nmpc@{1.0 / g.sample_period:g}Hz"
+        lim = self.rail.limit - g.rail_margin
+        if not abs(self.rail.target) < lim:
+            raise InputError(f"controller.nmpc.rail_margin = {g.rail_margin!r}: the target "
+                             f"{self.rail.target!r} m must lie inside |x| < chi - margin = "
+                             f"{lim!r} m")
+        # terminal weight: the linear MPC's (Riccati of the linearised, ZOH-discretised model)
+        Ac, Bc = jacobians(pack_nominal(self.model))
+        A, B = discretize(Ac, Bc, g.sample_period)
+        Q = np.diag(g.q)
+        P = solve_discrete_are(A, B, Q, np.array([[g.r]]))
+        N, S = g.horizon, g.rk4_steps
+        self._N = N
+        acc = symbolic_accelerations(self.model)
+
+        # one shooting interval: S RK4 steps with the force held (the engine's integrator)
+        ys, us = ca.SX.sym("y", 4), ca.SX.sym("u")
+
+        def rhs(y):
+            a = acc(y, us)
+            return ca.vertcat(y[1], a[0], y[3], a[1])
+
+        h = g.sample_period / S
+        y = ys
+        for _ in range(S):
+            k1 = rhs(y)
+            k2 = rhs(y + 0.5 * h * k1)
+            k3 = rhs(y + 0.5 * h * k2)
+            k4 = rhs(y + h * k3)
+            y = y + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        step = ca.Function("step", [ys, us], [y])
+
+        # variables w = [y_0 .. y_N (4 each), u_0 .. u_{N-1}, s_1 .. s_N]
+        Y = ca.SX.sym("Y", 4, N + 1)
+        U = ca.SX.sym("U", N)
+        Sl = ca.SX.sym("S", N)
+        xf = self.rail.target
+        Qd, Pd = ca.DM(Q), ca.DM(P)
+        cost = g.r * ca.sumsqr(U) + g.swing_penalty * ca.sum1(Sl)
+        gaps = []
+        for k in range(N):
+            gaps.append(Y[:, k + 1] - step(Y[:, k], U[k]))
+            e = Y[:, k + 1] - ca.DM([xf, 0.0, 0.0, 0.0])
+            W = Pd if k == N - 1 else Qd
+            cost = cost + ca.mtimes([e.T, W, e])
+        th = math.radians(g.max_swing_deg)
+        theta = Y[2, 1:].T
+        # constraints: shooting gaps (= 0), then theta - s <= th and theta + s >= -th
+        gcon = ca.vertcat(*gaps, theta - Sl, theta + Sl)
+        self._lbg = np.concatenate([np.zeros(4 * N), np.full(N, -np.inf), np.full(N, -th)])
+        self._ubg = np.concatenate([np.zeros(4 * N), np.full(N, th), np.full(N, np.inf)])
+        w = ca.vertcat(ca.vec(Y), U, Sl)
+        n_y = 4 * (N + 1)
+        self._n_y, self._n_w = n_y, n_y + 2 * N
+        lbx = np.full(self._n_w, -np.inf)
+        ubx = np.full(self._n_w, np.inf)
+        lbx[4:n_y:4], ubx[4:n_y:4] = -lim, lim  # the rail on x_1 .. x_N (hard)
+        lbx[n_y:n_y + N], ubx[n_y:n_y + N] = -g.force_limit, g.force_limit
+        lbx[n_y + N:] = 0.0
+        self._lbx, self._ubx = lbx, ubx
+        opts = {"print_level": 0, "sb": "yes", "max_iter": int(g.max_iter), "tol": 1e-8,
+                "acceptable_tol": 1e-6, "acceptable_iter": 5,
+                # warm start from the shifted previous solution, multipliers included
+                "warm_start_init_point": "yes", "warm_start_bound_push": 1e-6,
+                "warm_start_mult_bound_push": 1e-6, "mu_init": 1e-3}
+        if g.time_limit > 0:
+            opts["max_wall_time"] = float(g.time_limit)
+        self.solver = ca.nlpsol("nmpc", "ipopt", {"x": w, "f": cost, "g": gcon},
+                                {"ipopt": opts, "print_time": False, "error_on_fail": False})
+        self.A, self.B, self.P = A, B, P
+        super().__init__()
+
+    @property
+    def supports_continuous(self) -> bool:
+        return False
+
+    def initial_internal(self) -> np.ndarray:
+        """No ODE state; the engine calls this at the start of every run, so a run always
+        starts with no plan, no held input and fresh statistics."""
+        self._reset_plan()
+        return np.zeros(0)
+
+    def _reset_plan(self) -> None:
+        self.plan = None  # the last feasible input sequence [N]
+        self.plan_age = 0
+        self.held = 0.0
+        self.next_solve = -math.inf
+        self.fallback = False
+        self.solve_times: list[float] = []
+        self.iterations: list[int] = []
+        self.statuses: list[str] = []
+        self.fallbacks = 0
+        self._w = None  # the last feasible solution (primal, multipliers) it was found at
+        self._lam_x = None
+        self._lam_g = None
+
+    def _guess(self, y0: np.ndarray):
+        """Initial point: the last feasible solution shifted by ``plan_age + 1`` intervals
+        (last interval repeated), or the measured state held with zero input."""
+        N, n_y = self._N, self._n_y
+        if self._w is None:
+            w = np.zeros(self._n_w)
+            w[:n_y] = np.tile(y0, N + 1)
+            return w, np.zeros(self._n_w), np.zeros(self._lbg.size)
+        k = min(self.plan_age + 1, N)
+        idx = np.minimum(np.arange(N + 1) + k, N)
+        Yp = self._w[:n_y].reshape(N + 1, 4)[idx]
+        Yp[0] = y0
+        Up = self._w[n_y:n_y + N][np.minimum(np.arange(N) + k, N - 1)]
+        Sp = self._w[n_y + N:][np.minimum(np.arange(N) + k, N - 1)]
+        w = np.concatenate([Yp.ravel(), Up, Sp])
+
+        def shift(v, width, rows):
+            return v.reshape(rows, width)[np.minimum(np.arange(rows) + k, rows - 1)].ravel()
+
+        lx = self._lam_x
+        lam_x = np.concatenate([shift(lx[:n_y], 4, N + 1), shift(lx[n_y:n_y + N], 1, N),
+                                shift(lx[n_y + N:], 1, N)])
+        lam_x[:4] = 0.0  # y_0 is fixed by the measurement: its multiplier is new
+        lg = self._lam_g
+        lam_g = np.concatenate([shift(lg[:4 * N], 4, N), shift(lg[4 * N:5 * N], 1, N),
+                                shift(lg[5 * N:], 1, N)])
+        return w, lam_x, lam_g
+
+    def _solve(self, y0: np.ndarray) -> None:
+        """One MPC solve from the measured state ``y0`` = [x, xdot, theta, thetadot]."""
+        y0 = np.asarray(y0, dtype=float)
+        w0, lam_x0, lam_g0 = self._guess(y0)
+        lbx, ubx = self._lbx.copy(), self._ubx.copy()
+        lbx[:4] = ubx[:4] = y0
+        t0 = _time.perf_counter()
+        sol = self.solver(x0=w0, lbx=lbx, ubx=ubx, lbg=self._lbg, ubg=self._ubg,
+                          lam_x0=lam_x0, lam_g0=lam_g0)
+        self.solve_times.append(_time.perf_counter() - t0)
+        st = self.solver.stats()
+        status = str(st.get("return_status", "unknown"))
+        self.statuses.append(status)
+        self.iterations.append(int(st.get("iter_count", -1)))
+        w = np.array(sol["x"], dtype=float).ravel()
+        ok = status in SOLVED and bool(np.all(np.isfinite(w)))
+        if ok:
+            self._w = w
+            self._lam_x = np.array(sol["lam_x"], dtype=float).ravel()
+            self._lam_g = np.array(sol["lam_g"], dtype=float).ravel()
+            self.plan = w[self._n_y:self._n_y + self._N].copy()
+            self.plan_age = 0
+            self.held = float(self.plan[0])
+            self.fallback = False
+        else:
+            self.fallbacks += 1
+            self.fallback = True
+            self.plan_age += 1
+            if self.plan is not None and self.plan_age < self._N:
+                self.held = float(self.plan[self.plan_age])
+            else:
+                self.held = 0.0
+
+    def law(self, t, state, internal):
+        if t >= self.next_solve - 1e-9 * self.gains.sample_period:
+            self._solve(np.array([state[0], state[1], state[2], state[3]], dtype=float))
+            self.next_solve = (t if self.next_solve == -math.inf else self.next_solve) \
+                + self.gains.sample_period
+        return self.held, np.zeros(0)
+
+    def telemetry(self, t, state, internal, plant):
+        return np.array([1.0 if self.fallback else 0.0])
+
+    def solve_time_stats(self) -> dict[str, float]:
+        """Median, p99 and worst solve time [s] since the last reset, and the median
+        IPOPT iteration count."""
+        s = np.array(self.solve_times)
+        if s.size == 0:
+            return {"n": 0, "median": math.nan, "p99": math.nan, "max": math.nan,
+                    "iterations_median": math.nan}
+        return {"n": int(s.size), "median": float(np.median(s)),
+                "p99": float(np.quantile(s, 0.99)), "max": float(s.max()),
+                "iterations_median": float(np.median(self.iterations))}
