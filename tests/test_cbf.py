@@ -83,3 +83,45 @@ def test_cbf_bad_inputs():
         CBFSafetyFilter(3.0)
     with pytest.raises(InputError, match="safety.cbf"):
         CBFSafetyFilter(Push(), a1=-1.0)
+
+
+class ToTarget(asw.Controller):
+    """PD to its rail's target; takes the run's rail and model by ``bind``."""
+
+    name = "to-target"
+
+    def __init__(self, rail=None, model=None):
+        self.rail = rail or asw.RailParams()
+        self.model = model
+        super().__init__()
+
+    def bind(self, rail, model):
+        return ToTarget(rail, model)
+
+    def law(self, t, state, z):
+        return 40.0 * (self.rail.target - state[0]) - 30.0 * state[1], np.zeros(0)
+
+
+def test_cbf_binds_its_inner_controller_to_the_run():
+    """The engine binds the filter; the filter binds its inner controller (a Python one by
+    its ``bind``, a built-in one built without a rail by ``with_context``), so both drive
+    to the run's target, and the filter's barrier uses the run's chi."""
+    rail = asw.RailParams(distance=0.2, limit=0.15)  # start -0.1, target +0.1
+    model = asw.ModelParams(payload_mass=2.0)
+    filt = CBFSafetyFilter(ToTarget())
+    bound = filt.bind(rail=rail, model=model)
+    assert bound.inner.rail == rail and bound.inner.model == model
+    assert bound.rail == rail and bound.model == model
+    np.testing.assert_array_equal(bound._p, pack_nominal(model))
+    assert filt.inner.rail == asw.RailParams() and filt.rail == asw.RailParams()  # unchanged
+    settings = asw.SimulationSettings(t_final=6.0)
+    for inner in (ToTarget(), asw.ActiveController()):
+        res = asw.simulate(CBFSafetyFilter(inner), friction=FRICTIONLESS, rail=rail,
+                           settings=settings, record=False)
+        # without the binding the inner law drives to the default target 0.3 m, beyond
+        # this rail's chi = 0.15 m
+        assert abs(res.metrics["final_error"]) < 2e-3, inner.name
+        assert not res.metrics["violated"]
+    # a rail given to the filter explicitly stays its own
+    own = asw.RailParams(distance=0.2, limit=0.12)
+    assert CBFSafetyFilter(ToTarget(), rail=own).bind(rail=rail, model=model).rail == own
