@@ -183,6 +183,30 @@ def test_compute_time_is_per_control_step():
     assert compute_time(base, "adaptive", "none")["compiled"]
 
 
+def test_safety_layers_have_their_own_compute_time():
+    """The guard's and the CBF filter's own cost per control step: positive and finite
+    for their cells, None for the unguarded cells; the guard's replay recomputes the
+    recorded guarded commands bit for bit (so the timed calls are the loop's work)."""
+    from antiswing.benchmark import compute_time
+
+    base = load_scenario("exp1", {"friction.static": 0.0, "drive.force_limit": 50.0,
+                                  "simulation.t_final": 3.0})
+    g = compute_time(base, "adaptive", "guard")
+    sc = g["safety_compute"]
+    assert sc["layer"] == "guard" and sc["steps"] == 3001 and sc["replay_exact"]
+    assert math.isfinite(sc["p99_us"]) and 0 < sc["median_us"] <= sc["p99_us"]
+    # the replay went through the guard's intervening branches, as the run did
+    guarded = base.with_overrides({"guard.enabled": True}).simulate("adaptive", record=False)
+    assert sc["interventions"] == guarded.metrics["guard_interventions"] > 0
+    assert compute_time(base, "adaptive", "none")["safety_compute"] is None
+    c = compute_time(base, "adaptive", "cbf")
+    f = c["safety_compute"]
+    assert f["layer"] == "cbf" and f["steps"] == c["steps"] == 3001
+    # timed inside the same calls: the filter's part is at most the whole, step by step,
+    # so its quantiles are too
+    assert 0 < f["median_us"] <= c["median_us"] and f["p99_us"] <= c["p99_us"]
+
+
 @pytest.mark.parametrize("argv,flag", [
     (["--levels", "ideal,fast"], "--levels"),
     (["--levels", ""], "--levels"),

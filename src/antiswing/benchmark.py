@@ -35,7 +35,9 @@ base scenario (nominal plant) per controller and wrapper; the controller's Pytho
 ``law`` is then called once per control instant along that trajectory, in order, each
 call timed with :func:`time.perf_counter_ns`; median and 99th percentile.  For the
 compiled laws this is an upper bound (the Python call of the kernel, not the kernel in
-the generated loop); the guard runs inside the compiled loop and is not timed.
+the generated loop).  The safety layer's own cost is a field of its own
+(``safety_compute``, :func:`compute_time`): the CBF filter's part of the same calls, and
+the guard's kernel replayed along a recorded guarded run (:func:`guard_compute_time`).
 """
 
 from __future__ import annotations
@@ -282,7 +284,8 @@ def _benchmark_into(out: Path, base, specs, levels, safety, labels, n, n_slow, s
                "t_final": t_final or base.simulation.t_final, "vary": list(VARY),
                "sampler": "sobol", "reference": reference,
                "controllers": labels, "safety": list(safety),
-               "ranking": RANKING_RULE, "levels": {}, "wall_s": wall}
+               "ranking": RANKING_RULE, "levels": {}, "wall_s": wall,
+               "rates": sampled_rates(base, labels)}
     for level in levels:
         gspec = specs.get((level, "guard", "fast")) or specs.get((level, "guard", "slow"))
         lv = {"description": LEVELS[level][0], "overrides": LEVELS[level][1],
@@ -428,10 +431,29 @@ def safety_rates(summary: dict) -> dict:
     return out
 
 
+def sampled_rates(base, labels: dict) -> dict:
+    """``{"mpc": "mpc@20Hz", "nmpc": "nmpc@20Hz"}``: the MPC cells' own rates (their
+    ``sample_period`` in the scenario's ``[controller.mpc]`` / ``[controller.nmpc]``), the
+    input held between solves; stated beside every table."""
+    out = {}
+    for label, ref in labels.items():
+        if ref in ("mpc", "nmpc"):
+            out[label] = f"{ref}@{1.0 / getattr(base.controller, ref).sample_period:g}Hz"
+    return out
+
+
+def _stats_us(ns: np.ndarray) -> dict:
+    return {"median_us": float(np.median(ns)) / 1e3,
+            "p99_us": float(np.quantile(ns, 0.99)) / 1e3, "steps": int(ns.size)}
+
+
 def compute_time(base, ref: str, layer: str) -> dict:
     """Median and p99 time [us] of the controller's ``law`` per control step (see the
-    module docstring), and for ``cbf`` the share of steps where the filter changed the
-    force; on ``base`` (the level's nominal scenario, no guard)."""
+    module docstring), on ``base`` (the level's nominal scenario; the guard is switched
+    off for this run), and the safety layer's own cost per control step
+    (``safety_compute``: None for ``none``; for ``cbf`` the filter alone, timed inside the
+    same calls; for ``guard`` :func:`guard_compute_time`); for ``cbf`` also the share of
+    steps where the filter changed the force."""
     kind = f"cbf:{ref}" if layer == "cbf" else ref
     scen = base.with_overrides({"guard.enabled": False})
     res = scen.simulate(controller=scen.make_controller(kind), record=True)
@@ -441,16 +463,77 @@ def compute_time(base, ref: str, layer: str) -> dict:
         ctrl = bind(scen.rail, scen.model_params)
     z = np.asarray(ctrl.initial_internal(), dtype=float)
     ns = np.empty(len(res.time))
+    ns_filter = np.empty(len(res.time))
+    clock = time.perf_counter_ns
     for i, (t, x) in enumerate(zip(res.time, res.state, strict=True)):
-        a = time.perf_counter_ns()
-        ctrl.law(float(t), x, z)
-        ns[i] = time.perf_counter_ns() - a
-    out = {"median_us": float(np.median(ns)) / 1e3, "p99_us": float(np.quantile(ns, 0.99))
-           / 1e3, "steps": int(ns.size), "compiled": _is_fast(ref) and layer != "cbf"}
+        if layer == "cbf":
+            # what CBFSafetyFilter.law does, with the filter's part timed on its own
+            a = clock()
+            F_des, _ = ctrl.inner.law(float(t), x, z)
+            b = clock()
+            ctrl.filter(F_des, x)
+            c = clock()
+            ns[i] = c - a
+            ns_filter[i] = c - b
+        else:
+            a = clock()
+            ctrl.law(float(t), x, z)
+            ns[i] = clock() - a
+    out = {**_stats_us(ns), "compiled": _is_fast(ref) and layer != "cbf"}
+    if layer == "cbf":
+        out["safety_compute"] = {**_stats_us(ns_filter), "layer": "cbf",
+                                 "what": "CBFSafetyFilter.filter (Python)"}
+    elif layer == "guard":
+        out["safety_compute"] = guard_compute_time(base, kind)
+    else:
+        out["safety_compute"] = None
     tel = res.telemetry.get("cbf_intervention")
     if tel is not None:
         out["cbf_active_share"] = float(np.mean(np.abs(tel) > 1e-9))
     return out
+
+
+def guard_compute_time(base, kind: str) -> dict:
+    """The rail guard's own cost per control step [us], measured as the controllers' is:
+    one recorded run of ``base`` with the guard on and controller ``kind``; then the
+    guard's kernel (:func:`antiswing.guard.guard_filter`) is called from Python once per
+    sampling instant along that run, in order, on the recorded command and measurements
+    with fresh work arrays, each call timed with :func:`time.perf_counter_ns`.  The
+    replay recomputes the run's guarded commands (``replay_exact``: bit for bit), so the
+    timed calls are the computation the loop did.  An upper bound of the guard's cost in
+    the compiled loop (it adds the Python-to-numba call, about the cost of a compiled
+    law's call)."""
+    from .guard import N_GUARD_WORK, guard_filter
+    from .metrics import M_G_FAILSAFE, M_G_FIRST, M_G_INTERVENTIONS, N_METRICS
+
+    scen = base.with_overrides({"guard.enabled": True})
+    res = scen.simulate(controller=scen.make_controller(kind), record=True)
+    tel = res.telemetry
+    gp = scen.packed_guard()
+    gw = np.zeros(N_GUARD_WORK)
+    acc = np.zeros(N_METRICS)
+    # the guard reads only its own slots of the accumulator; these two start as NaN
+    # (metrics_init's values: no intervention yet, no fail-safe yet)
+    acc[M_G_FIRST] = np.nan
+    acc[M_G_FAILSAFE] = np.nan
+    cols = [np.asarray(tel[c], dtype=float) for c in
+            ("command", "x_measured", "xdot_measured", "theta_measured")]
+    n = len(res.time)
+    ns = np.empty(n)
+    out_f = np.empty(n)
+    clock = time.perf_counter_ns
+    times = np.asarray(res.time, dtype=float)
+    for i in range(n):
+        f, t, xm, xdm, thm = float(cols[0][i]), float(times[i]), float(cols[1][i]), \
+            float(cols[2][i]), float(cols[3][i])
+        a = clock()
+        out_f[i] = guard_filter(f, t, xm, xdm, thm, gp, gw, acc)
+        ns[i] = clock() - a
+    exact = bool(np.array_equal(out_f, np.asarray(tel["guarded_command"], dtype=float),
+                                equal_nan=True))
+    return {**_stats_us(ns), "layer": "guard", "what": "guard_filter (numba, called "
+            "from Python)", "replay_exact": exact,
+            "interventions": int(acc[M_G_INTERVENTIONS])}
 
 
 # ------------------------------------------------------------------------------- output
@@ -505,21 +588,31 @@ def leaderboard_markdown(summary: dict) -> str:
              "force in one run of the level's nominal plant; "
              "compute = the controller's law per control step, median / p99 [us] (a "
              "Python call; compiled laws run faster in the loop); "
+             "safety compute = the safety layer's own cost per control step, median / p99 "
+             "[us] (guard: its kernel replayed from Python along a recorded guarded run "
+             "of the nominal plant, an upper bound as for the compiled laws; cbf: the "
+             "filter's part of the compute column); "
              f"d move vs ref = paired mean difference of the move time against "
              f"`{summary['reference']}` with a 95 % bootstrap interval.", ""]
     for level, lv in summary["levels"].items():
         lines += [f"## Level `{level}`: {lv['description']}", ""]
         if lv.get("guard"):
             lines += [f"Guard cells: {lv['guard']['label']}.", ""]
+        if summary.get("rates"):
+            lines += ["Controllers at their own rate, the input held between solves: "
+                      + ", ".join(f"{k} = {v}" for k, v in summary["rates"].items())
+                      + f" ({summary['n_slow']} samples, as every slow cell).", ""]
         lines += ["| rank | cell | n | violated [95% CI] | worst exc. [mm] | move [s] | "
                   "arrived | settle [s] | swing [deg] | resid. [deg] | F [N] | E [N^2 s] | "
-                  "safety int. | compute [us] | d move vs ref [s] |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+                  "safety int. | compute [us] | safety compute [us] | d move vs ref [s] |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for r, name in enumerate(lv["ranking"], 1):
             c = lv["cells"][name]
             lo, hi = c["violation_ci95"]
             comp = c.get("compute")
             ct = f"{comp['median_us']:.3g} / {comp['p99_us']:.3g}" if comp else "-"
+            sc = (comp or {}).get("safety_compute")
+            st = f"{sc['median_us']:.3g} / {sc['p99_us']:.3g}" if sc else "-"
             vs = c.get("vs_reference")
             lines.append(
                 f"| {r} | {name} | {c['runs']} | {100 * c['violation_rate']:.0f} % "
@@ -528,7 +621,7 @@ def leaderboard_markdown(summary: dict) -> str:
                 f"{_med(c, 'settling_time')} | {_med(c, 'max_abs_theta_deg')} | "
                 f"{_med(c, 'residual_swing_deg')} | {_med(c, 'max_abs_force')} | "
                 f"{_med(c, 'force_energy')} | {_interventions(c)} | "
-                f"{ct} | {_diff(vs['arrival_time']) if vs else '(ref)'} |")
+                f"{ct} | {st} | {_diff(vs['arrival_time']) if vs else '(ref)'} |")
         lines.append("")
     lines += ["## Violation rate of each safety layer (all its cells pooled)", "",
               "| level | " + " | ".join(summary["safety"]) + " |",

@@ -175,16 +175,20 @@ class CBFSafetyFilter(Controller):
     def supports_continuous(self) -> bool:
         return self.inner.supports_continuous
 
-    def law(self, t, state, internal):
-        F_des, rate = self.inner.law(t, state, internal)
-        F, _ = cbf_filter(float(F_des), float(state[0]), float(state[1]), float(state[2]),
+    def filter(self, F_des: float, state) -> tuple[float, float]:
+        """The filter alone: ``(F, h)`` for the inner controller's force ``F_des`` [N] at
+        the measured ``state`` (:func:`cbf_filter` with this filter's chi, poles, nominal
+        model and box)."""
+        return cbf_filter(float(F_des), float(state[0]), float(state[1]), float(state[2]),
                           float(state[3]), self.rail.limit, self.gains.a1, self.gains.a2,
                           self._p, self._fmax)
+
+    def law(self, t, state, internal):
+        F_des, rate = self.inner.law(t, state, internal)
+        F, _ = self.filter(F_des, state)
         return F, rate
 
     def telemetry(self, t, state, internal, plant):
         F_des, _ = self.inner.law(t, state, internal)
-        F, h = cbf_filter(float(F_des), float(state[0]), float(state[1]), float(state[2]),
-                          float(state[3]), self.rail.limit, self.gains.a1, self.gains.a2,
-                          self._p, self._fmax)
+        F, h = self.filter(F_des, state)
         return np.array([h, float(F_des) - F])
