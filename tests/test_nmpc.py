@@ -165,3 +165,25 @@ def test_missing_casadi_names_the_extra(monkeypatch, capsys):
     code = main(["simulate", "exp1", "--controller", "nmpc", "--t-final", "0.1"])
     err = capsys.readouterr().err
     assert code == 2 and err.strip() == f"antiswing: error: {msg}"
+
+
+def test_nmpc_in_the_leaderboard_is_a_slow_cell_with_its_rate(tmp_path):
+    """`antiswing benchmark` scores the NMPC by default as a slow cell (the first n_slow
+    samples), states its rate beside the table, and times its law and the guard."""
+    from antiswing.benchmark import DEFAULT_CONTROLLERS, leaderboard_markdown, run_benchmark
+
+    assert "nmpc" in DEFAULT_CONTROLLERS
+    res = run_benchmark("exp1", tmp_path / "lb", n=3, n_slow=2, levels="ideal",
+                        safety="none,guard", controllers="smc,nmpc", seed=3, t_final=1.0,
+                        reference="smc/none",
+                        progress=False)
+    cells = res["levels"]["ideal"]["cells"]
+    assert cells["nmpc/none"]["runs"] == cells["nmpc/guard"]["runs"] == 2
+    assert cells["smc/none"]["runs"] == 3
+    assert res["rates"] == {"nmpc": "nmpc@20Hz"}
+    assert "nmpc = nmpc@20Hz" in leaderboard_markdown(res)
+    comp = cells["nmpc/guard"]["compute"]
+    assert comp["steps"] == 1001 and not comp["compiled"]
+    sc = comp["safety_compute"]
+    assert sc["replay_exact"] and math.isfinite(sc["p99_us"]) and sc["median_us"] > 0
+    assert cells["nmpc/none"]["compute"]["safety_compute"] is None

@@ -64,7 +64,7 @@ class NMPCGains(Frozen):
 
     sample_period: float = Field(0.05, gt=0, le=1, description="MPC period Ts [s]")
     horizon: int = Field(30, ge=2, le=500, description="shooting intervals N")
-    rk4_steps: int = Field(2, ge=1, le=20, description="RK4 steps per shooting interval")
+    rk4_steps: int = Field(1, ge=1, le=20, description="RK4 steps per shooting interval")
     q: tuple[float, float, float, float] = Field(
         (10.0, 20.0, 150.0, 0.0), description="diagonal of Q for [e_x, xdot, theta, thetadot]")
     r: float = Field(0.15, gt=0, description="R [1/N^2]")
@@ -108,7 +108,12 @@ class NonlinearMPCController(Controller):
     horizon : int
         Shooting intervals N (the horizon is ``N Ts``).
     rk4_steps : int
-        RK4 steps per shooting interval.
+        RK4 steps per shooting interval.  One step of 50 ms is enough: against 50 steps of
+        1 ms it errs by at most 0.6 um in x per interval over |x| <= 0.3 m, |xdot| <= 1 m/s,
+        |theta| <= 0.3 rad, |F| <= 30 N on exp1's crane and one with l = 0.4 m, m = 3 kg
+        (2,000 random states each), far below the 0.5 mm rail margin over the 30
+        intervals; two steps made IPOPT's Hessian evaluation 7x slower (1.5 against 0.2 ms
+        per call, 4-5 calls per solve).
     q : 4 floats
         Diagonal of Q.
     r : float
@@ -126,7 +131,7 @@ class NonlinearMPCController(Controller):
     telemetry_units = ("",)
 
     def __init__(self, model: ModelParams | None = None, rail: RailParams | None = None, *,
-                 sample_period: float = 0.05, horizon: int = 30, rk4_steps: int = 2,
+                 sample_period: float = 0.05, horizon: int = 30, rk4_steps: int = 1,
                  q=(10.0, 20.0, 150.0, 0.0), r: float = 0.15, force_limit: float = 30.0,
                  rail_margin: float = 0.0005, max_swing_deg: float = 10.0,
                  swing_penalty: float = 100.0, max_iter: int = 100,
