@@ -1,6 +1,6 @@
 """Regenerate the tables of docs/BASELINES.md: the paper's three laws and PD beside the
-constraint-handling baselines (input shaping, the minimum-time plan, linear MPC, the CBF
-filter) on the exp1 crane, sampled at 1 kHz with ideal sensors and drive.
+constraint-handling baselines (input shaping, the minimum-time plan, linear and nonlinear
+MPC, the CBF filter) on the exp1 crane, sampled at 1 kHz with ideal sensors and drive.
 
 Usage::
 
@@ -22,6 +22,7 @@ from make_sensitivity import replace_block  # noqa: E402
 import antiswing as asw  # noqa: E402
 from antiswing.controllers.cbf import CBFSafetyFilter  # noqa: E402
 from antiswing.controllers.mpc import LinearMPCController  # noqa: E402
+from antiswing.controllers.nmpc import NonlinearMPCController  # noqa: E402
 from antiswing.controllers.shaping import ShapedReferenceController  # noqa: E402
 from antiswing.planning import PlanBounds, PlannedTrajectoryController, plan_minimum_time  # noqa: E402
 from antiswing.scenario import load_scenario  # noqa: E402
@@ -49,6 +50,7 @@ def baseline_rows(friction_static: float) -> list[str]:
         ("shaper EI (V = 5 %)", ShapedReferenceController(model, rail, shaper="ei")),
         (f"min-time plan ({plan.move_time:.3f} s) + PD", PlannedTrajectoryController(plan)),
         ("linear MPC @20 Hz", LinearMPCController(model, rail)),
+        ("nonlinear MPC @20 Hz", NonlinearMPCController(model, rail)),
         ("active + CBF", CBFSafetyFilter(sc.make_controller("active"), model, rail)),
     ]
     for name, ctrl in python_ctrls:

@@ -1,6 +1,7 @@
 """Regenerate the tables of docs/LEADERBOARD.md: ``antiswing benchmark exp1`` (rail
 friction f_r0 = 0.5 N, as the digital study's baseline) at every level, every safety
-layer and the seven controllers, with fixed seeds.
+layer and the eight default controllers (benchmark.DEFAULT_CONTROLLERS, the nonlinear
+MPC included), with fixed seeds.
 
 Usage::
 
