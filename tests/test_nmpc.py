@@ -87,6 +87,11 @@ def test_start_near_the_rail_moving_towards_it():
     assert res.ok and ctrl.fallbacks == 0
     assert not res.metrics["violated"] and res.metrics["max_x"] < sc.rail.limit
     assert res.metrics["max_abs_force"] <= 30.0
+    # the rail is imposed at the nodes and the intervals' middles (25 ms apart): between
+    # them x exceeds chi - margin by at most |xddot|max (25 ms)^2 / 8 = 0.36 mm at the
+    # 4.6 m/s^2 that 30 N and a 10 deg swing give on this crane
+    lim = sc.rail.limit - ctrl.gains.rail_margin
+    assert res.metrics["max_x"] <= lim + 4.6 * 0.025 ** 2 / 8
 
 
 def test_fallback_holds_the_previous_plans_next_input_exactly():

@@ -12,12 +12,18 @@ the ``N`` shooting intervals of length ``Ts``, each integrated by ``rk4_steps`` 
 
     min  sum_{k=1}^{N-1} e_k' Q e_k + e_N' P e_N + R sum_k u_k^2 + swing_penalty sum_k s_k
     s.t. y_{k+1} = RK4(y_k, u_k),  y_0 = measured,
-         |x_k| <= chi - rail_margin (hard, k = 1..N),  |u_k| <= F_max,
+         |x_k| <= chi - rail_margin (hard, k = 1..N, and at the middle of every
+                 interval: x(t_k + Ts/2) by RK4 from y_k),  |u_k| <= F_max,
          |theta_k| <= theta_max + s_k, s_k >= 0
 
 with ``e = [x - x_f, xdot, theta, thetadot]`` and the same weights, terminal ``P`` (discrete
 Riccati equation of the linearised model), soft swing bound and margins as the linear MPC,
-so the two differ only in the prediction model and the solver.  IPOPT is warm-started from
+so the two differ only in the prediction model, the solver and the middle rail points.
+Why the middle points: between two points ``dt`` apart the trolley can exceed both by
+``|xddot|_max dt^2 / 8``, 1.4 mm over a 50 ms interval at exp1's 30 N (about
+4.6 m/s^2 with the swing's pull), more than the 0.5 mm margin, and a counterexample search
+found starts that came within 0.09 mm of chi with the nodes alone; with the middle points
+the bound is 0.36 mm, inside the margin (on the nominal model, while the solves succeed).  IPOPT is warm-started from
 the previous solution shifted by one interval (primal and multipliers), and the input
 ``u_0`` is held until the next solve.
 
@@ -172,15 +178,22 @@ class NonlinearMPCController(Controller):
             a = acc(y, us)
             return ca.vertcat(y[1], a[0], y[3], a[1])
 
-        h = g.sample_period / S
-        y = ys
-        for _ in range(S):
-            k1 = rhs(y)
-            k2 = rhs(y + 0.5 * h * k1)
-            k3 = rhs(y + 0.5 * h * k2)
-            k4 = rhs(y + h * k3)
-            y = y + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-        step = ca.Function("step", [ys, us], [y])
+        def rk4(y, duration, steps):
+            h = duration / steps
+            for _ in range(steps):
+                k1 = rhs(y)
+                k2 = rhs(y + 0.5 * h * k1)
+                k3 = rhs(y + 0.5 * h * k2)
+                k4 = rhs(y + h * k3)
+                y = y + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+            return y
+
+        step = ca.Function("step", [ys, us], [rk4(ys, g.sample_period, S)])
+        # x at the middle of the interval: with the rail bound there as well as at the
+        # nodes, x between two of these points (h/2 apart) exceeds both by at most
+        # |xddot|_max (Ts/2)^2 / 8 (0.36 mm at 4.6 m/s^2, 20 Hz): inside the margin
+        mid = ca.Function("mid", [ys, us], [rk4(ys, 0.5 * g.sample_period,
+                                                 max(1, (S + 1) // 2))[0]])
 
         # variables w = [y_0 .. y_N (4 each), u_0 .. u_{N-1}, s_1 .. s_N]
         Y = ca.SX.sym("Y", 4, N + 1)
@@ -190,17 +203,22 @@ class NonlinearMPCController(Controller):
         Qd, Pd = ca.DM(Q), ca.DM(P)
         cost = g.r * ca.sumsqr(U) + g.swing_penalty * ca.sum1(Sl)
         gaps = []
+        x_mid = []
         for k in range(N):
             gaps.append(Y[:, k + 1] - step(Y[:, k], U[k]))
+            x_mid.append(mid(Y[:, k], U[k]))
             e = Y[:, k + 1] - ca.DM([xf, 0.0, 0.0, 0.0])
             W = Pd if k == N - 1 else Qd
             cost = cost + ca.mtimes([e.T, W, e])
         th = math.radians(g.max_swing_deg)
         theta = Y[2, 1:].T
-        # constraints: shooting gaps (= 0), then theta - s <= th and theta + s >= -th
-        gcon = ca.vertcat(*gaps, theta - Sl, theta + Sl)
-        self._lbg = np.concatenate([np.zeros(4 * N), np.full(N, -np.inf), np.full(N, -th)])
-        self._ubg = np.concatenate([np.zeros(4 * N), np.full(N, th), np.full(N, np.inf)])
+        # constraints: shooting gaps (= 0), theta - s <= th, theta + s >= -th, then the
+        # rail at the intervals' middles (the nodes' rail bound is on the variables)
+        gcon = ca.vertcat(*gaps, theta - Sl, theta + Sl, *x_mid)
+        self._lbg = np.concatenate([np.zeros(4 * N), np.full(N, -np.inf), np.full(N, -th),
+                                    np.full(N, -lim)])
+        self._ubg = np.concatenate([np.zeros(4 * N), np.full(N, th), np.full(N, np.inf),
+                                    np.full(N, lim)])
         w = ca.vertcat(ca.vec(Y), U, Sl)
         n_y = 4 * (N + 1)
         self._n_y, self._n_w = n_y, n_y + 2 * N
@@ -270,8 +288,9 @@ class NonlinearMPCController(Controller):
                                 shift(lx[n_y + N:], 1, N)])
         lam_x[:4] = 0.0  # y_0 is fixed by the measurement: its multiplier is new
         lg = self._lam_g
-        lam_g = np.concatenate([shift(lg[:4 * N], 4, N), shift(lg[4 * N:5 * N], 1, N),
-                                shift(lg[5 * N:], 1, N)])
+        # multipliers of the gaps, the two swing rows and the middle rail rows, shifted
+        lam_g = np.concatenate([shift(lg[:4 * N], 4, N)]
+                               + [shift(lg[r * N:(r + 1) * N], 1, N) for r in (4, 5, 6)])
         return w, lam_x, lam_g
 
     def _solve(self, y0: np.ndarray) -> None:
