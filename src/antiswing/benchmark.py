@@ -31,13 +31,14 @@ cell's name.  Not the Wilson bound first: the slow cells run fewer samples, so r
 by the bound would rank by sample count (0/8 has an upper bound of 32 %, 0/32 of 11 %).
 
 Compute time per control step (:func:`compute_time`): one recorded run of the level's
-base scenario (nominal plant) per controller and wrapper; the controller's Python
-``law`` is then called once per control instant along that trajectory, in order, each
-call timed with :func:`time.perf_counter_ns`; median and 99th percentile.  For the
-compiled laws this is an upper bound (the Python call of the kernel, not the kernel in
-the generated loop).  The safety layer's own cost is a field of its own
-(``safety_compute``, :func:`compute_time`): the CBF filter's part of the same calls, and
-the guard's kernel replayed along a recorded guarded run (:func:`guard_compute_time`).
+base scenario (nominal plant) per cell, with the cell's safety layer.  A Python
+controller's ``law`` is timed in that run, call by call, with :func:`time.perf_counter_ns`;
+a compiled law's ``law`` (the kernel called from Python) is called again once per control
+instant along the recorded trajectory, in order, and timed: an upper bound (not the
+kernel in the generated loop).  Median and 99th percentile.  The safety layer's own cost
+is a field of its own (``safety_compute``): the CBF filter's part of the filtered law's
+calls, and the guard's kernel replayed along the recorded guarded run
+(:func:`guard_compute_time`).
 """
 
 from __future__ import annotations
@@ -447,44 +448,112 @@ def _stats_us(ns: np.ndarray) -> dict:
             "p99_us": float(np.quantile(ns, 0.99)) / 1e3, "steps": int(ns.size)}
 
 
+class _Clock:
+    """The timings of one run: ``law`` [ns] per call of the outer controller's law and
+    ``inner`` [ns] per call of the inner law made from inside it (the CBF filter's
+    telemetry calls its inner law as well; those calls are not counted)."""
+
+    def __init__(self) -> None:
+        self.law: list[int] = []
+        self.inner: list[int] = []
+        self.active = False
+
+
+def _timed_class():
+    from .controllers.base import Controller
+
+    class TimedLaw(Controller):
+        """``inner`` with each call of its ``law`` timed by :func:`time.perf_counter_ns`
+        into ``clock`` (``outer``: the run's controller; else a CBF filter's inner law,
+        timed only inside the filter's own law)."""
+
+        def __init__(self, inner, clock: _Clock, outer: bool) -> None:
+            self.inner, self.clock, self.outer = inner, clock, outer
+            self.name = inner.name
+            self.internal_names = inner.internal_names
+            self.telemetry_names = inner.telemetry_names
+            self.telemetry_units = inner.telemetry_units
+            super().__init__()
+
+        def initial_internal(self):
+            return self.inner.initial_internal()
+
+        @property
+        def supports_continuous(self) -> bool:
+            return self.inner.supports_continuous
+
+        def bind(self, rail, model):
+            b = getattr(self.inner, "bind", None)
+            return self if not callable(b) else TimedLaw(b(rail=rail, model=model),
+                                                         self.clock, self.outer)
+
+        def law(self, t, state, internal):
+            clock = self.clock
+            if self.outer:
+                clock.active = True
+                a = time.perf_counter_ns()
+                out = self.inner.law(t, state, internal)
+                clock.law.append(time.perf_counter_ns() - a)
+                clock.active = False
+                return out
+            if not clock.active:
+                return self.inner.law(t, state, internal)
+            a = time.perf_counter_ns()
+            out = self.inner.law(t, state, internal)
+            clock.inner.append(time.perf_counter_ns() - a)
+            return out
+
+        def telemetry(self, t, state, internal, plant):
+            return self.inner.telemetry(t, state, internal, plant)
+
+    return TimedLaw
+
+
 def compute_time(base, ref: str, layer: str) -> dict:
-    """Median and p99 time [us] of the controller's ``law`` per control step (see the
-    module docstring), on ``base`` (the level's nominal scenario; the guard is switched
-    off for this run), and the safety layer's own cost per control step
-    (``safety_compute``: None for ``none``; for ``cbf`` the filter alone, timed inside the
-    same calls; for ``guard`` :func:`guard_compute_time`); for ``cbf`` also the share of
-    steps where the filter changed the force."""
+    """Median and p99 time [us] of the controller's ``law`` per control step, and the
+    safety layer's own cost per control step (``safety_compute``: None for ``none``), from
+    one recorded run of ``base`` (the level's nominal scenario) with the cell's safety
+    layer (the guard on for ``guard`` cells, off otherwise).
+
+    * A Python controller (the baselines, a user's Python law, every ``cbf`` cell) is
+      timed in that run: each call of its ``law`` by :func:`time.perf_counter_ns`; in a
+      ``cbf`` cell the inner law's calls are timed too, and the filter's part of a step is
+      the whole call minus the inner call.
+    * A compiled law runs inside the compiled loop, so its ``law`` (the kernel called
+      from Python) is called again once per control instant along the recorded
+      trajectory, in order, and timed: an upper bound of its cost in the loop.
+    * ``guard`` cells: :func:`guard_compute_time` on the same run.
+
+    For ``cbf`` also the share of steps where the filter changed the force.
+    """
     kind = f"cbf:{ref}" if layer == "cbf" else ref
-    scen = base.with_overrides({"guard.enabled": False})
-    res = scen.simulate(controller=scen.make_controller(kind), record=True)
-    ctrl = scen.make_controller(kind)  # fresh: the MPC's held plan starts anew
-    bind = getattr(ctrl, "bind", None)
-    if callable(bind):
-        ctrl = bind(scen.rail, scen.model_params)
-    z = np.asarray(ctrl.initial_internal(), dtype=float)
-    ns = np.empty(len(res.time))
-    ns_filter = np.empty(len(res.time))
-    clock = time.perf_counter_ns
-    for i, (t, x) in enumerate(zip(res.time, res.state, strict=True)):
-        if layer == "cbf":
-            # what CBFSafetyFilter.law does, with the filter's part timed on its own
-            a = clock()
-            F_des, _ = ctrl.inner.law(float(t), x, z)
-            b = clock()
-            ctrl.filter(F_des, x)
-            c = clock()
-            ns[i] = c - a
-            ns_filter[i] = c - b
-        else:
-            a = clock()
+    scen = base.with_overrides({"guard.enabled": layer == "guard"})
+    compiled = _is_fast(ref) and layer != "cbf"
+    ctrl = scen.make_controller(kind)
+    if compiled:
+        res = scen.simulate(controller=ctrl, record=True)
+        ctrl = scen.make_controller(kind)  # fresh, for the replay
+        z = np.asarray(ctrl.initial_internal(), dtype=float)
+        ns = np.empty(len(res.time))
+        for i, (t, x) in enumerate(zip(res.time, res.state, strict=True)):
+            a = time.perf_counter_ns()
             ctrl.law(float(t), x, z)
-            ns[i] = clock() - a
-    out = {**_stats_us(ns), "compiled": _is_fast(ref) and layer != "cbf"}
+            ns[i] = time.perf_counter_ns() - a
+    else:
+        TimedLaw = _timed_class()
+        clock = _Clock()
+        if layer == "cbf":
+            ctrl.inner = TimedLaw(ctrl.inner, clock, outer=False)
+        res = scen.simulate(controller=TimedLaw(ctrl, clock, outer=True), record=True)
+        ns = np.array(clock.law, dtype=float)
+    out = {**_stats_us(ns), "compiled": compiled}
     if layer == "cbf":
-        out["safety_compute"] = {**_stats_us(ns_filter), "layer": "cbf",
-                                 "what": "CBFSafetyFilter.filter (Python)"}
+        inner = np.array(clock.inner, dtype=float)
+        out["safety_compute"] = {**_stats_us(ns - inner), "layer": "cbf",
+                                 "what": "CBFSafetyFilter: its law minus its inner law "
+                                 "(Python)"}
     elif layer == "guard":
-        out["safety_compute"] = guard_compute_time(base, kind)
+        out["safety_compute"] = guard_compute_time(scen, res)
     else:
         out["safety_compute"] = None
     tel = res.telemetry.get("cbf_intervention")
@@ -493,12 +562,12 @@ def compute_time(base, ref: str, layer: str) -> dict:
     return out
 
 
-def guard_compute_time(base, kind: str) -> dict:
-    """The rail guard's own cost per control step [us], measured as the controllers' is:
-    one recorded run of ``base`` with the guard on and controller ``kind``; then the
-    guard's kernel (:func:`antiswing.guard.guard_filter`) is called from Python once per
-    sampling instant along that run, in order, on the recorded command and measurements
-    with fresh work arrays, each call timed with :func:`time.perf_counter_ns`.  The
+def guard_compute_time(scen, res) -> dict:
+    """The rail guard's own cost per control step [us], measured as the compiled laws'
+    is: along ``res``, a recorded run of ``scen`` with the guard on, the guard's kernel
+    (:func:`antiswing.guard.guard_filter`) is called from Python once per sampling
+    instant, in order, on the recorded command and measurements with fresh work arrays,
+    each call timed with :func:`time.perf_counter_ns`.  The
     replay recomputes the run's guarded commands (``replay_exact``: bit for bit), so the
     timed calls are the computation the loop did.  An upper bound of the guard's cost in
     the compiled loop (it adds the Python-to-numba call, about the cost of a compiled
@@ -506,8 +575,6 @@ def guard_compute_time(base, kind: str) -> dict:
     from .guard import N_GUARD_WORK, guard_filter
     from .metrics import M_G_FAILSAFE, M_G_FIRST, M_G_INTERVENTIONS, N_METRICS
 
-    scen = base.with_overrides({"guard.enabled": True})
-    res = scen.simulate(controller=scen.make_controller(kind), record=True)
     tel = res.telemetry
     gp = scen.packed_guard()
     gw = np.zeros(N_GUARD_WORK)
