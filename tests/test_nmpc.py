@@ -128,6 +128,11 @@ def test_iteration_cap_falls_back_in_the_loop_and_is_counted():
     assert set(ctrl.statuses) == {"Maximum_Iterations_Exceeded"}
     assert res.metrics["max_abs_force"] == 0.0
     assert np.all(res.telemetry["mpc_fallback"] == 1.0)
+    # the wall-time limit is a failure in the same way (1 ns: cut at the first check)
+    timed = NonlinearMPCController(time_limit=1e-9)
+    timed._solve(np.array([-0.3, 0.0, 0.0, 0.0]))
+    assert timed.statuses == ["Maximum_WallTime_Exceeded"]
+    assert timed.fallback and timed.fallbacks == 1 and timed.held == 0.0
 
 
 def test_deterministic_and_reset_between_runs():

@@ -23,15 +23,19 @@ Why the middle points: between two points ``dt`` apart the trolley can exceed bo
 ``|xddot|_max dt^2 / 8``, 1.4 mm over a 50 ms interval at exp1's 30 N (about
 4.6 m/s^2 with the swing's pull), more than the 0.5 mm margin, and a counterexample search
 found starts that came within 0.09 mm of chi with the nodes alone; with the middle points
-the bound is 0.36 mm, inside the margin (on the nominal model, while the solves succeed).  IPOPT is warm-started from
-the previous solution shifted by one interval (primal and multipliers), and the input
-``u_0`` is held until the next solve.
+the bound is 0.36 mm, inside the margin (on the nominal model, while the solves
+succeed; ``bench/search_nmpc_rail.py`` found no counterexample in 80 starts).  IPOPT is
+warm-started from the previous solution shifted by one interval (primal and multipliers),
+and the input ``u_0`` is held until the next solve.
 
 When IPOPT fails (infeasible, restoration failure, the iteration cap ``max_iter`` or the
 wall-time limit ``time_limit``), the controller holds the last feasible plan's next input
 (or 0 N before any plan, or once the plan is used up) and counts a fallback (telemetry
 ``mpc_fallback`` = 1 from then until the next successful solve): the linear MPC's rule.
 The next solve after a failure is warm-started from that last feasible plan, shifted.
+From a start that no force within ``force_limit`` can keep on the rail there is never a
+plan, so the trolley coasts at 0 N into the hard stop: the MPC alone promises nothing
+there (that is what a safety layer is for).
 
 State: a stateful sampled controller (plan, held input, solve statistics are public and
 restored by :meth:`initial_internal`, which the engine calls at the start of every run).
