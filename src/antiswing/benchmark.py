@@ -3,7 +3,7 @@
 Every *cell* is one controller under one safety layer, at one digital-loop *level*:
 
 * controllers: the built-in laws (adaptive, active, smc, pd; compiled), the baselines of
-  docs/BASELINES.md (shaper, mpc, planner; Python controllers) and any user law by
+  docs/BASELINES.md (shaper, mpc, nmpc, planner; Python controllers) and any user law by
   reference (``FILE.py:Class``, ``package.module:Class``);
 * safety layers: ``none``; ``guard`` (the rail guard of :mod:`antiswing.guard`, switched
   on by ``guard.enabled = true`` on the level's drive force limit, the one rule of
@@ -31,11 +31,14 @@ cell's name.  Not the Wilson bound first: the slow cells run fewer samples, so r
 by the bound would rank by sample count (0/8 has an upper bound of 32 %, 0/32 of 11 %).
 
 Compute time per control step (:func:`compute_time`): one recorded run of the level's
-base scenario (nominal plant) per controller and wrapper; the controller's Python
-``law`` is then called once per control instant along that trajectory, in order, each
-call timed with :func:`time.perf_counter_ns`; median and 99th percentile.  For the
-compiled laws this is an upper bound (the Python call of the kernel, not the kernel in
-the generated loop); the guard runs inside the compiled loop and is not timed.
+base scenario (nominal plant) per cell, with the cell's safety layer.  A Python
+controller's ``law`` is timed in that run, call by call, with :func:`time.perf_counter_ns`;
+a compiled law's ``law`` (the kernel called from Python) is called again once per control
+instant along the recorded trajectory, in order, and timed: an upper bound (not the
+kernel in the generated loop).  Median and 99th percentile.  The safety layer's own cost
+is a field of its own (``safety_compute``): the CBF filter's part of the filtered law's
+calls, and the guard's kernel replayed along the recorded guarded run
+(:func:`guard_compute_time`).
 """
 
 from __future__ import annotations
@@ -53,7 +56,8 @@ from .io import atomic_write_bytes, atomic_write_text
 #: The varied box of every cell (the paired design of study.py).
 VARY = ("plant.payload_mass=0.5:3", "plant.rope_length=0.4:1.5")
 SAFETY = ("none", "guard", "cbf")
-DEFAULT_CONTROLLERS = ("adaptive", "active", "smc", "pd", "shaper", "mpc", "planner")
+DEFAULT_CONTROLLERS = ("adaptive", "active", "smc", "pd", "shaper", "mpc", "nmpc",
+                       "planner")
 DEFAULT_LEVELS = ("ideal", "drive", "slow")
 FORCE_LIMIT = 50.0  # [N] drive saturation of every level (8 kg crane: 6 m/s^2)
 
@@ -281,7 +285,8 @@ def _benchmark_into(out: Path, base, specs, levels, safety, labels, n, n_slow, s
                "t_final": t_final or base.simulation.t_final, "vary": list(VARY),
                "sampler": "sobol", "reference": reference,
                "controllers": labels, "safety": list(safety),
-               "ranking": RANKING_RULE, "levels": {}, "wall_s": wall}
+               "ranking": RANKING_RULE, "levels": {}, "wall_s": wall,
+               "rates": sampled_rates(base, labels)}
     for level in levels:
         gspec = specs.get((level, "guard", "fast")) or specs.get((level, "guard", "slow"))
         lv = {"description": LEVELS[level][0], "overrides": LEVELS[level][1],
@@ -427,29 +432,175 @@ def safety_rates(summary: dict) -> dict:
     return out
 
 
+def sampled_rates(base, labels: dict) -> dict:
+    """``{"mpc": "mpc@20Hz", "nmpc": "nmpc@20Hz"}``: the MPC cells' own rates (their
+    ``sample_period`` in the scenario's ``[controller.mpc]`` / ``[controller.nmpc]``), the
+    input held between solves; stated beside every table."""
+    out = {}
+    for label, ref in labels.items():
+        if ref in ("mpc", "nmpc"):
+            out[label] = f"{ref}@{1.0 / getattr(base.controller, ref).sample_period:g}Hz"
+    return out
+
+
+def _stats_us(ns: np.ndarray) -> dict:
+    return {"median_us": float(np.median(ns)) / 1e3,
+            "p99_us": float(np.quantile(ns, 0.99)) / 1e3, "steps": int(ns.size)}
+
+
+class _Clock:
+    """The timings of one run: ``law`` [ns] per call of the outer controller's law and
+    ``inner`` [ns] per call of the inner law made from inside it (the CBF filter's
+    telemetry calls its inner law as well; those calls are not counted)."""
+
+    def __init__(self) -> None:
+        self.law: list[int] = []
+        self.inner: list[int] = []
+        self.active = False
+
+
+def _timed_class():
+    from .controllers.base import Controller
+
+    class TimedLaw(Controller):
+        """``inner`` with each call of its ``law`` timed by :func:`time.perf_counter_ns`
+        into ``clock`` (``outer``: the run's controller; else a CBF filter's inner law,
+        timed only inside the filter's own law)."""
+
+        def __init__(self, inner, clock: _Clock, outer: bool) -> None:
+            self.inner, self.clock, self.outer = inner, clock, outer
+            self.name = inner.name
+            self.internal_names = inner.internal_names
+            self.telemetry_names = inner.telemetry_names
+            self.telemetry_units = inner.telemetry_units
+            super().__init__()
+
+        def initial_internal(self):
+            return self.inner.initial_internal()
+
+        @property
+        def supports_continuous(self) -> bool:
+            return self.inner.supports_continuous
+
+        def bind(self, rail, model):
+            b = getattr(self.inner, "bind", None)
+            return self if not callable(b) else TimedLaw(b(rail=rail, model=model),
+                                                         self.clock, self.outer)
+
+        def law(self, t, state, internal):
+            clock = self.clock
+            if self.outer:
+                clock.active = True
+                a = time.perf_counter_ns()
+                out = self.inner.law(t, state, internal)
+                clock.law.append(time.perf_counter_ns() - a)
+                clock.active = False
+                return out
+            if not clock.active:
+                return self.inner.law(t, state, internal)
+            a = time.perf_counter_ns()
+            out = self.inner.law(t, state, internal)
+            clock.inner.append(time.perf_counter_ns() - a)
+            return out
+
+        def telemetry(self, t, state, internal, plant):
+            return self.inner.telemetry(t, state, internal, plant)
+
+    return TimedLaw
+
+
 def compute_time(base, ref: str, layer: str) -> dict:
-    """Median and p99 time [us] of the controller's ``law`` per control step (see the
-    module docstring), and for ``cbf`` the share of steps where the filter changed the
-    force; on ``base`` (the level's nominal scenario, no guard)."""
+    """Median and p99 time [us] of the controller's ``law`` per control step, and the
+    safety layer's own cost per control step (``safety_compute``: None for ``none``), from
+    one recorded run of ``base`` (the level's nominal scenario) with the cell's safety
+    layer (the guard on for ``guard`` cells, off otherwise).
+
+    * A Python controller (the baselines, a user's Python law, every ``cbf`` cell) is
+      timed in that run: each call of its ``law`` by :func:`time.perf_counter_ns`; in a
+      ``cbf`` cell the inner law's calls are timed too, and the filter's part of a step is
+      the whole call minus the inner call.
+    * A compiled law runs inside the compiled loop, so its ``law`` (the kernel called
+      from Python) is called again once per control instant along the recorded
+      trajectory, in order, and timed: an upper bound of its cost in the loop.
+    * ``guard`` cells: :func:`guard_compute_time` on the same run.
+
+    For ``cbf`` also the share of steps where the filter changed the force.
+    """
     kind = f"cbf:{ref}" if layer == "cbf" else ref
-    scen = base.with_overrides({"guard.enabled": False})
-    res = scen.simulate(controller=scen.make_controller(kind), record=True)
-    ctrl = scen.make_controller(kind)  # fresh: the MPC's held plan starts anew
-    bind = getattr(ctrl, "bind", None)
-    if callable(bind):
-        ctrl = bind(scen.rail, scen.model_params)
-    z = np.asarray(ctrl.initial_internal(), dtype=float)
-    ns = np.empty(len(res.time))
-    for i, (t, x) in enumerate(zip(res.time, res.state, strict=True)):
-        a = time.perf_counter_ns()
-        ctrl.law(float(t), x, z)
-        ns[i] = time.perf_counter_ns() - a
-    out = {"median_us": float(np.median(ns)) / 1e3, "p99_us": float(np.quantile(ns, 0.99))
-           / 1e3, "steps": int(ns.size), "compiled": _is_fast(ref) and layer != "cbf"}
+    scen = base.with_overrides({"guard.enabled": layer == "guard"})
+    compiled = _is_fast(ref) and layer != "cbf"
+    ctrl = scen.make_controller(kind)
+    if compiled:
+        res = scen.simulate(controller=ctrl, record=True)
+        ctrl = scen.make_controller(kind)  # fresh, for the replay
+        z = np.asarray(ctrl.initial_internal(), dtype=float)
+        ns = np.empty(len(res.time))
+        for i, (t, x) in enumerate(zip(res.time, res.state, strict=True)):
+            a = time.perf_counter_ns()
+            ctrl.law(float(t), x, z)
+            ns[i] = time.perf_counter_ns() - a
+    else:
+        TimedLaw = _timed_class()
+        clock = _Clock()
+        if layer == "cbf":
+            ctrl.inner = TimedLaw(ctrl.inner, clock, outer=False)
+        res = scen.simulate(controller=TimedLaw(ctrl, clock, outer=True), record=True)
+        ns = np.array(clock.law, dtype=float)
+    out = {**_stats_us(ns), "compiled": compiled}
+    if layer == "cbf":
+        inner = np.array(clock.inner, dtype=float)
+        out["safety_compute"] = {**_stats_us(ns - inner), "layer": "cbf",
+                                 "what": "CBFSafetyFilter: its law minus its inner law "
+                                 "(Python)"}
+    elif layer == "guard":
+        out["safety_compute"] = guard_compute_time(scen, res)
+    else:
+        out["safety_compute"] = None
     tel = res.telemetry.get("cbf_intervention")
     if tel is not None:
         out["cbf_active_share"] = float(np.mean(np.abs(tel) > 1e-9))
     return out
+
+
+def guard_compute_time(scen, res) -> dict:
+    """The rail guard's own cost per control step [us], measured as the compiled laws'
+    is: along ``res``, a recorded run of ``scen`` with the guard on, the guard's kernel
+    (:func:`antiswing.guard.guard_filter`) is called from Python once per sampling
+    instant, in order, on the recorded command and measurements with fresh work arrays,
+    each call timed with :func:`time.perf_counter_ns`.  The
+    replay recomputes the run's guarded commands (``replay_exact``: bit for bit), so the
+    timed calls are the computation the loop did.  An upper bound of the guard's cost in
+    the compiled loop (it adds the Python-to-numba call, about the cost of a compiled
+    law's call)."""
+    from .guard import N_GUARD_WORK, guard_filter
+    from .metrics import M_G_FAILSAFE, M_G_FIRST, M_G_INTERVENTIONS, N_METRICS
+
+    tel = res.telemetry
+    gp = scen.packed_guard()
+    gw = np.zeros(N_GUARD_WORK)
+    acc = np.zeros(N_METRICS)
+    # the guard reads only its own slots of the accumulator; these two start as NaN
+    # (metrics_init's values: no intervention yet, no fail-safe yet)
+    acc[M_G_FIRST] = np.nan
+    acc[M_G_FAILSAFE] = np.nan
+    cols = [np.asarray(tel[c], dtype=float) for c in
+            ("command", "x_measured", "xdot_measured", "theta_measured")]
+    n = len(res.time)
+    ns = np.empty(n)
+    out_f = np.empty(n)
+    clock = time.perf_counter_ns
+    times = np.asarray(res.time, dtype=float)
+    for i in range(n):
+        f, t, xm, xdm, thm = float(cols[0][i]), float(times[i]), float(cols[1][i]), \
+            float(cols[2][i]), float(cols[3][i])
+        a = clock()
+        out_f[i] = guard_filter(f, t, xm, xdm, thm, gp, gw, acc)
+        ns[i] = clock() - a
+    exact = bool(np.array_equal(out_f, np.asarray(tel["guarded_command"], dtype=float),
+                                equal_nan=True))
+    return {**_stats_us(ns), "layer": "guard", "what": "guard_filter (numba, called "
+            "from Python)", "replay_exact": exact,
+            "interventions": int(acc[M_G_INTERVENTIONS])}
 
 
 # ------------------------------------------------------------------------------- output
@@ -504,21 +655,31 @@ def leaderboard_markdown(summary: dict) -> str:
              "force in one run of the level's nominal plant; "
              "compute = the controller's law per control step, median / p99 [us] (a "
              "Python call; compiled laws run faster in the loop); "
+             "safety compute = the safety layer's own cost per control step, median / p99 "
+             "[us] (guard: its kernel replayed from Python along a recorded guarded run "
+             "of the nominal plant, an upper bound as for the compiled laws; cbf: the "
+             "filter's part of the compute column); "
              f"d move vs ref = paired mean difference of the move time against "
              f"`{summary['reference']}` with a 95 % bootstrap interval.", ""]
     for level, lv in summary["levels"].items():
         lines += [f"## Level `{level}`: {lv['description']}", ""]
         if lv.get("guard"):
             lines += [f"Guard cells: {lv['guard']['label']}.", ""]
+        if summary.get("rates"):
+            lines += ["Controllers at their own rate, the input held between solves: "
+                      + ", ".join(f"{k} = {v}" for k, v in summary["rates"].items())
+                      + f" ({summary['n_slow']} samples, as every slow cell).", ""]
         lines += ["| rank | cell | n | violated [95% CI] | worst exc. [mm] | move [s] | "
                   "arrived | settle [s] | swing [deg] | resid. [deg] | F [N] | E [N^2 s] | "
-                  "safety int. | compute [us] | d move vs ref [s] |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+                  "safety int. | compute [us] | safety compute [us] | d move vs ref [s] |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for r, name in enumerate(lv["ranking"], 1):
             c = lv["cells"][name]
             lo, hi = c["violation_ci95"]
             comp = c.get("compute")
             ct = f"{comp['median_us']:.3g} / {comp['p99_us']:.3g}" if comp else "-"
+            sc = (comp or {}).get("safety_compute")
+            st = f"{sc['median_us']:.3g} / {sc['p99_us']:.3g}" if sc else "-"
             vs = c.get("vs_reference")
             lines.append(
                 f"| {r} | {name} | {c['runs']} | {100 * c['violation_rate']:.0f} % "
@@ -527,7 +688,7 @@ def leaderboard_markdown(summary: dict) -> str:
                 f"{_med(c, 'settling_time')} | {_med(c, 'max_abs_theta_deg')} | "
                 f"{_med(c, 'residual_swing_deg')} | {_med(c, 'max_abs_force')} | "
                 f"{_med(c, 'force_energy')} | {_interventions(c)} | "
-                f"{ct} | {_diff(vs['arrival_time']) if vs else '(ref)'} |")
+                f"{ct} | {st} | {_diff(vs['arrival_time']) if vs else '(ref)'} |")
         lines.append("")
     lines += ["## Violation rate of each safety layer (all its cells pooled)", "",
               "| level | " + " | ".join(summary["safety"]) + " |",

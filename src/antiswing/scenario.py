@@ -40,6 +40,7 @@ from .controllers import CONTROLLERS
 from .controllers.active import ActiveGains
 from .controllers.adaptive import AdaptiveGains
 from .controllers.mpc import MPCGains
+from .controllers.nmpc import NMPCGains
 from .controllers.operator import OperatorGains
 from .controllers.pd import PDGains
 from .controllers.shaping import ShaperGains
@@ -92,7 +93,7 @@ class PlannerSection(PlanBounds):
 
 #: Controllers of docs/BASELINES.md: Python controllers, so they run in ``simulate`` and
 #: ``animate``, and in campaigns through worker processes (slower than a compiled law).
-BASELINES = ("shaper", "mpc", "planner")
+BASELINES = ("shaper", "mpc", "nmpc", "planner")
 #: How far [m] a scenario's rail.target may be from where the operator's profile puts the
 #: trolley (below the 4 mm arrival band; TOML decimals of a computed end point fit).
 OPERATOR_TARGET_TOLERANCE = 5e-4
@@ -141,6 +142,7 @@ class ControllerSection(Frozen):
     smc: SMCGains = SMCGains()
     shaper: ShaperGains = ShaperGains()
     mpc: MPCGains = MPCGains()
+    nmpc: NMPCGains = NMPCGains()
     planner: PlannerSection = PlannerSection()
     operator: OperatorGains = OperatorGains()
 
@@ -357,6 +359,10 @@ class Scenario(Frozen):
             from .controllers.mpc import LinearMPCController
 
             return LinearMPCController(self.model_params, self.rail, **gains)
+        if kind == "nmpc":
+            from .controllers.nmpc import NonlinearMPCController
+
+            return NonlinearMPCController(self.model_params, self.rail, **gains)
         from .planning import PlanBounds, PlannedTrajectoryController, plan_minimum_time
 
         k_p, k_d = gains.pop("k_p"), gains.pop("k_d")
