@@ -79,11 +79,11 @@ LEVELS = {
               "timing.jitter": 0.001}),
 }
 #: Metrics reported per cell (campaign columns; move time is ``arrival_time``).
-METRICS = ("arrival_time", "settling_time", "max_abs_theta_deg", "residual_swing_deg",
-           "max_abs_force", "force_energy", "guard_interventions")
+METRICS = ("arrival_time", "settling_time", "payload_settling_time", "max_abs_theta_deg",
+           "residual_swing_deg", "max_abs_force", "force_energy", "guard_interventions")
 #: Metrics of the paired differences against the reference cell.
-DIFF_METRICS = ("arrival_time", "settling_time", "max_abs_theta_deg", "max_abs_force",
-                "force_energy")
+DIFF_METRICS = ("arrival_time", "settling_time", "payload_settling_time",
+                "max_abs_theta_deg", "max_abs_force", "force_energy")
 QUICK = {"n": 16, "n_slow": 4, "t_final": 8.0}
 
 #: What a benchmark writes in its folder (an earlier one is refused without --overwrite).
@@ -647,7 +647,10 @@ def leaderboard_markdown(summary: dict) -> str:
              "interval; worst exc. = max over runs of max(0, max|x| - chi); move = median "
              "arrival time (4 mm) over all runs (inf: half or more never arrive), arrived = "
              "runs that arrive; settle = median settling time (4 mm and 0.5 deg to the "
-             "end) over the runs that settle; swing = median peak |theta|, resid. = median "
+             "end) over the runs that settle; load settle = median payload settling time "
+             "(the load x + l sin(theta) within 5 mm of x_f and |theta| <= 0.5 deg to the "
+             "end) over the runs whose load settles; swing = median peak |theta|, resid. = "
+             "median "
              "residual swing after arrival; F = median peak |F|; E = median int F^2 dt; "
              "safety int. = guard: median guard interventions per run (control steps it "
              "changed the command; 'k/n outside': runs the guard flags as outside its "
@@ -670,9 +673,10 @@ def leaderboard_markdown(summary: dict) -> str:
                       + ", ".join(f"{k} = {v}" for k, v in summary["rates"].items())
                       + f" ({summary['n_slow']} samples, as every slow cell).", ""]
         lines += ["| rank | cell | n | violated [95% CI] | worst exc. [mm] | move [s] | "
-                  "arrived | settle [s] | swing [deg] | resid. [deg] | F [N] | E [N^2 s] | "
-                  "safety int. | compute [us] | safety compute [us] | d move vs ref [s] |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+                  "arrived | settle [s] | load settle [s] | swing [deg] | resid. [deg] | "
+                  "F [N] | E [N^2 s] | safety int. | compute [us] | safety compute [us] | "
+                  "d move vs ref [s] |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for r, name in enumerate(lv["ranking"], 1):
             c = lv["cells"][name]
             lo, hi = c["violation_ci95"]
@@ -685,7 +689,8 @@ def leaderboard_markdown(summary: dict) -> str:
                 f"| {r} | {name} | {c['runs']} | {100 * c['violation_rate']:.0f} % "
                 f"[{100 * lo:.0f}, {100 * hi:.0f}] | {_f(c['worst_excursion_m'], '.3g', 1e3)}"
                 f" | {_f(c['move_time_median'])} | {c['arrived']}/{c['runs']} | "
-                f"{_med(c, 'settling_time')} | {_med(c, 'max_abs_theta_deg')} | "
+                f"{_med(c, 'settling_time')} | {_med(c, 'payload_settling_time')} | "
+                f"{_med(c, 'max_abs_theta_deg')} | "
                 f"{_med(c, 'residual_swing_deg')} | {_med(c, 'max_abs_force')} | "
                 f"{_med(c, 'force_energy')} | {_interventions(c)} | "
                 f"{ct} | {st} | {_diff(vs['arrival_time']) if vs else '(ref)'} |")
