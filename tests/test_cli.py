@@ -268,3 +268,46 @@ def test_readme_synopsis_lists_every_option():
         synopsis = " ".join(lines[start:end])
         for opt in options:
             assert opt in synopsis, (path, opt)
+
+
+def test_safety_cbf_is_the_controller_behind_the_cbf_filter(capsys):
+    """--safety cbf runs the scenario's (or --controller's) law behind the CBF rail filter:
+    the same run as --controller cbf:NAME, bit for bit."""
+    base = ["simulate", "exp1", "--t-final", "3", "--json"]
+    code, out_a, _ = run([*base, "--safety", "cbf"], capsys)
+    assert code == 0
+    code, out_b, _ = run([*base, "--controller", "cbf:adaptive"], capsys)
+    assert code == 0
+    a, b = json.loads(out_a), json.loads(out_b)
+    assert a["controller"] == "adaptive+cbf" and a == b
+    code, out_c, _ = run([*base, "--safety", "cbf", "--controller", "smc"], capsys)
+    assert code == 0 and json.loads(out_c)["controller"] == "smc+cbf"
+
+
+def test_safety_guard_is_the_guard(capsys):
+    base = ["simulate", "exp1", "--t-final", "3", "--json", "--guard-force-limit", "50"]
+    code, out_a, _ = run([*base, "--safety", "guard"], capsys)
+    assert code == 0
+    code, out_b, _ = run([*base, "--guard"], capsys)
+    assert code == 0
+    a, b = json.loads(out_a), json.loads(out_b)
+    assert a == b and a["guard"]["label"] == "guard on, |F| <= 50 N"
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--safety", "cbf", "--guard", "--guard-force-limit", "50"],
+     "--safety cbf with --guard: choose one safety layer"),
+    (["--safety", "bogus"], "argument --safety: invalid choice: 'bogus'"),
+])
+def test_bad_safety_is_one_line_exit_2(capsys, args, message):
+    code, _, err = run(["simulate", "exp1", *args], capsys)
+    assert code == 2 and message in err
+    assert err.strip().count("\n") == 0 and "Traceback" not in err
+
+
+def test_campaign_safety_cbf_wraps_every_controller(tmp_path, capsys):
+    code, _, _ = run(["campaign", "exp1", "--n", "2", "--t-final", "1", "--controllers",
+                      "pd,smc", "--safety", "cbf", "--out", str(tmp_path / "c")], capsys)
+    assert code == 0
+    summary = json.loads((tmp_path / "c" / "summary.json").read_text())
+    assert set(summary["controllers"]) == {"pd+cbf", "smc+cbf"}

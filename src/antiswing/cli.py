@@ -111,12 +111,37 @@ def json_dumps(obj) -> str:
     return json.dumps(obj, allow_nan=False, indent=2)
 
 
+SAFETY_LAYERS = ("none", "guard", "cbf")
+
+
+def apply_safety(args, refs: list[str] | None = None) -> list[str] | None:
+    """``--safety none|guard|cbf``: ``guard`` is ``--guard``; ``cbf`` puts each controller
+    reference behind the CBF rail filter (``cbf:X``, docs/BASELINES.md).  Returns the
+    references to run (``refs`` unchanged unless ``cbf``)."""
+    safety = getattr(args, "safety", None) or "none"
+    if safety == "guard":
+        args.guard = True
+    elif safety == "cbf":
+        if getattr(args, "guard", False):
+            raise InputError("--safety cbf with --guard: choose one safety layer (the CBF "
+                             "filter or the rail guard)")
+        refs = [r if r.startswith("cbf:") else f"cbf:{r}" for r in refs or ()]
+    return refs
+
+
 def cmd_simulate(args) -> int:
     from .guard import guard_info, guard_label
     from .scenario import load_scenario
 
+    if args.safety == "cbf":
+        ref = apply_safety(args, [args.controller or ""])[0]
+    else:
+        apply_safety(args)
+        ref = args.controller
     scen = load_scenario(args.scenario, overrides_from_args(args))
-    controller = scen.make_controller(args.controller)  # a bad reference: one line, exit 2
+    if ref == "cbf:":  # no --controller: the scenario's own kind behind the filter
+        ref = f"cbf:{scen.controller.kind}"
+    controller = scen.make_controller(ref)  # a bad reference: one line, exit 2
     kind = controller.name
     stage = None
     if args.out is not None:
@@ -238,12 +263,26 @@ def cmd_reproduce(args) -> int:
 def cmd_animate(args) -> int:
     from .animation import animate_cli
 
+    if args.safety == "cbf":
+        args.controllers = ",".join(apply_safety(args, _refs(args.controllers,
+                                                             "adaptive,active,smc")))
+    else:
+        apply_safety(args)
     return animate_cli(args)
+
+
+def _refs(text, default: str) -> list[str]:
+    return [r.strip() for r in (text or default).split(",") if r.strip()]
 
 
 def cmd_campaign(args) -> int:
     from .campaign import campaign_cli
 
+    if args.safety == "cbf":
+        args.controllers = ",".join(apply_safety(args, _refs(args.controllers,
+                                                             "adaptive,active,smc")))
+    else:
+        apply_safety(args)
     if args.scenario is None:
         # `--vary a=1:2 exp1`: --vary takes one or more values and swallowed the scenario;
         # a value without '=' cannot be a range, so it is the scenario
@@ -315,6 +354,12 @@ def build_parser() -> argparse.ArgumentParser:
         if seed:
             sp.add_argument("--seed", type=_seed, metavar="N", help=seed_help)
 
+    def safety(sp, what="the controller"):
+        sp.add_argument("--safety", choices=SAFETY_LAYERS, default=None,
+                        help=f"safety layer in front of {what}: none, guard (the rail guard, "
+                        "as --guard) or cbf (the textbook CBF rail filter, as "
+                        "--controller cbf:NAME; docs/BASELINES.md); default: none")
+
     def guard(sp, what="the run", guard_help=None, limit_default=None):
         # the same two options, with the same rule (antiswing.guard), in every command
         sp.add_argument("--guard", action="store_true",
@@ -352,6 +397,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "simulation.mode (sampled)")
     common(s)
     guard(s)
+    safety(s)
     s.add_argument("--out", metavar="DIR", help="also write a PNG, the CSV and a JSON "
                    "summary into DIR (created); default: write nothing")
     overwrite(s, "earlier SCENARIO_CONTROLLER_MODE.{png,csv,json} files in DIR")
@@ -415,6 +461,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="frames per second of the animation [1/s] (simulated time runs in "
                    "real time); default: %(default)g")
     guard(a, "every controller")
+    safety(a, "every controller")
     a.add_argument("--out", required=True, metavar="FILE.gif|FILE.mp4",
                    help="animation file (.mp4 needs ffmpeg: the [video] extra); required")
     overwrite(a, "an existing FILE")
@@ -460,6 +507,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="samples per checkpoint chunk; default: automatic (about 2.5e7 "
                    "controller periods per chunk, at most 5000 samples)")
     guard(c, "every sample")
+    safety(c, "every controller")
     c.set_defaults(func=cmd_campaign)
 
     idn = sub.add_parser("identify", help="fit the crane's parameters to a logged move "
