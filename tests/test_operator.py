@@ -224,3 +224,22 @@ def test_operator_kind_needs_a_profile():
         OperatorController([0.0, 1.0], [0.0])
     with pytest.raises(InputError, match="strictly increasing"):
         OperatorController([0.0, 0.0], [0.0, 1.0])
+
+
+@pytest.mark.parametrize("target", [0.5, 1.1])  # lift 0.8 -> 0.5 m, lower 0.8 -> 1.1 m
+def test_on_a_hoisting_crane_the_shaper_follows_the_measured_rope(target, monkeypatch):
+    """operator-stop with the hoist moving the load during the transfer: the ZVD shaper at
+    the measured l(t) settles the load's sway into the 5 mm band within 2.5 s of the
+    release; the same shaper at the nominal 0.8 m (the slot switched off) needs over 5 s."""
+    over = {"hoist.present": True, "hoist.target_length": target,
+            "controller.operator.shaper": "zvd", "simulation.t_final": 12.0}
+    follow = asw.simulate_scenario("operator-stop", overrides=over)
+    monkeypatch.setattr(OperatorController, "measured_rope_slot", None)
+    nominal = asw.simulate_scenario("operator-stop", overrides=over)
+    assert follow.status == nominal.status == "ok"
+    rope = follow.telemetry["rope_length"]
+    assert abs(rope[-1] - target) < 1e-3  # the rope really moved
+    tf = follow.metrics["sway_settling_after_release"]
+    tn = nominal.metrics["sway_settling_after_release"]
+    assert tf is not None and tf < 2.5
+    assert tn is None or tn > 5.0

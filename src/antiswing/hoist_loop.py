@@ -126,7 +126,7 @@ def hoist_command(t, l, ldot, hc, hp, ph, scratch):
 @kernel
 def run_hoist_sampled(p, ph, hc, hp, cp, z, s0, T, substeps, n_periods, stop, max_swing,
                       kick_period, kick_rate, record, t_out, s_out, f_out, h_out, tel_out,
-                      acc):
+                      acc, rope_slot):
     """The compiled sampled loop of the hoisting crane for one run of this module's law.
 
     Parameters
@@ -150,6 +150,10 @@ def run_hoist_sampled(p, ph, hc, hp, cp, z, s0, T, substeps, n_periods, stop, ma
         the period's inputs) and ``tel_out`` (the law's telemetry, at the packed ``p``).
     acc : float64[N_METRICS]
         Metric accumulator, fed at every integration node with the trolley force.
+    rope_slot : int
+        Where the law reads the measured rope length in ``cp`` (its
+        ``measured_rope_slot``; -1: it does not): written before every call of the law, so
+        ``cp`` must be the run's own copy.
 
     Returns
     -------
@@ -203,6 +207,8 @@ def run_hoist_sampled(p, ph, hc, hp, cp, z, s0, T, substeps, n_periods, stop, ma
             j_kick += 1
             have_grad = False  # the state moved since the last tension check
         t = t0
+        if rope_slot >= 0:
+            cp[rope_slot] = l  # the hoist's measurement of the rope, for the law
         F = LAW(t, x, xd, th, thd, cp, z, zdot)
         if not math.isfinite(F):
             status = STATUS_DIVERGED
@@ -293,12 +299,14 @@ def run_hoist_sampled(p, ph, hc, hp, cp, z, s0, T, substeps, n_periods, stop, ma
 
 
 @kernel
-def hoist_closed_loop_rhs(t, y, p, ph, hc, c, cp, nz, out):
+def hoist_closed_loop_rhs(t, y, p, ph, hc, c, cp, nz, out, rope_slot):
     """Right side of the continuous closed loop of the hoisting crane,
     ``y = [x, xdot, theta, thetadot, l, ldot, z(nz)]``: the law and the hoist position
     loop inside the ODE (no hold).  Writes dy/dt into ``out`` and returns the force."""
     z = y[6:6 + nz]
     zdot = out[6:6 + nz]
+    if rope_slot >= 0:
+        cp[rope_slot] = y[4]  # the measured rope length, for a law that reads it
     F = LAW(t, y[0], y[1], y[2], y[3], cp, z, zdot)
     if ph[H_LOCKED] != 0.0:
         f_l = 0.0
@@ -316,7 +324,7 @@ def hoist_closed_loop_rhs(t, y, p, ph, hc, c, cp, nz, out):
 
 
 @kernel
-def hoist_closed_loop_rows(ts, Y, p, ph, hc, c, cp, nz, F, H, tel):
+def hoist_closed_loop_rows(ts, Y, p, ph, hc, c, cp, nz, F, H, tel, rope_slot):
     """At each row of ``Y`` (the continuous state): the force into ``F``, the hoist
     channels (:data:`HOIST_CHANNELS` at the row's l, ldot, hoist force and tension) into
     ``H`` and the law's telemetry into ``tel`` (``tel.shape[1] == 0``: none)."""
@@ -324,7 +332,7 @@ def hoist_closed_loop_rows(ts, Y, p, ph, hc, c, cp, nz, F, H, tel):
     scratch = np.zeros(1)
     for i in range(Y.shape[0]):
         y = Y[i]
-        F[i] = hoist_closed_loop_rhs(ts[i], y, p, ph, hc, c, cp, nz, out)
+        F[i] = hoist_closed_loop_rhs(ts[i], y, p, ph, hc, c, cp, nz, out, rope_slot)
         if ph[H_LOCKED] != 0.0:
             f_l = brake_force_c(y[0], y[1], y[2], y[3], y[4], F[i], c)
         else:

@@ -180,9 +180,12 @@ def simulate_hoist(scn, controller, record: bool = True):
     tel = np.zeros((rows, max(1, len(names))))
     z = pr.z0.copy()
     mod = _hoist_loops(pr.law)
+    # a law that reads the measured rope length gets it in its own copy of cp
+    slot = _rope_slot(controller)
     status, reason, done = mod.run_hoist_sampled(
-        pr.p, ph, hc, hp, pr.cp, z, s0, T, substeps, n, pr.stop, pr.max_swing, pr.kick_period,
-        pr.kick_rate, record, t_out, s_out, f_out, h_out, tel if record else None, acc)
+        pr.p, ph, hc, hp, pr.cp.copy(), z, s0, T, substeps, n, pr.stop, pr.max_swing,
+        pr.kick_period, pr.kick_rate, record, t_out, s_out, f_out, h_out,
+        tel if record else None, acc, slot)
     if record:
         t_out, s_out, f_out = t_out[:done], s_out[:done], f_out[:done]
         telemetry = {nm: tel[:done, i].copy() for i, nm in enumerate(names)}
@@ -246,7 +249,8 @@ def _continuous(scn, controller, pr, ph, hc, s0, acc, units, record):
                          "solver and cannot run in continuous mode; use mode = 'sampled'")
     settings = scn.simulation
     mod = _hoist_loops(pr.law)
-    p, cp = pr.p, pr.cp
+    p, cp = pr.p, pr.cp.copy()  # the law's own copy: a measured rope length goes in it
+    slot = _rope_slot(controller)
     c = hoist_constants(p, ph)
     nz = len(controller.initial_internal())
     T = pr.T
@@ -260,7 +264,7 @@ def _continuous(scn, controller, pr, ph, hc, s0, acc, units, record):
 
     def fun(t, yy):
         out = np.empty_like(yy)
-        mod.hoist_closed_loop_rhs(t, yy, p, ph, hc, c, cp, nz, out)
+        mod.hoist_closed_loop_rhs(t, yy, p, ph, hc, c, cp, nz, out, slot)
         return out
 
     names = controller.telemetry_names
@@ -273,7 +277,8 @@ def _continuous(scn, controller, pr, ph, hc, s0, acc, units, record):
         nonlocal status, reason, t_stop
         F = np.empty(len(ts))
         H = np.empty((len(ts), len(HOIST_CHANNELS)))
-        mod.hoist_closed_loop_rows(ts, Y, p, ph, hc, c, cp, nz, F, H, np.zeros((len(ts), 0)))
+        mod.hoist_closed_loop_rows(ts, Y, p, ph, hc, c, cp, nz, F, H, np.zeros((len(ts), 0)),
+                                   slot)
         for i in range(len(ts)):
             yy = Y[i]
             if not np.all(np.isfinite(yy)):
@@ -339,7 +344,7 @@ def _continuous(scn, controller, pr, ph, hc, s0, acc, units, record):
         F = np.empty(len(time))
         H = np.empty((len(time), len(HOIST_CHANNELS)))
         tel = np.zeros((len(time), len(names)))
-        mod.hoist_closed_loop_rows(time, Y, p, ph, hc, c, cp, nz, F, H, tel)
+        mod.hoist_closed_loop_rows(time, Y, p, ph, hc, c, cp, nz, F, H, tel, slot)
         telemetry = {nm: tel[:, i].copy() for i, nm in enumerate(names)}
         for i, nm in enumerate(HOIST_CHANNELS):
             telemetry[nm] = H[:, i].copy()
@@ -353,3 +358,10 @@ def _continuous(scn, controller, pr, ph, hc, s0, acc, units, record):
         info={"solver_steps": n_steps, "accumulator": acc, "grid_spacing": T,
               "internal_final": y[6:6 + nz].copy(), "reason": int(reason),
               "instants": len(rows_t), "telemetry_units": units, "hoist": ph})
+
+
+def _rope_slot(controller) -> int:
+    """Where ``controller``'s law reads the measured rope length in its packed parameters
+    (its ``measured_rope_slot``), or -1: the law uses its nominal model's."""
+    slot = getattr(controller, "measured_rope_slot", None)
+    return -1 if slot is None else int(slot)

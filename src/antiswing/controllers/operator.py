@@ -44,8 +44,11 @@ puts the trolley (the start plus the integral of the demand, clipped to the slow
 end points), so ``final_error``, ``payload_settling_time`` ... judge the load against the
 operator's intent (a scenario whose ``rail.target`` differs is refused, naming the value).
 
-The hoist's velocity demand (``hoist_velocity``) needs the hoisting plant and is not part
-of this mode yet.
+On the hoisting crane (``[hoist]``) the shaper uses the measured rope length at every
+sample (the hoisting loop writes it into the law's packed parameters,
+``measured_rope_slot``), so its frequency follows l(t); the hoist follows its own position
+loop to ``hoist.target_length``.  The hoist's velocity demand from the stick
+(``hoist_velocity``) is not part of this mode yet.
 """
 
 from __future__ import annotations
@@ -66,12 +69,14 @@ O_ZMAX = 2
 O_MT = 3
 O_ASTOP = 4
 O_END = 5  # chi - margin [m]
-O_NIMP = 6  # number of shaper impulses
-O_AMP = 7  # 3 amplitudes
-O_TIME = 10  # 3 impulse times [s]
-O_NPTS = 13  # profile breakpoints n; then n times, n velocities
-O_PROFILE = 14
-N_FIXED = 14
+O_SHAPER = 6  # 0 none, 1 ZV, 2 ZVD
+O_ROPE = 7  # the rope length the shaper uses [m]: nominal, or measured on a hoisting crane
+O_G = 8  # gravity [m/s^2]
+O_DAMP = 9  # pivot damping over payload mass d / m [m^2/s]
+O_NPTS = 10  # profile breakpoints n; then n times, n velocities
+O_PROFILE = 11
+N_FIXED = 11
+SHAPER_CODES = {"none": 0, "zv": 1, "zvd": 2}
 
 #: Longest joystick profile [breakpoints].
 MAX_BREAKPOINTS = 100_000
@@ -105,14 +110,44 @@ def _demand(t, cp):
 
 
 @kernel
+def impulses(cp):
+    """The shaper's impulses for the rope length ``cp[O_ROPE]``: ``(n, A_0, A_1, A_2,
+    t_0, t_1, t_2)``.  The one source of the ZV/ZVD formulas (module docstring); a
+    pendulum that would be overdamped at this length gets no shaping (n = 1)."""
+    kind = int(cp[O_SHAPER])
+    if kind == 0:
+        return 1, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    l = cp[O_ROPE]
+    w = math.sqrt(cp[O_G] / l)
+    zeta = cp[O_DAMP] / (2.0 * l * l * w)
+    if not zeta < 1.0:
+        return 1, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    root = math.sqrt(1.0 - zeta * zeta)
+    K = math.exp(-zeta * math.pi / root)
+    Td = 2.0 * math.pi / (w * root)
+    if kind == 1:
+        return 2, 1.0 / (1.0 + K), K / (1.0 + K), 0.0, 0.0, 0.5 * Td, 0.0
+    q = 1.0 / ((1.0 + K) * (1.0 + K))
+    return 3, q, 2.0 * K * q, K * K * q, 0.0, 0.5 * Td, Td
+
+
+@kernel
 def shaped_demand(t, cp):
-    """The shaped demand (velocity [m/s], acceleration [m/s^2]): sum_i A_i v_op(t - t_i)."""
-    v = 0.0
-    a = 0.0
-    for i in range(int(cp[O_NIMP])):
-        vi, ai = _demand(t - cp[O_TIME + i], cp)
-        v += cp[O_AMP + i] * vi
-        a += cp[O_AMP + i] * ai
+    """The shaped demand (velocity [m/s], acceleration [m/s^2]): sum_i A_i v_op(t - t_i),
+    the impulses at the rope length of ``cp[O_ROPE]`` (on a hoisting crane the measured
+    one: the shaper's frequency follows l(t))."""
+    n, a0, a1, a2, t0, t1, t2 = impulses(cp)
+    v, a = _demand(t - t0, cp)
+    v *= a0
+    a *= a0
+    if n > 1:
+        vi, ai = _demand(t - t1, cp)
+        v += a1 * vi
+        a += a1 * ai
+    if n > 2:
+        vi, ai = _demand(t - t2, cp)
+        v += a2 * vi
+        a += a2 * ai
     return v, a
 
 
@@ -173,20 +208,20 @@ class OperatorGains(Frozen):
 
 def shaper_impulses(kind: str, model: ModelParams) -> tuple[np.ndarray, np.ndarray]:
     """Amplitudes and times [s] of the ``kind`` shaper for the nominal pendulum of
-    ``model`` (``omega = sqrt(g / l)``, damping ratio ``d / (2 m l^2 omega)``)."""
-    if kind == "none":
-        return np.ones(1), np.zeros(1)
+    ``model`` (``omega = sqrt(g / l)``, damping ratio ``d / (2 m l^2 omega)``), from the
+    kernel :func:`impulses`."""
     w = math.sqrt(model.gravity / model.rope_length)
     zeta = model.pivot_damping / (2.0 * model.payload_mass * model.rope_length ** 2 * w)
-    if not zeta < 1.0:
+    if kind != "none" and not zeta < 1.0:
         raise InputError(f"controller.operator.shaper = {kind!r}: the nominal swing is "
                          f"overdamped (damping ratio {zeta:.3g} >= 1); use shaper = 'none'")
-    root = math.sqrt(1.0 - zeta * zeta)
-    K = math.exp(-zeta * math.pi / root)
-    Td = 2.0 * math.pi / (w * root)
-    if kind == "zv":
-        return np.array([1.0, K]) / (1.0 + K), np.array([0.0, 0.5 * Td])
-    return np.array([1.0, 2.0 * K, K * K]) / (1.0 + K) ** 2, np.array([0.0, 0.5 * Td, Td])
+    cp = np.zeros(N_FIXED)
+    cp[O_SHAPER] = SHAPER_CODES[kind]
+    cp[O_ROPE] = model.rope_length
+    cp[O_G] = model.gravity
+    cp[O_DAMP] = model.pivot_damping / model.payload_mass
+    n, a0, a1, a2, t0, t1, t2 = impulses(cp)
+    return np.array([a0, a1, a2][:n]), np.array([t0, t1, t2][:n])
 
 
 class OperatorController(BuiltinController):
@@ -209,6 +244,9 @@ class OperatorController(BuiltinController):
     """
 
     name = "operator"
+    #: On a hoisting crane the loop writes the measured rope length into ``cp[O_ROPE]``
+    #: every period (antiswing.hoist_loop), so the shaper's frequency follows l(t).
+    measured_rope_slot = O_ROPE
     law_kernel = staticmethod(operator_law)
     telemetry_kernel = staticmethod(operator_telemetry)
     gains_model = OperatorGains
@@ -252,7 +290,7 @@ class OperatorController(BuiltinController):
 
     def _pack(self) -> np.ndarray:
         g, m = self.gains, self.model
-        amp, tim = shaper_impulses(g.shaper, m)
+        shaper_impulses(g.shaper, m)  # refuses an overdamped nominal swing
         n = self.time.size
         cp = np.zeros(N_FIXED + 2 * n)
         cp[O_KV] = g.velocity_gain
@@ -261,9 +299,10 @@ class OperatorController(BuiltinController):
         cp[O_MT] = m.trolley_mass + m.payload_mass
         cp[O_ASTOP] = g.stop_deceleration
         cp[O_END] = self.rail.limit - g.rail_margin
-        cp[O_NIMP] = amp.size
-        cp[O_AMP:O_AMP + amp.size] = amp
-        cp[O_TIME:O_TIME + tim.size] = tim
+        cp[O_SHAPER] = SHAPER_CODES[g.shaper]
+        cp[O_ROPE] = m.rope_length
+        cp[O_G] = m.gravity
+        cp[O_DAMP] = m.pivot_damping / m.payload_mass
         cp[O_NPTS] = n
         cp[O_PROFILE:O_PROFILE + n] = self.time
         cp[O_PROFILE + n:] = self.trolley_velocity
