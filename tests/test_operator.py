@@ -243,3 +243,79 @@ def test_on_a_hoisting_crane_the_shaper_follows_the_measured_rope(target, monkey
     tn = nominal.metrics["sway_settling_after_release"]
     assert tf is not None and tf < 2.5
     assert tn is None or tn > 5.0
+
+
+def _operator_hoist_data(hoist_velocities, **hoist):
+    import tomllib
+    from importlib import resources
+
+    data = tomllib.loads((resources.files("antiswing.scenarios") / "operator-stop.toml")
+                         .read_text(encoding="utf-8"))
+    for q, hv in zip(data["operator"], hoist_velocities, strict=True):
+        if hv is not None:
+            q["hoist_velocity"] = hv
+    data["hoist"] = {"present": True, **hoist}
+    data["simulation"]["t_final"] = 12.0
+    return data
+
+
+def test_operator_hoist_reference_is_the_integral_of_the_demand():
+    """l_ref = l(0) + int v: exact (trapezoids) for the linear pieces; held after the last
+    breakpoint; clipped at the hoist's length range."""
+    from antiswing.hoist import H_LMAX, H_LMIN, N_HOIST
+    from antiswing.hoist_loop import HC_L0, N_HC, operator_hoist_reference
+
+    t = np.array([0.0, 0.5, 2.0, 2.4])
+    v = np.array([0.0, -0.2, -0.2, 0.0])
+    hp = np.concatenate([[4.0], t, v])
+    hc = np.zeros(N_HC)
+    hc[HC_L0] = 0.8
+    ph = np.zeros(N_HOIST)
+    ph[H_LMIN], ph[H_LMAX] = 0.2, 2.0
+    for tq in (0.25, 1.0, 2.2, 3.0, 10.0):
+        ts = np.append(t[t < tq], tq)
+        vs = np.interp(ts, t, v)
+        expected = 0.8 + float(np.sum(0.5 * (vs[1:] + vs[:-1]) * np.diff(ts)))
+        l_ref, v_ref, _ = operator_hoist_reference(tq, hc, hp, ph)
+        assert l_ref == pytest.approx(expected, rel=1e-14, abs=1e-15), tq
+        assert v_ref == pytest.approx(float(np.interp(tq, t, v)), rel=1e-14, abs=1e-15)
+    ph[H_LMIN] = 0.6  # the demand would take it to 0.45 m: held at the range's end
+    assert operator_hoist_reference(10.0, hc, hp, ph) == (0.6, 0.0, 0.0)
+
+
+def test_the_stick_drives_the_hoist_and_the_shaper_follows(monkeypatch):
+    """[[operator]] hoist_velocity lifts the load 0.39 m while the trolley moves: the rope
+    ends where the stick put it (the integral of its demand), and the shaper at the
+    measured rope leaves less than half the residual sway of the same shaper at the
+    nominal 0.8 m (shortening the rope pumps the swing, so neither cancels it)."""
+    from antiswing.scenario import scenario_from_dict
+
+    # breakpoints 0, 0.3, 1.6, 1.8 s: -0.25 m/s from 0.3 to 1.6 s, ramps at both ends
+    data = _operator_hoist_data([0.0, -0.25, -0.25, 0.0])
+    res = scenario_from_dict(data).simulate()
+    d = 0.5 * 0.3 * 0.25 + 1.3 * 0.25 + 0.5 * 0.2 * 0.25  # the integral of the demand
+    rope = res.telemetry["rope_length"]
+    assert res.status == "ok"
+    assert rope[-1] == pytest.approx(0.8 - d, abs=1e-3)
+    monkeypatch.setattr(OperatorController, "measured_rope_slot", None)
+    nominal = scenario_from_dict(data).simulate()
+    assert res.metrics["residual_sway_mm"] < 0.5 * nominal.metrics["residual_sway_mm"]
+
+
+@pytest.mark.parametrize("velocities, hoist, message", [
+    ([0.0, -0.25, None, 0.0], {}, "operator.hoist_velocity: give it on every"),
+])
+def test_bad_operator_hoist_demand_is_refused(velocities, hoist, message):
+    from antiswing.scenario import scenario_from_dict
+
+    with pytest.raises(InputError, match=message):
+        scenario_from_dict(_operator_hoist_data(velocities, **hoist))
+
+
+def test_operator_hoist_demand_needs_a_hoist():
+    from antiswing.scenario import scenario_from_dict
+
+    data = _operator_hoist_data([0.0, -0.25, -0.25, 0.0])
+    del data["hoist"]
+    with pytest.raises(InputError, match="operator.hoist_velocity needs the hoisting crane"):
+        scenario_from_dict(data)

@@ -57,7 +57,9 @@ HC_SPEED = 2  # reference speed [m/s], > 0
 HC_KP = 3  # position gain [N/m]
 HC_KD = 4  # velocity gain [N s/m]
 HC_WEIGHT = 5  # gravity feed-forward m_nom g [N]
-HC_OPEN = 6  # 1.0: the hoist force is the open-loop profile ``hp`` instead of the loop
+HC_OPEN = 6  # 1.0: the hoist force is the open-loop profile ``hp`` instead of the loop;
+# 2.0: the loop follows the operator's hoist velocity demand ``hp`` (``[n, t.., v..]``,
+# linear between breakpoints) instead of the trapezoid
 HC_ACCEL = 7  # reference acceleration [m/s^2], > 0
 HC_INERTIA = 8  # acceleration feed-forward m_nom + m_h [kg]
 N_HC = 9
@@ -106,6 +108,42 @@ def hoist_reference(t, hc):
 
 
 @kernel
+def operator_hoist_reference(t, hc, hp, ph):
+    """Reference ``(l_ref, ldot_ref, lddot_ref)`` from the operator's hoist velocity demand
+    ``hp = [n, t_0..t_{n-1}, v_0..v_{n-1}]`` (linear between breakpoints, 0 before the
+    first, held after the last): ``l_ref = l(0) + int_0^t v``, exact for the linear
+    pieces, kept within ``[hoist.min_length, hoist.max_length]`` (at a limit the demand
+    stops there: the hoist's end-of-travel)."""
+    n = int(hp[0])
+    l_ref = hc[HC_L0]
+    v = 0.0
+    a = 0.0
+    if n > 0 and t > hp[1]:
+        for i in range(n):
+            t0 = hp[1 + i]
+            if t0 >= t:
+                break
+            v0 = hp[1 + n + i]
+            if i + 1 < n:
+                t1 = hp[2 + i]
+                slope = (hp[2 + n + i] - v0) / (t1 - t0)
+            else:
+                t1 = math.inf
+                slope = 0.0
+            te = t if t < t1 else t1
+            d = te - t0
+            l_ref += v0 * d + 0.5 * slope * d * d
+            if t < t1:
+                v = v0 + slope * d
+                a = slope
+    if l_ref <= ph[H_LMIN] or l_ref >= ph[H_LMAX]:
+        l_ref = min(max(l_ref, ph[H_LMIN]), ph[H_LMAX])
+        v = 0.0
+        a = 0.0
+    return l_ref, v, a
+
+
+@kernel
 def hoist_command(t, l, ldot, hc, hp, ph, scratch):
     """Hoist force [N] the drive applies at ``t``: with ``hc[HC_OPEN]`` the open-loop
     profile ``hp`` (``[n, t_0..t_{n-1}, F_0..F_{n-1}]``, held from each breakpoint, 0
@@ -114,10 +152,13 @@ def hoist_command(t, l, ldot, hc, hp, ph, scratch):
     + k_dl (ldot_ref - ldot)`` (gravity and acceleration feed-forward, PD); then
     clipped to the force limit (:func:`antiswing.hoist.hoist_force_applied`).
     ``scratch`` is a length-1 work array (the profile kernel's unused internal state)."""
-    if hc[HC_OPEN] != 0.0:
+    if hc[HC_OPEN] == 1.0:
         f = open_loop_law(t, 0.0, 0.0, 0.0, 0.0, hp, scratch, scratch)
     else:
-        l_ref, v_ref, a_ref = hoist_reference(t, hc)
+        if hc[HC_OPEN] == 2.0:
+            l_ref, v_ref, a_ref = operator_hoist_reference(t, hc, hp, ph)
+        else:
+            l_ref, v_ref, a_ref = hoist_reference(t, hc)
         f = (-hc[HC_WEIGHT] + hc[HC_INERTIA] * a_ref + hc[HC_KP] * (l_ref - l)
              + hc[HC_KD] * (v_ref - ldot))
     return hoist_force_applied(f, ph)

@@ -157,6 +157,11 @@ def simulate_hoist(scn, controller, record: bool = True):
         hc[HC_OPEN] = 1.0
         hp = np.array([float(len(points)), *(q.time for q in points),
                        *(q.hoist_force for q in points)])
+    elif scn.operator and scn.operator[0].hoist_velocity is not None:
+        # [[operator]] hoist_velocity = ...: the hoist loop follows the stick's demand
+        hc[HC_OPEN] = 2.0
+        hp = np.array([float(len(scn.operator)), *(q.time for q in scn.operator),
+                       *(q.hoist_velocity for q in scn.operator)])
     else:
         hp = np.zeros(1)
     s0 = np.concatenate([pr.s0, [l0, 0.0]])

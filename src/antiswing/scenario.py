@@ -187,6 +187,8 @@ class OperatorPoint(Frozen):
 
     time: float = Field(ge=0, description="[s]")
     trolley_velocity: float = Field(description="[m/s]")
+    hoist_velocity: float | None = Field(
+        None, description="[m/s], positive lowers the load (pays rope out); needs [hoist]")
 
 
 class Scenario(Frozen):
@@ -251,6 +253,16 @@ class Scenario(Frozen):
         if any(b <= a for a, b in zip(times, times[1:], strict=False)):
             raise ValueError(f"operator.time = {short_repr(times)}: the breakpoints must be "
                              "strictly increasing")
+        hv = [p.hoist_velocity is not None for p in self.operator]
+        if any(hv) and not all(hv):
+            raise ValueError("operator.hoist_velocity: give it on every [[operator]] "
+                             "breakpoint or on none")
+        if any(hv) and not self.has_hoist:
+            raise ValueError("operator.hoist_velocity needs the hoisting crane: a [hoist] "
+                             "section with present = true")
+        if any(hv) and any(q.hoist_force is not None for q in self.open_loop):
+            raise ValueError("operator.hoist_velocity and open_loop.hoist_force both drive "
+                             "the hoist: give one")
         if self.controller.kind != "operator":
             return
         if not self.operator:

@@ -47,8 +47,9 @@ operator's intent (a scenario whose ``rail.target`` differs is refused, naming t
 On the hoisting crane (``[hoist]``) the shaper uses the measured rope length at every
 sample (the hoisting loop writes it into the law's packed parameters,
 ``measured_rope_slot``), so its frequency follows l(t); the hoist follows its own position
-loop to ``hoist.target_length``.  The hoist's velocity demand from the stick
-(``hoist_velocity``) is not part of this mode yet.
+loop, to ``hoist.target_length`` or, when the ``[[operator]]`` breakpoints carry
+``hoist_velocity`` [m/s], along the integral of the stick's hoist demand
+(:func:`antiswing.hoist_loop.operator_hoist_reference`).
 """
 
 from __future__ import annotations
