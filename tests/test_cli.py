@@ -106,7 +106,8 @@ def test_design_lqr_reproduces_the_published_gains_with_M_5(capsys):
     (["simulate", "exp1", "--set", "nonsense"], "expected section.key=value"),
     (["simulate", "exp1", "--bogus"], "unrecognized arguments: --bogus"),
     (["simulate", "exp1", "--controller", "lqr"], "controller 'lqr': not a known controller (one "
-     "of pd, adaptive, active, smc, shaper, mpc, nmpc, planner, open-loop"),
+     "of pd, adaptive, active, smc, lqr_scheduled, shaper, mpc, nmpc, planner, open-loop, "
+     "operator"),
     (["simulate", "exp1", "--t-final", "-1"], "--t-final = '-1'"),
     (["simulate", "exp1", "--seed", "x"], "--seed = 'x'"),
     (["simulate", "no-such-scenario"], "neither a bundled scenario"),

@@ -194,8 +194,8 @@ class NotAController:
     ("{bad}:Broken", r"controller 'broken' \(Broken\.kernel\) does not compile"),
     ("{bad}:NoneForce", r"controller 'none-force' \(NoneForce\.kernel\) returns None"),
     ("no_such_module_xyz:Law", r"cannot import 'no_such_module_xyz'"),
-    ("nosuchlaw", r"not a known controller \(one of pd, adaptive, active, smc, shaper, mpc, nmpc, "
-                  r"planner, open-loop"),
+    ("nosuchlaw", r"not a known controller \(one of pd, adaptive, active, smc, lqr_scheduled, "
+                  r"shaper, mpc, nmpc, planner, open-loop, operator"),
     ("{ex}:MyPD --set controller.my-pd.k_p=-1", r"controller\.my-pd\.k_p"),
     ("pd --set controller.adaptve.k_p=1", r"unknown key 'controller\.adaptve' \(did you mean "
                                           r"'adaptive'\?\)"),

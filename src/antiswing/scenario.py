@@ -43,6 +43,7 @@ from .controllers.mpc import MPCGains
 from .controllers.nmpc import NMPCGains
 from .controllers.operator import OperatorGains
 from .controllers.pd import PDGains
+from .controllers.scheduled import ScheduledLQRGains
 from .controllers.shaping import ShaperGains
 from .controllers.smc import SMCGains
 from .digital import DriveParams, SensorParams, TimingParams
@@ -140,6 +141,7 @@ class ControllerSection(Frozen):
     adaptive: AdaptiveGains = AdaptiveGains()
     active: ActiveGains = ActiveGains()
     smc: SMCGains = SMCGains()
+    lqr_scheduled: ScheduledLQRGains = ScheduledLQRGains()
     shaper: ShaperGains = ShaperGains()
     mpc: MPCGains = MPCGains()
     nmpc: NMPCGains = NMPCGains()

@@ -8,6 +8,7 @@ from .compiled import CompiledController, gain
 from .open_loop import OpenLoopController
 from .operator import OperatorController
 from .pd import PDController, PDGains
+from .scheduled import ScheduledLQRController, ScheduledLQRGains
 from .smc import SMCController, SMCGains
 
 #: Built-in controllers by their scenario/CLI name.
@@ -16,11 +17,13 @@ CONTROLLERS = {
     "adaptive": AdaptiveController,
     "active": ActiveController,
     "smc": SMCController,
+    "lqr_scheduled": ScheduledLQRController,
 }
 
 __all__ = [
     "CONTROLLERS", "ActiveController", "ActiveGains", "AdaptiveController", "AdaptiveGains",
     "BuiltinController", "CompiledController", "Controller", "OpenLoopController", "OperatorController",
-    "PDController", "PDGains", "SMCController", "SMCGains",
+    "PDController", "PDGains", "SMCController", "SMCGains", "ScheduledLQRController",
+    "ScheduledLQRGains",
     "closed_loop_eigenvalues", "gain", "lqr_gains",
 ]
