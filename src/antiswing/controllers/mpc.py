@@ -54,6 +54,27 @@ class MPCGains(Frozen):
     time_limit: float = Field(0.0, ge=0, description="OSQP time limit [s]; 0: none")
 
 
+def take_plan(ctrl, plan) -> None:
+    """Both MPCs' rule after a solve: a plan (the ``N`` inputs of a successful solve) is
+    taken and its first input held; ``None`` (a failed or cut-short solve) is a fallback:
+    the last feasible plan's next input is held (0 N before any plan, or once it is used
+    up), and the fallback is flagged and counted.  ``ctrl`` holds ``plan``, ``plan_age``,
+    ``held``, ``fallback``, ``fallbacks`` and the horizon ``_N``."""
+    if plan is not None:
+        ctrl.plan = plan
+        ctrl.plan_age = 0
+        ctrl.held = float(plan[0])
+        ctrl.fallback = False
+        return
+    ctrl.fallbacks += 1
+    ctrl.fallback = True
+    ctrl.plan_age += 1
+    if ctrl.plan is not None and ctrl.plan_age < ctrl._N:
+        ctrl.held = float(ctrl.plan[ctrl.plan_age])
+    else:
+        ctrl.held = 0.0
+
+
 def discretize(A: np.ndarray, B: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact zero-order-hold discretisation: ``expm([[A, B], [0, 0]] Ts)``."""
     from scipy.linalg import expm
@@ -205,19 +226,7 @@ class LinearMPCController(Controller):
         self.solve_times.append(_time.perf_counter() - t0)
         ok = res.info.status in ("solved", "solved inaccurate") and res.x is not None \
             and np.all(np.isfinite(res.x))
-        if ok:
-            self.plan = np.array(res.x[:self._N])
-            self.plan_age = 0
-            self.held = float(self.plan[0])
-            self.fallback = False
-        else:
-            self.fallbacks += 1
-            self.fallback = True
-            self.plan_age += 1
-            if self.plan is not None and self.plan_age < self._N:
-                self.held = float(self.plan[self.plan_age])
-            else:
-                self.held = 0.0
+        take_plan(self, np.array(res.x[:self._N]) if ok else None)
 
     def law(self, t, state, internal):
         if t >= self.next_solve - 1e-9 * self.gains.sample_period:

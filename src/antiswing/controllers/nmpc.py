@@ -55,6 +55,7 @@ from pydantic import Field
 from ..errors import InputError
 from ..params import Frozen, ModelParams, RailParams, build
 from .base import Controller
+from .mpc import take_plan
 
 #: IPOPT statuses after which the solution is a plan (CasADi's ``stats()['return_status']``).
 SOLVED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
@@ -317,18 +318,7 @@ class NonlinearMPCController(Controller):
             self._w = w
             self._lam_x = np.array(sol["lam_x"], dtype=float).ravel()
             self._lam_g = np.array(sol["lam_g"], dtype=float).ravel()
-            self.plan = w[self._n_y:self._n_y + self._N].copy()
-            self.plan_age = 0
-            self.held = float(self.plan[0])
-            self.fallback = False
-        else:
-            self.fallbacks += 1
-            self.fallback = True
-            self.plan_age += 1
-            if self.plan is not None and self.plan_age < self._N:
-                self.held = float(self.plan[self.plan_age])
-            else:
-                self.held = 0.0
+        take_plan(self, w[self._n_y:self._n_y + self._N].copy() if ok else None)
 
     def law(self, t, state, internal):
         if t >= self.next_solve - 1e-9 * self.gains.sample_period:
