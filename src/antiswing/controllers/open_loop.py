@@ -42,6 +42,25 @@ def open_loop_law(t, x, xdot, theta, thetadot, cp, z, zdot):
     return cp[1 + n + lo]
 
 
+def breakpoints(section: str, time, values, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """A profile's breakpoints, validated: ``time`` [s] and ``values`` 1-d, of one length
+    in [1, MAX_BREAKPOINTS], finite, times >= 0 and strictly increasing; one-line
+    :class:`InputError` naming ``section`` and ``name`` otherwise."""
+    t = np.asarray(time, dtype=float).reshape(-1) if np.ndim(time) <= 1 else None
+    v = np.asarray(values, dtype=float).reshape(-1) if np.ndim(values) <= 1 else None
+    if t is None or v is None or t.size != v.size or t.size == 0:
+        raise InputError(f"{section}: time ({short_repr(time)}) and {name} "
+                         f"({short_repr(values)}) must be 1-d and of the same length >= 1")
+    if t.size > MAX_BREAKPOINTS:
+        raise InputError(f"{section}: {t.size:,} breakpoints (limit {MAX_BREAKPOINTS:,})")
+    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(v))):
+        raise InputError(f"{section}: every time and {name} must be finite")
+    if t[0] < 0 or np.any(np.diff(t) <= 0):
+        raise InputError(f"{section}.time = {short_repr(t.tolist())}: must be >= 0 and "
+                         "strictly increasing")
+    return t, v
+
+
 class OpenLoopController(Controller):
     """A piecewise-constant force profile (kind ``open-loop``).
 
@@ -58,18 +77,7 @@ class OpenLoopController(Controller):
 
     def __init__(self, time, force, *, model: ModelParams | None = None,
                  rail: RailParams | None = None) -> None:
-        t = np.asarray(time, dtype=float).reshape(-1) if np.ndim(time) <= 1 else None
-        f = np.asarray(force, dtype=float).reshape(-1) if np.ndim(force) <= 1 else None
-        if t is None or f is None or t.size != f.size or t.size == 0:
-            raise InputError(f"open_loop: time ({short_repr(time)}) and force "
-                             f"({short_repr(force)}) must be 1-d and of the same length >= 1")
-        if t.size > MAX_BREAKPOINTS:
-            raise InputError(f"open_loop: {t.size:,} breakpoints (limit {MAX_BREAKPOINTS:,})")
-        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(f))):
-            raise InputError("open_loop: every time and force must be finite")
-        if t[0] < 0 or np.any(np.diff(t) <= 0):
-            raise InputError(f"open_loop.time = {short_repr(t.tolist())}: must be >= 0 and "
-                             "strictly increasing")
+        t, f = breakpoints("open_loop", time, force, "force")
         self.time = t
         self.force = f
         self.model = as_model(model, ModelParams, "model")

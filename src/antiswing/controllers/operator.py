@@ -60,9 +60,10 @@ import numpy as np
 from pydantic import Field
 
 from .._jit import kernel
-from ..errors import InputError, short_repr
+from ..errors import InputError
 from ..params import Frozen, ModelParams, P_l, RailParams
 from .base import BuiltinController
+from .open_loop import breakpoints
 
 O_KV = 0
 O_KI = 1
@@ -79,8 +80,6 @@ O_PROFILE = 11
 N_FIXED = 11
 SHAPER_CODES = {"none": 0, "zv": 1, "zvd": 2}
 
-#: Longest joystick profile [breakpoints].
-MAX_BREAKPOINTS = 100_000
 
 
 @kernel
@@ -261,20 +260,7 @@ class OperatorController(BuiltinController):
                  rail_margin: float = 0.01, sway_band: float = 0.005, *,
                  model: ModelParams | None = None, rail: RailParams | None = None,
                  gains: OperatorGains | None = None) -> None:
-        t = np.asarray(time, dtype=float).reshape(-1) if np.ndim(time) <= 1 else None
-        v = (np.asarray(trolley_velocity, dtype=float).reshape(-1)
-             if np.ndim(trolley_velocity) <= 1 else None)
-        if t is None or v is None or t.size != v.size or t.size == 0:
-            raise InputError(f"operator: time ({short_repr(time)}) and trolley_velocity "
-                             f"({short_repr(trolley_velocity)}) must be 1-d and of the same "
-                             "length >= 1")
-        if t.size > MAX_BREAKPOINTS:
-            raise InputError(f"operator: {t.size:,} breakpoints (limit {MAX_BREAKPOINTS:,})")
-        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(v))):
-            raise InputError("operator: every time and trolley_velocity must be finite")
-        if t[0] < 0 or np.any(np.diff(t) <= 0):
-            raise InputError(f"operator.time = {short_repr(t.tolist())}: must be >= 0 and "
-                             "strictly increasing")
+        t, v = breakpoints("operator", time, trolley_velocity, "trolley_velocity")
         self.time = t
         self.trolley_velocity = v
         given = {"shaper": shaper, "velocity_gain": velocity_gain,
