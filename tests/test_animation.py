@@ -3,6 +3,7 @@ and one-line errors (exit code 2) for bad input and for MP4 without ffmpeg."""
 
 from __future__ import annotations
 
+import re
 import shutil
 
 import numpy as np
@@ -186,8 +187,8 @@ def test_rows_share_the_theta_and_force_scales(tmp_path, monkeypatch):
     spans = []
 
     class Row(animation._Row):
-        def __init__(self, *args):
-            super().__init__(*args)
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
             spans.append(args[-2:])
             assert len(self.lines) == 3  # x, theta and the force F traces
 
@@ -226,3 +227,38 @@ def test_gif_frames_decode_to_what_was_drawn(tmp_path, monkeypatch):
     for got, want in zip(frames, drawn, strict=True):
         want = want.quantize(palette=ref, dither=Image.Dither.NONE).convert("RGB")
         assert np.array_equal(got, np.asarray(want, dtype=np.int16))
+
+
+def test_public_animate_labels_rows_and_refuses_bad_input(tmp_path, monkeypatch):
+    """``antiswing.animate`` is the renderer: ``labels`` title the rows in order (two runs
+    of one controller told apart); a wrong label count, an unrecorded result, a bad fps
+    and an existing file are each one InputError naming the argument, with nothing
+    written."""
+    import antiswing as asw
+    from antiswing.scenario import load_scenario
+
+    titles = []
+
+    class Row(animation._Row):
+        def __init__(self, fig, *args, **kwargs):
+            super().__init__(fig, *args, **kwargs)
+            titles.append(fig.axes[-5].get_title(loc="left"))  # the crane's axes
+
+    monkeypatch.setattr(animation, "_Row", Row)
+    scen = load_scenario("exp1", {"simulation.t_final": 1.0})
+    runs = [scen.simulate("pd"), scen.simulate("pd")]
+    info = asw.animate(runs, tmp_path / "a.gif", fps=2, labels=["slow", "fast"])
+    assert titles == ["slow", "fast"] and info["frames"] == 3
+    before = (tmp_path / "a.gif").read_bytes()
+    cases = [
+        (dict(labels=["one"]), "labels: 1 labels for 2 results"),
+        (dict(fps=0.0), "fps = 0.0: must be in (0,"),
+        (dict(), "the file exists"),
+    ]
+    for kwargs, message in cases:
+        with pytest.raises(asw.InputError, match=re.escape(message)):
+            asw.animate(runs, tmp_path / "a.gif", **kwargs)
+    with pytest.raises(asw.InputError, match="cannot be animated"):
+        asw.animate([scen.simulate("pd", record=False)], tmp_path / "b.gif")
+    assert (tmp_path / "a.gif").read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.gif"]

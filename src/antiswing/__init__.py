@@ -29,7 +29,8 @@ _LAZY = {
     "SimulationSettings": ".params",
     "load_scenario": ".scenario", "Scenario": ".scenario",
     "simulate_scenario": ".scenario", "bundled_scenarios": ".scenario",
-    "plot": ".plotting", "run_campaign": ".api_campaign", "Campaign": ".api_campaign",
+    "plot": ".plotting", "animate": ".animation",
+    "run_campaign": ".api_campaign", "Campaign": ".api_campaign",
     "linearize": ".interop", "as_nlsys": ".interop",
     "CompiledController": ".controllers.compiled", "gain": ".controllers.compiled",
     "CTX_TARGET": ".controllers.compiled",
@@ -49,7 +50,7 @@ _LAZY = {
 
 __all__ = [
     "CONTROLLERS", "ActiveController", "AdaptiveController", "Campaign", "CompiledController",
-    "Controller", "Crane", *(
+    "Controller", "Crane", "animate", *(
         "CTX_TARGET", "CTX_LIMIT", "CTX_DISTANCE", "CTX_TROLLEY_MASS", "CTX_PAYLOAD_MASS",
         "CTX_ROPE_LENGTH", "CTX_GRAVITY", "CTX_PIVOT_DAMPING", "CTX_SMOOTHING", "N_CTX"),
     "Disturbance", "FrictionParams", "InitialParams", "InputError", "ModelParams",
@@ -63,6 +64,7 @@ __all__ = [
 ]
 
 if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names load on first use
+    from .animation import render_animation as animate  # noqa: F401
     from .controllers import (  # noqa: F401
         CONTROLLERS,
         ActiveController,

@@ -131,7 +131,8 @@ class _Row:
     TROLLEY_H = 0.04  # [m]
     PAYLOAD_R = 0.03  # [m]
 
-    def __init__(self, fig, gs_row, result, color, t_frames, x_lim, y_low, th_span, f_span):
+    def __init__(self, fig, gs_row, result, color, t_frames, x_lim, y_low, th_span, f_span,
+                 *, label=None):
         from matplotlib.patches import Circle, Rectangle
 
         self.r = result
@@ -164,8 +165,8 @@ class _Row:
         ax.set_xlabel("x [m]", fontsize=FONT_LABEL, labelpad=1)
         ax.tick_params(labelsize=FONT_TICK)
         ax.set_yticks([])
-        ax.set_title(result.controller + ("" if result.status == "ok"
-                                          else f" ({result.status})"),
+        ax.set_title((result.controller if label is None else label)
+                     + ("" if result.status == "ok" else f" ({result.status})"),
                      fontsize=FONT_TITLE, color=color, loc="left", pad=2, fontweight="bold")
         self.trolley = Rectangle((0, 0), self.TROLLEY_W, self.TROLLEY_H, fc=color, ec="k",
                                  lw=1.0, zorder=4, animated=True)
@@ -358,7 +359,7 @@ def _horizon(result) -> float:
 
 
 def render_animation(results, path, fps: float = 25.0, title: str | None = None,
-                     overwrite: bool = False) -> dict:
+                     overwrite: bool = False, labels=None) -> dict:
     """Render ``results`` (same scenario, one per controller) to a GIF or MP4 at ``path``.
 
     The static parts (rails, axes, the faint full trajectories) are drawn once; each frame
@@ -379,23 +380,41 @@ def render_animation(results, path, fps: float = 25.0, title: str | None = None,
     overwrite : bool
         Replace an existing file at ``path`` (otherwise it is refused with an
         :class:`InputError` before anything is drawn).
+    labels : sequence of str, optional
+        One row title per result (default: each result's controller name), e.g. to tell
+        apart two runs of one controller with different settings.
 
     Returns
     -------
     dict
         ``frames`` (count), ``width``, ``height`` [px], ``seconds`` (wall time to render).
     """
+    from .engine import SimulationResult
     from .outdir import StagedFile, check_target
 
+    results = list(results) if not isinstance(results, SimulationResult) else [results]
+    if not results or not all(isinstance(r, SimulationResult) for r in results):
+        raise InputError("results: give one or more recorded SimulationResult objects")
+    if any(r.time.size < 2 for r in results):
+        raise InputError("results: a run without a recording (record=False) cannot be "
+                         "animated; simulate with record=True")
+    if labels is not None:
+        labels = [str(v) for v in labels]
+        if len(labels) != len(results):
+            raise InputError(f"labels: {len(labels)} labels for {len(results)} results; "
+                             "give one per result")
+    fps = float(fps)
+    if not (math.isfinite(fps) and 0 < fps <= MAX_FPS):
+        raise InputError(f"fps = {fps!r}: must be in (0, {MAX_FPS:g}]")
     path = check_target(path, "path", kind="file", overwrite=overwrite)
     check_output(path, "path")
     with StagedFile(path, "path", overwrite=overwrite) as staged:
-        info = _render(results, staged.path, fps, title)
+        info = _render(results, staged.path, fps, title, labels)
         staged.commit()
     return info
 
 
-def _render(results, path: Path, fps: float, title: str | None) -> dict:
+def _render(results, path: Path, fps: float, title: str | None, labels=None) -> dict:
     """Draw and encode the frames into ``path`` (a fresh temporary file whose suffix,
     .gif or .mp4, picks the encoder)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -420,7 +439,8 @@ def _render(results, path: Path, fps: float, title: str | None) -> dict:
     colors = run_colors(results)
     th_span, f_span = shared_spans(results)
     rows = [_Row(fig, gs[i], r, colors[i], t_frames, chi + 0.09, -max(ropes) - 0.09,
-                 th_span, f_span) for i, r in enumerate(results)]
+                 th_span, f_span, label=None if labels is None else labels[i])
+            for i, r in enumerate(results)]
     stamp = fig.text(0.5, 1 - 0.1 / height, "", ha="center", va="top", fontsize=13,
                      family="monospace", animated=True)
     head = title or ""
@@ -444,6 +464,10 @@ def _render(results, path: Path, fps: float, title: str | None) -> dict:
         _encode_mp4(frames, path, fps, size)
     return {"frames": len(frames), "width": size[0], "height": size[1],
             "seconds": time.perf_counter() - t0}
+
+
+#: The Python API's name: ``antiswing.animate(results, "film.gif", labels=...)``.
+animate = render_animation
 
 
 def parse_controllers(text: str) -> list[str]:
