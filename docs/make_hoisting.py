@@ -7,6 +7,7 @@ Usage::
 
     python docs/make_hoisting.py            # print the table, write the two figures
     python docs/make_hoisting.py --no-figures
+    python docs/make_hoisting.py --shaper   # only the table of the shaper on the hoist
 """
 
 from __future__ import annotations
@@ -38,10 +39,43 @@ def _row(name: str, kind: str, speed: float | None) -> str:
             f"{np.min(tel['rope_tension']):.2f} | {np.max(np.abs(tel['hoist_force'])):.1f} |")
 
 
+def shaper_table() -> None:
+    """The input-shaped S-curve (docs/BASELINES.md) on the hoisting crane: its impulses
+    tuned to the measured rope at every period against tuned to the nominal l(0) (the rope
+    slot switched off), over shapers and hoist speeds; the load's residual sway is
+    max |l sin theta| from 6 s to 12 s, after every move has ended."""
+    from antiswing.controllers.shaping import H_ROPE, ShapedReferenceController
+
+    print("| scenario | shaper | hoist speed [m/s] | residual sway [mm]: following / nominal "
+          "| peak swing [deg]: following / nominal | final error [mm]: following |")
+    print("|---|---|---|---|---|---|")
+    for name in ("transport-lower", "transport-lift"):
+        for shaper in ("zv", "zvd", "none"):
+            for speed in SPEEDS:
+                cells = []
+                for slot in (H_ROPE, None):
+                    ShapedReferenceController.measured_rope_slot = slot
+                    r = load_scenario(name, {"hoist.speed": speed, "simulation.t_final": 12.0,
+                                             "controller.shaper.shaper": shaper}
+                                      ).simulate("shaper")
+                    after = r.time >= 6.0
+                    sway = np.abs(r.telemetry["rope_length"][after] * np.sin(r.state[after, 2]))
+                    cells.append((1e3 * float(np.max(sway)), r.metrics["max_abs_theta_deg"],
+                                  1e3 * r.metrics["final_error"]))
+                ShapedReferenceController.measured_rope_slot = H_ROPE
+                (fs, fp, fe), (ns, np_, _) = cells
+                print(f"| {name} | {shaper} | {speed:g} | {fs:.1f} / {ns:.1f} | "
+                      f"{fp:.2f} / {np_:.2f} | {fe:+.2f} |")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--no-figures", action="store_true")
+    ap.add_argument("--shaper", action="store_true", help="only the shaper's table")
     args = ap.parse_args()
+    if args.shaper:
+        shaper_table()
+        return
     print("| scenario | law | hoist speed [m/s] | status | max abs x [m] | violated | "
           "max abs theta [deg] | max abs theta, last 5 s [deg] | final error [mm] | "
           "l at 15 s [m] | min tension [N] | max abs F_l [N] |")

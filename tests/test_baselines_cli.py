@@ -48,8 +48,12 @@ def test_gains_sections_are_validated():
 
 
 def test_a_baseline_runs_in_a_campaign_as_its_single_run(tmp_path):
-    """The shaper is a Python controller: in a campaign it runs in worker processes, and
-    each row equals a single run of the same sample (same scenario, same seed)."""
+    """The shaper is a compiled law: in a campaign it runs in the batch kernel (not the
+    worker processes of Python controllers), and each row equals a single run of the same
+    sample (same scenario, same seed) bit for bit."""
+    from antiswing.campaign import _python_refs
+
+    assert _python_refs(("shaper", "mpc")) == frozenset({"mpc"})
     camp = asw.run_campaign("exp1", n=2, out=tmp_path / "c", controllers="adaptive,shaper",
                             vary={"plant.payload_mass": (0.5, 3.0)}, t_final=1.0,
                             figures=False)

@@ -166,7 +166,7 @@ def test_hoist_refusals_are_one_line():
         load_scenario("exp1", {"hoist.present": True, "hoist.max_length": 0.5})
     scn = load_scenario("transport-lower")
     with pytest.raises(InputError, match="is a Python controller"):
-        scn.simulate("shaper")
+        scn.simulate("mpc")
     with pytest.raises(InputError, match="packed batch kernel"):
         scn.packed()
 

@@ -147,3 +147,49 @@ def test_shaper_bad_inputs():
         shaper_impulses("zv", float("nan"))
     with pytest.raises(InputError, match="zeta"):
         shaper_impulses("zv", 3.0, 1.0)
+
+
+def test_shaped_reference_derivatives_are_consistent():
+    """The law's kernel gives r_s, rdot_s and rddot_s of one piecewise-cubic sum: central
+    differences of r_s (h = 1e-6 s) match rdot_s, and of rdot_s match rddot_s, to the
+    O(h^2 j) truncation plus rounding (1e-7); the move ends exactly at the target."""
+    ctrl = ShapedReferenceController(model=asw.ModelParams(), rail=asw.RailParams(),
+                                     shaper="zvd")
+    h = 1e-6
+    t = np.linspace(0.01, ctrl.move_time - 0.01, 2001)
+    r, rd, rdd = ctrl.reference(t)
+    rp, rdp, _ = ctrl.reference(t + h)
+    rm, rdm, _ = ctrl.reference(t - h)
+    assert np.max(np.abs((rp - rm) / (2 * h) - rd)) < 1e-7
+    assert np.max(np.abs((rdp - rdm) / (2 * h) - rdd)) < 1e-4  # jerk jumps at the knots
+    r_end, rd_end, rdd_end = ctrl.reference(ctrl.move_time)
+    assert (r_end, rd_end, rdd_end) == (ctrl.rail.target, 0.0, 0.0)
+    assert float(ctrl.reference(0.0)[0]) == ctrl.start
+
+
+@pytest.mark.parametrize("scenario, speed", [("transport-lower", 0.1), ("transport-lift", 0.25)])
+def test_shaper_follows_the_measured_rope_on_the_hoist(monkeypatch, scenario, speed):
+    """On the hoisting crane the shaper is tuned to the measured rope at every period
+    (telemetry ``shaper_rope`` equals ``rope_length`` at every row); with the rope slot
+    switched off it stays at the nominal l(0).  Following the rope leaves less residual
+    sway of the load after the move (max |l sin theta| from 6 s to 12 s): at least half
+    (measured 3.3 vs 26.5 mm lowering at 0.1 m/s, 1.1 vs 29.3 mm lifting at 0.25 m/s, ZV)."""
+    over = {"hoist.speed": speed, "controller.shaper.shaper": "zv",
+            "simulation.t_final": 12.0}
+    follow = asw.simulate_scenario(scenario, "shaper", overrides=over)
+    monkeypatch.setattr(ShapedReferenceController, "measured_rope_slot", None)
+    nominal = asw.simulate_scenario(scenario, "shaper", overrides=over)
+    assert follow.status == nominal.status == "ok"
+    rope = follow.telemetry["rope_length"]
+    assert np.array_equal(follow.telemetry["shaper_rope"], rope)
+    l0 = float(rope[0])
+    assert np.all(nominal.telemetry["shaper_rope"] == l0)
+    assert abs(float(rope[-1]) - l0) > 0.4  # the rope did move (0.4 <-> 0.9 m)
+
+    def residual(r):
+        after = r.time >= 6.0
+        l = r.telemetry["rope_length"][after]
+        return float(np.max(np.abs(l * np.sin(r.state[after, 2]))))
+
+    assert residual(follow) <= 0.5 * residual(nominal)
+    assert abs(follow.metrics["final_error"]) < 1e-3

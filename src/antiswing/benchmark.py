@@ -3,7 +3,7 @@
 Every *cell* is one controller under one safety layer, at one digital-loop *level*:
 
 * controllers: the built-in laws (adaptive, active, smc, pd; compiled), the baselines of
-  docs/BASELINES.md (shaper, mpc, nmpc, planner; Python controllers) and any user law by
+  docs/BASELINES.md (shaper, compiled; mpc, nmpc, planner, Python controllers) and any user law by
   reference (``FILE.py:Class``, ``package.module:Class``);
 * safety layers: ``none``; ``guard`` (the rail guard of :mod:`antiswing.guard`, switched
   on by ``guard.enabled = true`` on the level's drive force limit, the one rule of

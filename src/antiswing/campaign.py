@@ -595,10 +595,11 @@ def _python_refs(refs) -> frozenset:
     from .controllers import CONTROLLERS
     from .laws import resolve_controller
 
-    # the baselines of docs/BASELINES.md are Python controllers the scenario builds
-    return frozenset(r for r in refs if r in ("shaper", "mpc", "nmpc", "planner")
+    # the baselines of docs/BASELINES.md that are Python controllers the scenario builds
+    # (the shaper is a compiled law: it runs in the batch kernel)
+    return frozenset(r for r in refs if r in ("mpc", "nmpc", "planner")
                      or r.startswith("cbf:") or (  # the CBF filter is a Python controller
-        r not in CONTROLLERS and r not in ("open-loop", "operator")
+        r not in CONTROLLERS and r not in ("open-loop", "operator", "shaper")
         and not resolve_controller(r).is_compiled()))
 
 

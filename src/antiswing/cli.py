@@ -605,7 +605,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="samples of the fast cells (compiled laws); default: 64 (16 with "
                    "--quick)")
     b.add_argument("--n-slow", type=int, default=None, metavar="N",
-                   help="samples of the slow cells (Python controllers: shaper, mpc, "
+                   help="samples of the slow cells (Python controllers: mpc, "
                    "nmpc, planner, every cbf cell), the first of the same design; default: "
                    "min(N, 16) (4 with --quick)")
     b.add_argument("--levels", default=None, metavar="LIST",

@@ -92,8 +92,9 @@ class PlannerSection(PlanBounds):
     k_d: float = Field(216.0, ge=0, description="tracking velocity gain [N s/m]")
 
 
-#: Controllers of docs/BASELINES.md: Python controllers, so they run in ``simulate`` and
-#: ``animate``, and in campaigns through worker processes (slower than a compiled law).
+#: Controllers of docs/BASELINES.md, built from the scenario's model, rail and start.  The
+#: shaper is a compiled law (every path, the batch kernel and the hoisting crane); mpc,
+#: nmpc and planner are Python controllers (campaigns through worker processes, slower).
 BASELINES = ("shaper", "mpc", "nmpc", "planner")
 #: How far [m] a scenario's rail.target may be from where the operator's profile puts the
 #: trolley (below the 4 mm arrival band; TOML decimals of a computed end point fit).

@@ -64,6 +64,7 @@ from ..errors import InputError
 from ..params import Frozen, ModelParams, P_l, RailParams
 from .base import BuiltinController
 from .open_loop import breakpoints
+from .shaping import impulse_sequence
 
 O_KV = 0
 O_KI = 1
@@ -112,23 +113,13 @@ def _demand(t, cp):
 @kernel
 def impulses(cp):
     """The shaper's impulses for the rope length ``cp[O_ROPE]``: ``(n, A_0, A_1, A_2,
-    t_0, t_1, t_2)``.  The one source of the ZV/ZVD formulas (module docstring); a
-    pendulum that would be overdamped at this length gets no shaping (n = 1)."""
-    kind = int(cp[O_SHAPER])
-    if kind == 0:
-        return 1, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    t_0, t_1, t_2)`` (the ZV/ZVD formulas of
+    :func:`antiswing.controllers.shaping.impulse_sequence`); a pendulum that would be
+    overdamped at this length gets no shaping (n = 1)."""
     l = cp[O_ROPE]
     w = math.sqrt(cp[O_G] / l)
     zeta = cp[O_DAMP] / (2.0 * l * l * w)
-    if not zeta < 1.0:
-        return 1, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0
-    root = math.sqrt(1.0 - zeta * zeta)
-    K = math.exp(-zeta * math.pi / root)
-    Td = 2.0 * math.pi / (w * root)
-    if kind == 1:
-        return 2, 1.0 / (1.0 + K), K / (1.0 + K), 0.0, 0.0, 0.5 * Td, 0.0
-    q = 1.0 / ((1.0 + K) * (1.0 + K))
-    return 3, q, 2.0 * K * q, K * K * q, 0.0, 0.5 * Td, Td
+    return impulse_sequence(int(cp[O_SHAPER]), w, zeta, 0.0)
 
 
 @kernel
