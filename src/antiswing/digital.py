@@ -39,7 +39,7 @@ from pydantic import Field
 
 from ._jit import kernel
 from .params import Frozen
-from .rng import normal
+from .rng import normal, uniform
 
 DG_ON = 0
 DG_FMAX = 1
@@ -117,21 +117,25 @@ def pack_digital(drive: DriveParams, sensors: SensorParams, timing: TimingParams
     dg[DG_VEL_TAU] = -1.0 if sensors.velocity_filter is None else sensors.velocity_filter
     dg[DG_SENS_DELAY] = float(math.floor(sensors.delay / control_period + 0.5))
     dg[DG_JITTER] = timing.jitter
-    # split the drive delay into whole periods and a fraction, so that a whole-period delay
-    # lands exactly on the period grid (k + n) T instead of k T + n T (which can differ in
-    # the last bit and miss the period start)
-    n_d = math.floor(drive.delay / control_period + 1e-9)
-    frac = drive.delay - n_d * control_period
-    if abs(frac) <= 1e-9 * control_period:
-        frac = 0.0
-    dg[DG_DELAY_PERIODS] = float(n_d)
-    dg[DG_DELAY_FRAC] = max(frac, 0.0)
+    dg[DG_DELAY_PERIODS], dg[DG_DELAY_FRAC] = split_delay(drive.delay, control_period)
     on = (drive.force_limit is not None or drive.slew_rate is not None or drive.lag > 0
           or drive.delay > 0 or sensors.encoder_resolution > 0 or sensors.angle_resolution > 0
           or sensors.angle_noise_deg > 0 or sensors.velocity_filter is not None
           or dg[DG_SENS_DELAY] > 0 or timing.jitter > 0)
     dg[DG_ON] = 1.0 if on else 0.0
     return dg
+
+
+def split_delay(delay: float, control_period: float) -> tuple[float, float]:
+    """``(whole periods, the rest [s] in [0, T))`` of a command delay [s].
+
+    A whole-period delay then lands exactly on the period grid (k + n) T instead of
+    k T + n T (which can differ in the last bit and miss the period start)."""
+    n_d = math.floor(delay / control_period + 1e-9)
+    frac = delay - n_d * control_period
+    if abs(frac) <= 1e-9 * control_period:
+        frac = 0.0
+    return float(n_d), max(frac, 0.0)
 
 
 def ideal_digital() -> np.ndarray:
@@ -160,6 +164,89 @@ def drive_step(f_prev, command, dt, dg):
         step = slew * dt
         f = min(f_prev + step, max(f_prev - step, f))
     return min(f_max, max(-f_max, f))
+
+
+@kernel
+def filtered_difference(v, y, y_prev, a, T):
+    """One step of the velocity estimator: ``v + a ((y - y_prev)/T - v)`` (see module doc;
+    ``a = T/(tau + T)``)."""
+    return v + a * ((y - y_prev) / T - v)
+
+
+# --- the digital loop's timing and command pipeline: the kernels every sampled loop calls
+# (antiswing.loop.run_sampled, antiswing.hoist_loop.run_hoist_digital), so that the fixed-rope
+# and the hoisting crane's digital loops are one source
+
+@kernel
+def sample_instant(t0, jitter, last, rng):
+    """``(s_k, delta_k)``: the sampling instant of the period starting at ``t0`` [s] and its
+    jitter, ``delta_k = jitter * U[0, 1)`` drawn from ``rng`` (no draw, and ``s_k = t0``,
+    when ``jitter`` is 0 or at the last instant ``last``, which closes the horizon)."""
+    if jitter > 0.0 and not last:
+        jit = jitter * uniform(rng)
+        return t0 + jit, jit
+    return t0, 0.0
+
+
+@kernel
+def command_time(k, T, jit, dg):
+    """The instant [s] the command of sample k (jitter ``jit``) takes effect after the drive
+    delay of ``dg``: ``(k + n_d) T + frac + jit`` (:func:`split_delay`)."""
+    return ((k + int(dg[DG_DELAY_PERIODS])) * T + dg[DG_DELAY_FRAC]) + jit
+
+
+@kernel
+def queue_push(q_t, q_f, head, length, t_eff, value):
+    """Append the command ``value`` effective at ``t_eff`` to the FIFO ring ``q_t, q_f``;
+    returns the new ``(head, length)`` (a full ring, impossible with jitter < T, drops its
+    oldest entry)."""
+    n_q = q_t.shape[0]
+    if length == n_q:
+        head = (head + 1) % n_q
+        length -= 1
+    q_t[(head + length) % n_q] = t_eff
+    q_f[(head + length) % n_q] = value
+    return head, length + 1
+
+
+@kernel
+def queue_release(q_t, q_f, head, length, t, u):
+    """The command in effect at ``t`` [s] (``u`` until a queued one is due), and the ring's
+    new ``(head, length)``: ``(u, head, length)``."""
+    n_q = q_t.shape[0]
+    while length > 0 and q_t[head] <= t:
+        u = q_f[head]
+        head = (head + 1) % n_q
+        length -= 1
+    return u, head, length
+
+
+@kernel
+def queue_next(q_t, head, length):
+    """The instant [s] the next queued command takes effect (inf: none queued)."""
+    if length > 0:
+        return q_t[head]
+    return np.inf
+
+
+@kernel
+def segment_end(t, t0, t_end, j, substeps, h, on_grid, s_pending, t_event):
+    """End of the integration segment starting at ``t`` [s]: ``(t_next, on_grid_next, dt)``.
+
+    The next point of the substep grid ``t0 + (j+1) h`` (the period's end ``t_end`` for the
+    last), or an earlier pending sampling instant ``s_pending`` or command time ``t_event``
+    (inf: none); ``dt`` is exactly ``h`` between two grid points (so an ideal loop takes
+    ``substeps`` steps of ``h``), else ``t_next - t``."""
+    t_next = t_end if j + 1 >= substeps else t0 + (j + 1) * h
+    next_on_grid = True
+    if s_pending < t_next:
+        t_next = s_pending
+        next_on_grid = False
+    if t_event < t_next:
+        t_next = t_event
+        next_on_grid = False
+    dt = h if (on_grid and next_on_grid) else t_next - t
+    return t_next, next_on_grid, dt
 
 
 @kernel
@@ -202,8 +289,8 @@ def measure(x, xdot, theta, thetadot, T, dg, rng, hist, sw):
             sw[SW_W] = 0.0
         else:
             a = T / (dg[DG_VEL_TAU] + T)
-            sw[SW_V] += a * ((xm - sw[SW_XPREV]) / T - sw[SW_V])
-            sw[SW_W] += a * ((thm - sw[SW_THPREV]) / T - sw[SW_W])
+            sw[SW_V] = filtered_difference(sw[SW_V], xm, sw[SW_XPREV], a, T)
+            sw[SW_W] = filtered_difference(sw[SW_W], thm, sw[SW_THPREV], a, T)
         sw[SW_XPREV] = xm
         sw[SW_THPREV] = thm
         xdm = sw[SW_V]

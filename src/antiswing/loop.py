@@ -40,15 +40,19 @@ from antiswing._dop853 import D as DOP_D
 from antiswing._jit import kernel, parallel_kernel
 from antiswing.digital import (
     DG_DELAY,
-    DG_DELAY_FRAC,
-    DG_DELAY_PERIODS,
     DG_JITTER,
     DG_ON,
     DG_SENS_DELAY,
     N_DIGITAL_CHANNELS,
     N_SENSOR_WORK,
+    command_time,
     drive_step,
     measure,
+    queue_next,
+    queue_push,
+    queue_release,
+    sample_instant,
+    segment_end,
 )
 from antiswing.dynamics import accelerations, plant_constants, rk4_step_c
 from antiswing.guard import (
@@ -60,7 +64,6 @@ from antiswing.guard import (
     guard_filter,
 )
 from antiswing.metrics import metrics_update
-from antiswing.rng import uniform
 from antiswing.status import (
     REASON_NONE,
     REASON_NONFINITE_FORCE,
@@ -188,8 +191,6 @@ def run_sampled(p, cp, z, s0, T, substeps, n_periods, stop, max_swing,
     digital = dg[DG_ON] != 0.0
     jitter = dg[DG_JITTER]
     delay = dg[DG_DELAY]
-    delay_periods = int(dg[DG_DELAY_PERIODS])
-    delay_frac = dg[DG_DELAY_FRAC]
     immediate = delay == 0.0 and jitter == 0.0
     # queue of issued commands waiting for their effective time (FIFO: times increase
     # because jitter < T)
@@ -272,9 +273,7 @@ def run_sampled(p, cp, z, s0, T, substeps, n_periods, stop, max_swing,
             s_k = t0
             jit = 0.0
             if rng is not None:  # (compile-time branch: see the docstring)
-                if jitter > 0.0 and not last:
-                    jit = jitter * uniform(rng)
-                    s_k = t0 + jit
+                s_k, jit = sample_instant(t0, jitter, last, rng)
             t = t0
             j = 0  # index of the substep-grid point at or before t
             on_grid = True
@@ -334,12 +333,8 @@ def run_sampled(p, cp, z, s0, T, substeps, n_periods, stop, max_swing,
                     # queue, which would otherwise sit on the loop's critical path)
                     u = F_cmd
                 else:
-                    if q_len == n_q:  # cannot happen with jitter < T; keep the newest
-                        q_head = (q_head + 1) % n_q
-                        q_len -= 1
-                    q_t[(q_head + q_len) % n_q] = ((k + delay_periods) * T + delay_frac) + jit
-                    q_f[(q_head + q_len) % n_q] = F_cmd
-                    q_len += 1
+                    q_head, q_len = queue_push(q_t, q_f, q_head, q_len,
+                                               command_time(k, T, jit, dg), F_cmd)
                 if record:
                     t_out[k] = s_k
                     s_out[k, 0] = x
@@ -360,10 +355,7 @@ def run_sampled(p, cp, z, s0, T, substeps, n_periods, stop, max_swing,
                     for i in range(nz):
                         z[i] += T * zdot[i]
                 sampled = True
-            while q_len > 0 and q_t[q_head] <= t:
-                u = q_f[q_head]
-                q_head = (q_head + 1) % n_q
-                q_len -= 1
+            u, q_head, q_len = queue_release(q_t, q_f, q_head, q_len, t, u)
             if last:
                 f_app = u
                 if rng is not None:
@@ -376,15 +368,9 @@ def run_sampled(p, cp, z, s0, T, substeps, n_periods, stop, max_swing,
             if t >= t_end:
                 break
             # the end of this segment: next grid point, or an earlier event
-            t_next = t_end if j + 1 >= substeps else t0 + (j + 1) * h
-            next_on_grid = True
-            if not sampled and s_k < t_next:
-                t_next = s_k
-                next_on_grid = False
-            if q_len > 0 and q_t[q_head] < t_next:
-                t_next = q_t[q_head]
-                next_on_grid = False
-            dt = h if (on_grid and next_on_grid) else t_next - t
+            t_next, next_on_grid, dt = segment_end(
+                t, t0, t_end, j, substeps, h, on_grid, np.inf if sampled else s_k,
+                queue_next(q_t, q_head, q_len))
             f_app = u
             if rng is not None:
                 if digital:
