@@ -147,6 +147,22 @@ class HoistParams(Frozen):
         ``F_l = -m_nom g + (m_nom + m_h) lddot_ref + k_pl (l_ref - l)
         + k_dl (ldot_ref - ldot)`` (m_nom the ``[model]`` payload mass), then clipped to
         ``|F_l| <= force_limit``.
+    encoder_resolution : float
+        [m per count], 0-0.1 (default 0: exact): the hoist encoder.  The rope length the
+        hoist loop and a law that reads the rope (``measured_rope_slot``) get is rounded to
+        the nearest count (|error| <= resolution/2), after ``encoder_noise``.
+    encoder_noise : float
+        [m], 0-0.1: Gaussian sigma added to the rope length reading (the run's seed).
+    drive_lag, drive_slew_rate, drive_delay : float
+        The hoist drive's dynamics, as ``[drive]``'s for the trolley and by the same
+        kernels (:func:`antiswing.digital.drive_step`): first-order lag [s] (0-10),
+        |dF_l/dt| limit [N/s] (> 0; unset: none), command delay [s] (0-1).  The drive
+        saturates at ``force_limit`` in every case.
+
+    Any of the last five switches the hoisting crane's digital loop on
+    (:func:`antiswing.hoist_loop.run_hoist_digital`), as do ``[drive]``, ``[sensors]``,
+    ``[timing]`` and ``[guard]``.  With ``[sensors] velocity_filter`` set, the hoist loop's
+    ldot is the same filtered backward difference of the rope reading (else the true ldot).
 
     Notes
     -----
@@ -174,6 +190,11 @@ class HoistParams(Frozen):
     acceleration: float = Field(1.0, gt=0, description="[m/s^2]")
     position_gain: float = Field(400.0, gt=0, description="k_pl [N/m]")
     velocity_gain: float = Field(80.0, ge=0, description="k_dl [N s/m]")
+    encoder_resolution: float = Field(0.0, ge=0, le=0.1, description="l [m per count]")
+    encoder_noise: float = Field(0.0, ge=0, le=0.1, description="Gaussian sigma [m]")
+    drive_lag: float = Field(0.0, ge=0, le=10, description="first-order time constant [s]")
+    drive_slew_rate: float | None = Field(None, gt=0, description="|dF_l/dt| limit [N/s]")
+    drive_delay: float = Field(0.0, ge=0, le=1, description="command delay [s]")
 
     @model_validator(mode="after")
     def _lengths(self) -> HoistParams:
@@ -188,11 +209,38 @@ class HoistParams(Frozen):
                                  f"{self.max_length:g}]")
         return self
 
+    @property
+    def digital(self) -> bool:
+        """Whether the hoist encoder or the hoist drive has an effect on."""
+        return (self.encoder_resolution > 0 or self.encoder_noise > 0 or self.drive_lag > 0
+                or self.drive_slew_rate is not None or self.drive_delay > 0)
+
     def lengths(self, rope_length: float) -> tuple[float, float]:
         """``(l(0), target)`` [m] with the defaults filled in from ``plant.rope_length``."""
         l0 = rope_length if self.initial_length is None else self.initial_length
         lf = l0 if self.target_length is None else self.target_length
         return float(l0), float(lf)
+
+
+#: The rope encoder's noise sigma [m] in the hoist's digital array (:func:`pack_hoist_digital`).
+DGH_NOISE = 13
+
+
+def pack_hoist_digital(hoist: HoistParams, control_period: float) -> np.ndarray:
+    """The hoist drive and the rope encoder as a digital array of
+    :func:`antiswing.digital.pack_digital`'s layout, so that the same kernels run them:
+    ``DG_FMAX`` the hoist force limit, ``DG_SLEW``, ``DG_LAG``, ``DG_DELAY*`` the hoist
+    drive's, ``DG_ENC`` the rope encoder's resolution [m/count], and slot
+    :data:`DGH_NOISE` its noise sigma [m]."""
+    from .digital import DriveParams, SensorParams, TimingParams, pack_digital
+
+    dgh = pack_digital(
+        DriveParams(force_limit=hoist.force_limit, slew_rate=hoist.drive_slew_rate,
+                    lag=hoist.drive_lag, delay=hoist.drive_delay),
+        SensorParams(encoder_resolution=hoist.encoder_resolution), TimingParams(),
+        control_period)
+    dgh[DGH_NOISE] = hoist.encoder_noise
+    return dgh
 
 
 def pack_hoist(hoist: HoistParams, locked: bool = False) -> np.ndarray:

@@ -14,6 +14,16 @@ plant of :mod:`antiswing.hoist` by ``substeps`` RK4 steps.  With ``ph[H_LOCKED]`
 rope is held by the brake and the plant steps are :func:`antiswing.dynamics.rk4_step_c`'s
 at the locked length, in exactly the order of :func:`antiswing.loop.run_sampled`'s ideal
 path, so such a run equals the fixed-rope run bit for bit.
+
+With any drive, sensor or timing effect (of the trolley, ``[drive]``/``[sensors]``/
+``[timing]``, or of the hoist, its encoder and drive keys) or the rail guard, the run is
+:func:`run_hoist_digital`: the fixed-rope digital loop of
+:func:`antiswing.loop.run_sampled` (the same kernels of :mod:`antiswing.digital` for the
+sampling instants, the command queue, the drive and the sensors, and of
+:mod:`antiswing.guard`), with the hoist's encoder (:func:`measure_rope`) and drive (the
+same :func:`antiswing.digital.drive_step` on the hoist's digital array,
+:func:`antiswing.hoist.pack_hoist_digital`) beside them.  Locked, it equals the fixed-rope
+digital run bit for bit; with every effect neutral, the ideal hoisting run.
 """
 
 from __future__ import annotations
@@ -24,8 +34,37 @@ import numpy as np
 
 from antiswing._jit import kernel
 from antiswing.controllers.open_loop import open_loop_law
+from antiswing.digital import (
+    DG_DELAY,
+    DG_ENC,
+    DG_JITTER,
+    DG_ON,
+    DG_SENS_DELAY,
+    DG_VEL_TAU,
+    N_DIGITAL_CHANNELS,
+    N_SENSOR_WORK,
+    command_time,
+    drive_step,
+    filtered_difference,
+    measure,
+    quantize,
+    queue_next,
+    queue_push,
+    queue_release,
+    sample_instant,
+    segment_end,
+)
 from antiswing.dynamics import plant_constants, rk4_step_c
+from antiswing.guard import (
+    GP_ON,
+    N_GUARD_WORK,
+    guard_check_start,
+    guard_check_swing,
+    guard_check_truth,
+    guard_filter,
+)
 from antiswing.hoist import (
+    DGH_NOISE,
     H_LMAX,
     H_LMIN,
     H_LOCKED,
@@ -39,6 +78,7 @@ from antiswing.hoist import (
 )
 from antiswing.metrics import M_ROPE, metrics_update
 from antiswing.params import P_l
+from antiswing.rng import normal
 from antiswing.status import (
     REASON_NONE,
     REASON_NONFINITE_FORCE,
@@ -67,6 +107,13 @@ N_HC = 9
 #: Columns of the hoist record ``h_out``: l, ldot, applied hoist force, rope tension.
 HOIST_CHANNELS = ("rope_length", "rope_rate", "hoist_force", "rope_tension")
 HOIST_UNITS = ("m", "m/s", "N", "N")
+#: Columns the digital loop adds after :data:`antiswing.digital.DIGITAL_CHANNELS`: the hoist
+#: encoder's reading and the hoist command (before the hoist drive's delay, lag and limit).
+HOIST_DIGITAL_CHANNELS = ("rope_length_measured", "hoist_command")
+HOIST_DIGITAL_UNITS = ("m", "N")
+N_HOIST_DIGITAL = N_DIGITAL_CHANNELS + 2
+#: Hoist encoder work array: [started, previous reading [m], velocity estimate [m/s], -].
+N_ROPE_WORK = 4
 
 # --- the law's kernels: this block is replaced in each generated copy ---
 # LAW-BINDING-BEGIN
@@ -145,12 +192,19 @@ def operator_hoist_reference(t, hc, hp, ph):
 
 @kernel
 def hoist_command(t, l, ldot, hc, hp, ph, scratch):
-    """Hoist force [N] the drive applies at ``t``: with ``hc[HC_OPEN]`` the open-loop
-    profile ``hp`` (``[n, t_0..t_{n-1}, F_0..F_{n-1}]``, held from each breakpoint, 0
-    before the first: :func:`antiswing.controllers.open_loop.open_loop_law`), else the
-    position loop ``F_l = -m_nom g + (m_nom + m_h) lddot_ref + k_pl (l_ref - l)
-    + k_dl (ldot_ref - ldot)`` (gravity and acceleration feed-forward, PD); then
-    clipped to the force limit (:func:`antiswing.hoist.hoist_force_applied`).
+    """Hoist force [N] the drive applies at ``t``: :func:`hoist_demand` clipped to the
+    force limit (:func:`antiswing.hoist.hoist_force_applied`)."""
+    return hoist_force_applied(hoist_demand(t, l, ldot, hc, hp, ph, scratch), ph)
+
+
+@kernel
+def hoist_demand(t, l, ldot, hc, hp, ph, scratch):
+    """Hoist force [N] the hoist asks its drive for at ``t``, before the drive's limit: with
+    ``hc[HC_OPEN]`` the open-loop profile ``hp`` (``[n, t_0..t_{n-1}, F_0..F_{n-1}]``, held
+    from each breakpoint, 0 before the first:
+    :func:`antiswing.controllers.open_loop.open_loop_law`), else the position loop
+    ``F_l = -m_nom g + (m_nom + m_h) lddot_ref + k_pl (l_ref - l) + k_dl (ldot_ref - ldot)``
+    (gravity and acceleration feed-forward, PD) at the rope ``l``, ``ldot`` it is given.
     ``scratch`` is a length-1 work array (the profile kernel's unused internal state)."""
     if hc[HC_OPEN] == 1.0:
         f = open_loop_law(t, 0.0, 0.0, 0.0, 0.0, hp, scratch, scratch)
@@ -161,7 +215,60 @@ def hoist_command(t, l, ldot, hc, hp, ph, scratch):
             l_ref, v_ref, a_ref = hoist_reference(t, hc)
         f = (-hc[HC_WEIGHT] + hc[HC_INERTIA] * a_ref + hc[HC_KP] * (l_ref - l)
              + hc[HC_KD] * (v_ref - ldot))
-    return hoist_force_applied(f, ph)
+    return f
+
+
+@kernel
+def rope_checks(x, xd, th, thd, l, ld, F, f_l, c, lmin, lmax):
+    """The free hoist's checks after an RK4 step (under the held inputs ``F``, ``f_l``):
+    ``(reason, T_r, dT_r/dF, dT_r/dF_l)``: a non-finite l or ldot, the rope range, then the
+    taut rope by (H7) (:func:`antiswing.hoist.hoist_tension_grad_c`; the slopes are 0 when
+    it was not reached)."""
+    if not (math.isfinite(l) and math.isfinite(ld)):
+        return REASON_NONFINITE_STATE, 0.0, 0.0, 0.0
+    if l < lmin or l > lmax:
+        return REASON_ROPE_RANGE, 0.0, 0.0, 0.0
+    t_r, g_f, g_l = hoist_tension_grad_c(x, xd, th, thd, l, ld, F, f_l, c)
+    if not t_r > 0.0:
+        return REASON_SLACK_ROPE, t_r, g_f, g_l
+    return REASON_NONE, t_r, g_f, g_l
+
+
+@kernel
+def tension_now(have_grad, t_r, g_f, g_l, f_prev, fl_prev, x, xd, th, thd, l, ld, F, f_l, c):
+    """The tension (H7) [N] at the current state under new inputs ``F``, ``f_l``: from the
+    last check's value and slopes when ``have_grad`` (T_r is affine in the inputs at a given
+    state: no second evaluation), else evaluated."""
+    if have_grad:
+        return t_r + g_f * (F - f_prev) + g_l * (f_l - fl_prev)
+    return hoist_tension_c(x, xd, th, thd, l, ld, F, f_l, c)
+
+
+@kernel
+def measure_rope(l, ldot, T, dg, dgh, rng, hw):
+    """What the hoist encoder reports at a sampling instant: ``(l_m [m], ldot_m [m/s])``.
+
+    ``l_m`` is l plus Gaussian noise of sigma ``dgh[DGH_NOISE]`` (from ``rng``, drawn only
+    when it is > 0), rounded to the encoder's counts ``dgh[DG_ENC]``
+    (:func:`antiswing.digital.quantize`).  ``ldot_m`` is the true ldot, or with the
+    trolley's ``velocity_filter`` (``dg[DG_VEL_TAU] >= 0``) the same filtered backward
+    difference of the readings (:func:`antiswing.digital.filtered_difference`; 0 at the
+    first sample); ``hw`` (:data:`N_ROPE_WORK`) keeps it between samples.  The rope reading
+    has no measurement delay (``[sensors] delay`` is the trolley's)."""
+    lm = l
+    if dgh[DGH_NOISE] > 0.0:
+        lm += dgh[DGH_NOISE] * normal(rng)
+    lm = quantize(lm, dgh[DG_ENC])
+    ldm = ldot
+    if dg[DG_VEL_TAU] >= 0.0:
+        if hw[0] == 0.0:
+            hw[0] = 1.0
+            hw[2] = 0.0
+        else:
+            hw[2] = filtered_difference(hw[2], lm, hw[1], T / (dg[DG_VEL_TAU] + T), T)
+        hw[1] = lm
+        ldm = hw[2]
+    return lm, ldm
 
 
 @kernel
@@ -259,13 +366,9 @@ def run_hoist_sampled(p, ph, hc, hp, cp, z, s0, T, substeps, n_periods, stop, ma
             f_l = brake_force_c(x, xd, th, thd, l, F, c)
         else:
             f_l = hoist_command(t, l, ld, hc, hp, ph, scratch)
-            # the new inputs change the tension at once: check it before integrating.  T_r
-            # is affine in the inputs at this state, and the last step's check left its
-            # value and slopes here (hoist_tension_grad_c): no second evaluation
-            if have_grad:
-                t_r = t_r + g_f * (F - f_prev) + g_l * (f_l - fl_prev)
-            else:
-                t_r = hoist_tension_c(x, xd, th, thd, l, ld, F, f_l, c)
+            # the new inputs change the tension at once: check it before integrating
+            t_r = tension_now(have_grad, t_r, g_f, g_l, f_prev, fl_prev, x, xd, th, thd, l,
+                              ld, F, f_l, c)
             slack = not t_r > 0.0
         if record:
             t_out[k] = t
@@ -302,17 +405,12 @@ def run_hoist_sampled(p, ph, hc, hp, cp, z, s0, T, substeps, n_periods, stop, ma
             t = t_next
             reason = stop_reason(x, xd, th, thd, stop, max_swing)
             if reason == REASON_NONE and not locked:
-                if not (math.isfinite(l) and math.isfinite(ld)):
-                    reason = REASON_NONFINITE_STATE
-                elif l < lmin or l > lmax:
-                    reason = REASON_ROPE_RANGE
-                else:
-                    t_r, g_f, g_l = hoist_tension_grad_c(x, xd, th, thd, l, ld, F, f_l, c)
-                    have_grad = True
-                    f_prev = F
-                    fl_prev = f_l
-                    if not t_r > 0.0:
-                        reason = REASON_SLACK_ROPE
+                # (when a check fails the run ends here: the slopes are not used again)
+                reason, t_r, g_f, g_l = rope_checks(x, xd, th, thd, l, ld, F, f_l, c, lmin,
+                                                    lmax)
+                have_grad = True
+                f_prev = F
+                fl_prev = f_l
             if reason != REASON_NONE:
                 status = STATUS_DIVERGED
                 done = True
@@ -337,6 +435,289 @@ def run_hoist_sampled(p, ph, hc, hp, cp, z, s0, T, substeps, n_periods, stop, ma
         if done:
             break
     return status, reason, rows
+
+
+@kernel
+def run_hoist_digital(p, ph, hc, hp, cp, z, s0, T, substeps, n_periods, stop, max_swing,
+                      kick_period, kick_rate, dg, dgh, rng, gp, record, t_out, s_out, f_out,
+                      h_out, tel_out, dig_out, acc, rope_slot):
+    """The digital loop of the hoisting crane for one run of this module's law.
+
+    The loop of :func:`antiswing.loop.run_sampled` (its ``ew=None`` path) with the
+    hoisting plant: the same kernels, in the same order, for the sampling instants and
+    their jitter (:func:`antiswing.digital.sample_instant`), the sensors
+    (:func:`antiswing.digital.measure`), the guard, the command queue with its delay
+    (:func:`~antiswing.digital.command_time`, ``queue_*``), the integration segments
+    (:func:`~antiswing.digital.segment_end`) and the drive
+    (:func:`~antiswing.digital.drive_step`, at every integration node).  Beside them, at
+    each sampling instant: the hoist encoder (:func:`measure_rope`; its reading is what a
+    law with a ``rope_slot`` reads and what the hoist position loop uses) and the hoist
+    command (:func:`hoist_command` at the reading), queued with the hoist drive's delay
+    and passed at every node through the hoist drive (``drive_step`` on ``dgh``: its lag,
+    slew rate and force limit).  Until its first command takes effect the hoist drive
+    holds the nominal load (``-m_nom g``, within its limit).
+
+    Parameters
+    ----------
+    p, ph, hc, hp, cp, z, s0, T, substeps, n_periods, stop, max_swing, kick_period, kick_rate
+        As in :func:`run_hoist_sampled`.
+    dg : float64[N_DIGITAL]
+        The trolley's drive, sensors and timing (:func:`antiswing.digital.pack_digital`).
+    dgh : float64[N_DIGITAL]
+        The hoist drive and encoder (:func:`antiswing.hoist.pack_hoist_digital`).
+    rng : uint64[4]
+        The run's PRNG state (advanced in place).
+    gp : float64[N_GUARD] or None
+        The rail guard (None: none; numba prunes its branches at compile time).
+    record, t_out, s_out, f_out, h_out, tel_out
+        As in :func:`run_hoist_sampled` (``f_out`` and ``h_out[:, 2]`` the forces the drives
+        apply over the instant's first segment).
+    dig_out : float64[rows, N_HOIST_DIGITAL]
+        :data:`antiswing.digital.DIGITAL_CHANNELS` then :data:`HOIST_DIGITAL_CHANNELS`.
+    acc, rope_slot
+        As in :func:`run_hoist_sampled`.
+
+    Returns
+    -------
+    status, reason, rows : int
+
+    Notes
+    -----
+    The free hoist's checks (:func:`rope_checks`) follow every RK4 step; the taut rope is
+    checked again at every segment start whose inputs differ from the last step's
+    (:func:`tension_now`): a slack rope there ends the run at that instant (its row is
+    the last).  Locked, the plant steps are the fixed plant's at the locked length and
+    nothing of the hoist acts on the trolley: the run equals
+    :func:`antiswing.loop.run_sampled`'s bit for bit.
+    """
+    x = s0[0]
+    xd = s0[1]
+    th = s0[2]
+    thd = s0[3]
+    l = s0[4]
+    ld = s0[5]
+    locked = ph[H_LOCKED] != 0.0
+    if locked:
+        ld = 0.0
+    nz = z.shape[0]
+    zdot = np.zeros(nz)
+    h = T / substeps
+    n_kicks = kick_period.shape[0]
+    j_kick = 0
+    status = STATUS_OK
+    reason = REASON_NONE
+    rows = 0
+    c = hoist_constants(p, ph)
+    pl = p.copy()
+    pl[P_l] = l
+    pc = plant_constants(pl)  # the locked rope's fixed plant
+    lmin = ph[H_LMIN]
+    lmax = ph[H_LMAX]
+    digital = dg[DG_ON] != 0.0
+    jitter = dg[DG_JITTER]
+    immediate = dg[DG_DELAY] == 0.0 and jitter == 0.0
+    immediate_h = dgh[DG_DELAY] == 0.0 and jitter == 0.0
+    q_t = np.empty(int(dg[DG_DELAY] / T) + 3)
+    q_f = np.empty(q_t.shape[0])
+    qh_t = np.empty(int(dgh[DG_DELAY] / T) + 3)
+    qh_f = np.empty(qh_t.shape[0])
+    hist = np.zeros((int(dg[DG_SENS_DELAY]) + 1, 4))
+    sw = np.zeros(N_SENSOR_WORK)
+    gw = np.zeros(N_GUARD_WORK)
+    hw = np.zeros(N_ROPE_WORK)
+    scratch = np.zeros(1)
+    q_head = 0
+    q_len = 0
+    qh_head = 0
+    qh_len = 0
+    u = 0.0  # trolley command in effect (nothing issued yet: zero)
+    f_drive = 0.0  # trolley drive output
+    u_l = hoist_force_applied(-hc[HC_WEIGHT], ph)  # hoist command in effect: holding
+    fl_drive = u_l  # hoist drive output
+    fl_cmd = u_l
+    f_app = 0.0
+    fl_app = u_l
+    have_grad = False
+    t_r = g_f = g_l = f_prev = fl_prev = 0.0
+    done = False
+    t = 0.0
+    if gp is not None:
+        if gp[GP_ON] != 0.0:
+            guard_check_start(x, gp, acc)
+            guard_check_swing(th, thd, gp, acc)
+    for k in range(n_periods + 1):
+        t0 = k * T
+        last = k == n_periods
+        t_end = (k + 1) * T
+        while j_kick < n_kicks and kick_period[j_kick] <= k:
+            thd += kick_rate[j_kick]
+            j_kick += 1
+            have_grad = False  # the state moved since the last tension check
+        s_k, jit = sample_instant(t0, jitter, last, rng)
+        t = t0
+        j = 0
+        on_grid = True
+        sampled = False
+        row_pending = False
+        while True:
+            if not sampled and s_k <= t:
+                xm, xdm, thm, thdm, xd_seen = x, xd, th, thd, xd
+                if digital:
+                    xm, xdm, thm, thdm, xd_seen = measure(x, xd, th, thd, T, dg, rng, hist, sw)
+                lm, ldm = measure_rope(l, ld, T, dg, dgh, rng, hw)
+                if rope_slot >= 0:
+                    cp[rope_slot] = lm  # the hoist encoder's reading, for the law
+                F_cmd = LAW(s_k, xm, xdm, thm, thdm, cp, z, zdot)
+                if not math.isfinite(F_cmd):
+                    status = STATUS_DIVERGED
+                    reason = REASON_NONFINITE_FORCE
+                    done = True
+                    break
+                F_ctrl = F_cmd
+                if gp is not None:
+                    if gp[GP_ON] != 0.0:
+                        guard_check_truth(x, xd, th, thd, xd_seen, xdm, gp, acc)
+                        F_cmd = guard_filter(F_cmd, s_k, xm, xdm, thm, gp, gw, acc)
+                if immediate:
+                    u = F_cmd
+                else:
+                    q_head, q_len = queue_push(q_t, q_f, q_head, q_len,
+                                               command_time(k, T, jit, dg), F_cmd)
+                if not locked:
+                    # the demand; the hoist drive (drive_step on dgh) limits it
+                    fl_cmd = hoist_demand(s_k, lm, ldm, hc, hp, ph, scratch)
+                    if immediate_h:
+                        u_l = fl_cmd
+                    else:
+                        qh_head, qh_len = queue_push(qh_t, qh_f, qh_head, qh_len,
+                                                     command_time(k, T, jit, dgh), fl_cmd)
+                if record:
+                    t_out[k] = s_k
+                    s_out[k, 0] = x
+                    s_out[k, 1] = xd
+                    s_out[k, 2] = th
+                    s_out[k, 3] = thd
+                    h_out[k, 0] = l
+                    h_out[k, 1] = ld
+                    if tel_out is not None:
+                        LAW_TELEMETRY(s_k, x, xd, th, thd, cp, z, p, tel_out[k])
+                    dig_out[k, 0] = F_ctrl
+                    dig_out[k, 1] = xm
+                    dig_out[k, 2] = xdm
+                    dig_out[k, 3] = thm
+                    dig_out[k, 4] = thdm
+                    dig_out[k, 5] = F_cmd
+                    dig_out[k, N_DIGITAL_CHANNELS] = lm
+                    dig_out[k, N_DIGITAL_CHANNELS + 1] = fl_cmd
+                    row_pending = True
+                rows = k + 1
+                if not last:
+                    for i in range(nz):
+                        z[i] += T * zdot[i]
+                sampled = True
+            u, q_head, q_len = queue_release(q_t, q_f, q_head, q_len, t, u)
+            u_l, qh_head, qh_len = queue_release(qh_t, qh_f, qh_head, qh_len, t, u_l)
+            dt = 0.0
+            t_next = t
+            next_on_grid = True
+            if not last:
+                if t >= t_end:
+                    break
+                # the end of this segment: next grid point, or an earlier event of either
+                # drive's queue
+                t_next, next_on_grid, dt = segment_end(
+                    t, t0, t_end, j, substeps, h, on_grid, np.inf if sampled else s_k,
+                    min(queue_next(q_t, q_head, q_len), queue_next(qh_t, qh_head, qh_len)))
+            f_app = u
+            if digital:
+                f_app = drive_step(f_drive, u, dt, dg)
+            slack = False
+            if locked:
+                fl_app = brake_force_c(x, xd, th, thd, l, f_app, c)
+            else:
+                fl_app = drive_step(fl_drive, u_l, dt, dgh)
+                if not have_grad or f_app != f_prev or fl_app != fl_prev:
+                    # new inputs change the tension at once: check it before integrating
+                    slack = not tension_now(have_grad, t_r, g_f, g_l, f_prev, fl_prev, x, xd,
+                                            th, thd, l, ld, f_app, fl_app, c) > 0.0
+            acc[M_ROPE] = l  # the payload metrics use the rope's current length
+            metrics_update(acc, t, x, xd, th, f_app)
+            if row_pending:
+                f_out[k] = f_app
+                h_out[k, 2] = fl_app
+                h_out[k, 3] = hoist_tension_c(x, xd, th, thd, l, ld, f_app, fl_app, c)
+            elif slack and record and k + 1 <= n_periods:
+                # a slack rope between two samples: the instant where it failed is the last row
+                _hoist_stop_row(k + 1, t, x, xd, th, thd, l, ld, f_app, fl_app, c, cp, z, p,
+                                t_out, s_out, f_out, h_out, tel_out, dig_out)
+                rows = k + 2
+            if slack:
+                status = STATUS_DIVERGED
+                reason = REASON_SLACK_ROPE
+                done = True
+                break
+            if last:
+                break
+            row_pending = False
+            if not locked:
+                fl_drive = fl_app
+            f_drive = f_app
+            if locked:
+                x, xd, th, thd = rk4_step_c(x, xd, th, thd, f_app, pc, dt)
+            else:
+                x, xd, th, thd, l, ld = hoist_rk4_step_c(x, xd, th, thd, l, ld, f_app, fl_app,
+                                                          c, dt)
+            if gp is not None:
+                if gp[GP_ON] != 0.0:
+                    guard_check_swing(th, thd, gp, acc)
+            t = t_next
+            if next_on_grid:
+                j += 1
+            on_grid = next_on_grid
+            reason = stop_reason(x, xd, th, thd, stop, max_swing)
+            if reason == REASON_NONE and not locked:
+                # (when a check fails the run ends here: the slopes are not used again)
+                reason, t_r, g_f, g_l = rope_checks(x, xd, th, thd, l, ld, f_app, fl_app, c,
+                                                    lmin, lmax)
+                have_grad = True
+                f_prev = f_app
+                fl_prev = fl_app
+            if reason != REASON_NONE:
+                status = STATUS_DIVERGED
+                done = True
+                if reason != REASON_NONFINITE_STATE:
+                    # the last state is finite: it belongs to the record and the metrics
+                    acc[M_ROPE] = l
+                    metrics_update(acc, t, x, xd, th, f_app)
+                    if record and k + 1 <= n_periods:
+                        _hoist_stop_row(k + 1, t, x, xd, th, thd, l, ld, f_app, fl_app, c, cp,
+                                        z, p, t_out, s_out, f_out, h_out, tel_out, dig_out)
+                        rows = k + 2
+                break
+        if done or last:
+            break
+    return status, reason, rows
+
+
+@kernel
+def _hoist_stop_row(r, t, x, xd, th, thd, l, ld, F, f_l, c, cp, z, p, t_out, s_out, f_out,
+                    h_out, tel_out, dig_out):
+    """Write the row ``r`` of a run that stopped at ``t`` between two samples (the digital
+    channels NaN: nothing was sampled there)."""
+    t_out[r] = t
+    s_out[r, 0] = x
+    s_out[r, 1] = xd
+    s_out[r, 2] = th
+    s_out[r, 3] = thd
+    f_out[r] = F
+    h_out[r, 0] = l
+    h_out[r, 1] = ld
+    h_out[r, 2] = f_l
+    h_out[r, 3] = hoist_tension_c(x, xd, th, thd, l, ld, F, f_l, c)
+    if tel_out is not None:
+        LAW_TELEMETRY(t, x, xd, th, thd, cp, z, p, tel_out[r])
+    for i in range(dig_out.shape[1]):
+        dig_out[r, i] = np.nan
 
 
 @kernel

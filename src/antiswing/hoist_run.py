@@ -24,8 +24,17 @@ on the trolley and the swing angle.
 hoisting samples one by one (:mod:`antiswing.campaign` sends them the way of a Python
 controller's runs).
 
+With ``[drive]``, ``[sensors]``, ``[timing]`` or the hoist's encoder and drive keys
+(``hoist.encoder_resolution``, ``encoder_noise``, ``drive_lag``, ``drive_slew_rate``,
+``drive_delay``) the run is the digital loop :func:`antiswing.hoist_loop.run_hoist_digital`:
+the fixed-rope loop's kernels for the trolley's effects, the hoist encoder's reading for
+the hoist loop and a law that reads the rope, the hoist command through the same drive
+kernel (its delay, lag, slew rate and ``force_limit``).  The digital channels
+(:data:`antiswing.digital.DIGITAL_CHANNELS`, ``rope_length_measured``, ``hoist_command``)
+are added to ``telemetry``.
+
 Not (yet) on the hoisting crane, each refused with a one-line error naming it: the
-digital loop's drive, sensor and timing effects, the rail guard, Python controllers (the
+rail guard, Python controllers (the
 baselines ``shaper``, ``mpc``, ``planner`` and ``cbf:``), the parallel batch kernel
 (``Scenario.packed``), and an open-loop hoist force in continuous mode.
 """
@@ -53,9 +62,12 @@ def check_hoist_scenario(scn) -> None:
                                                    for q in scn.open_loop):
         raise ValueError("open_loop.hoist_force is a step profile, not smooth enough for "
                          "an ODE solver: use simulation.mode = 'sampled'")
-    if scn.digital_effects or scn.guard.enabled:
-        raise ValueError("hoist.present = true: [drive], [sensors], [timing] and [guard] "
-                         "are not available on the hoisting plant yet (remove them)")
+    if scn.simulation.mode == "continuous" and hoist.digital:
+        raise ValueError("simulation.mode = 'continuous': the hoist encoder and drive keys "
+                         "(hoist.encoder_*, hoist.drive_*) exist only in sampled mode")
+    if scn.guard.enabled:
+        raise ValueError("hoist.present = true: [guard] is not available on the hoisting "
+                         "plant yet (remove it)")
     l0, _ = hoist.lengths(scn.plant.rope_length)
     if not hoist.min_length <= l0 <= hoist.max_length:
         raise ValueError(f"hoist.initial_length (default plant.rope_length) = {l0:g}: must "
@@ -134,8 +146,9 @@ def simulate_hoist(scn, controller, record: bool = True):
     check_record_size(settings, record)
     l0, lf = hoist.lengths(scn.plant.rope_length)
     plant = scn.plant.model_copy(update={"rope_length": l0})
+    digital = scn.digital_effects or hoist.digital or scn.guard.enabled
     pr = pack_run(controller, plant, scn.friction, scn.rail, scn.initial, settings,
-                  scn.disturbance)
+                  scn.disturbance, scn.drive, scn.sensors, scn.timing)
     p = pack_plant(plant, scn.friction)
     ph = pack_hoist(hoist, locked=hoist.locked)
     substeps = pr.substeps
@@ -187,15 +200,35 @@ def simulate_hoist(scn, controller, record: bool = True):
     mod = _hoist_loops(pr.law)
     # a law that reads the measured rope length gets it in its own copy of cp
     slot = _rope_slot(controller)
-    status, reason, done = mod.run_hoist_sampled(
-        pr.p, ph, hc, hp, pr.cp.copy(), z, s0, T, substeps, n, pr.stop, pr.max_swing,
-        pr.kick_period, pr.kick_rate, record, t_out, s_out, f_out, h_out,
-        tel if record else None, acc, slot)
+    if digital:
+        # the digital loop: the fixed-rope loop's drive, sensor, timing (and guard) kernels
+        # with the hoist encoder and the hoist drive beside them
+        from .digital import DIGITAL_CHANNELS
+        from .engine import _EXTRA_UNITS
+        from .hoist import pack_hoist_digital
+        from .hoist_loop import HOIST_DIGITAL_CHANNELS, HOIST_DIGITAL_UNITS, N_HOIST_DIGITAL
+
+        dig = np.zeros((rows, N_HOIST_DIGITAL))
+        status, reason, done = mod.run_hoist_digital(
+            pr.p, ph, hc, hp, pr.cp.copy(), z, s0, T, substeps, n, pr.stop, pr.max_swing,
+            pr.kick_period, pr.kick_rate, pr.dg, pack_hoist_digital(hoist, T), pr.rng.copy(),
+            None, record, t_out, s_out, f_out, h_out, tel if record else None, dig, acc, slot)
+        channels = (*DIGITAL_CHANNELS, *HOIST_DIGITAL_CHANNELS)
+        units.update({nm: _EXTRA_UNITS[nm] for nm in DIGITAL_CHANNELS})
+        units.update(zip(HOIST_DIGITAL_CHANNELS, HOIST_DIGITAL_UNITS, strict=True))
+    else:
+        status, reason, done = mod.run_hoist_sampled(
+            pr.p, ph, hc, hp, pr.cp.copy(), z, s0, T, substeps, n, pr.stop, pr.max_swing,
+            pr.kick_period, pr.kick_rate, record, t_out, s_out, f_out, h_out,
+            tel if record else None, acc, slot)
+        channels = ()
     if record:
         t_out, s_out, f_out = t_out[:done], s_out[:done], f_out[:done]
         telemetry = {nm: tel[:done, i].copy() for i, nm in enumerate(names)}
         for i, nm in enumerate(HOIST_CHANNELS):
             telemetry[nm] = h_out[:done, i].copy()
+        for i, nm in enumerate(channels):
+            telemetry[nm] = dig[:done, i].copy()
     else:
         t_out, s_out, f_out, telemetry = np.zeros(0), np.zeros((0, 4)), np.zeros(0), {}
     if reason == REASON_NONFINITE_FORCE:
