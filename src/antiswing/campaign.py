@@ -573,10 +573,14 @@ def pack_chunk(task: ChunkTask) -> list:
         ov = sample_overrides(task.keys, task.integer, task.values[j], task.seeds[j])
         scen = scenario_of(task.first + j, ov)
         for kind in task.controllers:
-            # the hoisting crane has no batch kernel yet: its runs go one by one, like a
-            # Python controller's (antiswing.hoist_run)
-            runs.append(PythonRun(scen, kind) if kind in python or scen.has_hoist
-                        else scen.packed(kind))
+            if kind in python:
+                runs.append(PythonRun(scen, kind))
+            elif scen.has_hoist:  # the hoisting crane's batch path (antiswing.hoist_run)
+                from .hoist_run import pack_hoist_sample
+
+                runs.append(pack_hoist_sample(scen, scen.make_controller(kind)))
+            else:
+                runs.append(scen.packed(kind))
     return runs
 
 
@@ -615,22 +619,27 @@ def python_run(run: PythonRun):
 
 
 def run_mixed(runs: list, pool=None) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`antiswing.engine.run_packed` over the compiled runs of ``runs`` and
+    """:func:`antiswing.engine.run_packed` over the compiled runs of ``runs``,
+    :func:`antiswing.hoist_run.run_hoist_packed` over its hoisting runs and
     :func:`python_run` over its :class:`PythonRun` (in ``pool``, an executor, when given),
     assembled in the order of ``runs``."""
     from .engine import run_packed
+    from .hoist_run import HoistPacked, run_hoist_packed
     from .metrics import N_METRICS
 
-    compiled = [i for i, r in enumerate(runs) if not isinstance(r, PythonRun)]
+    hoisting = [i for i, r in enumerate(runs) if isinstance(r, HoistPacked)]
+    compiled = [i for i, r in enumerate(runs)
+                if not isinstance(r, (PythonRun, HoistPacked))]
     python = [i for i, r in enumerate(runs) if isinstance(r, PythonRun)]
-    if not python:
+    if not python and not hoisting:
         return run_packed(runs)
     ACC = np.zeros((len(runs), N_METRICS))
     STATUS = np.zeros((len(runs), 3), dtype=np.int64)
-    if compiled:
-        acc, st = run_packed([runs[i] for i in compiled])
-        ACC[compiled] = acc
-        STATUS[compiled] = st
+    for idx, runner in ((compiled, run_packed), (hoisting, run_hoist_packed)):
+        if idx:
+            acc, st = runner([runs[i] for i in idx])
+            ACC[idx] = acc
+            STATUS[idx] = st
     items = [runs[i] for i in python]
     results = pool.map(python_run, items) if pool is not None else map(python_run, items)
     for i, (acc, st) in zip(python, results, strict=True):

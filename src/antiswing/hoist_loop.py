@@ -31,8 +31,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import prange
 
-from antiswing._jit import kernel
+from antiswing._jit import kernel, parallel_kernel
 from antiswing.controllers.open_loop import open_loop_law
 from antiswing.digital import (
     DG_DELAY,
@@ -718,6 +719,39 @@ def _hoist_stop_row(r, t, x, xd, th, thd, l, ld, F, f_l, c, cp, z, p, t_out, s_o
         LAW_TELEMETRY(t, x, xd, th, thd, cp, z, p, tel_out[r])
     for i in range(dig_out.shape[1]):
         dig_out[r, i] = np.nan
+
+
+@parallel_kernel
+def run_hoist_batch(P, PH, HC, HP, CP, Z, S0, T, SUBSTEPS, n_periods, stop, max_swing,
+                    KICK_PERIOD, KICK_RATE, digital, DG, DGH, RNG, ACC, rope_slot, STATUS):
+    """Many runs of the hoisting crane (metrics only), in parallel over samples.
+
+    Row i of every array is run i, exactly the arguments :func:`run_hoist_sampled` (or,
+    with ``digital``, :func:`run_hoist_digital`) takes for a single run; ``SUBSTEPS[i]``
+    its RK4 steps per period (raised per plant to resolve the hoist's stiffest rate).
+    Each run is the single-run kernel, so a row equals that run alone bit for bit.
+    ``CP`` and ``Z`` rows are each run's own copies (a law's rope slot is written into
+    them).  ``STATUS[i]`` = (status, reason, rows).
+    """
+    n = P.shape[0]
+    dummy_t = np.zeros(1)
+    dummy_s = np.zeros((1, 4))
+    dummy_h = np.zeros((1, 4))
+    dummy_d = np.zeros((1, N_HOIST_DIGITAL))
+    for i in prange(n):
+        if digital:
+            st, rs, rows = run_hoist_digital(
+                P[i], PH[i], HC[i], HP[i], CP[i], Z[i], S0[i], T, SUBSTEPS[i], n_periods,
+                stop[i], max_swing, KICK_PERIOD[i], KICK_RATE[i], DG[i], DGH[i], RNG[i], None,
+                False, dummy_t, dummy_s, dummy_t, dummy_h, None, dummy_d, ACC[i], rope_slot)
+        else:
+            st, rs, rows = run_hoist_sampled(
+                P[i], PH[i], HC[i], HP[i], CP[i], Z[i], S0[i], T, SUBSTEPS[i], n_periods,
+                stop[i], max_swing, KICK_PERIOD[i], KICK_RATE[i], False, dummy_t, dummy_s,
+                dummy_t, dummy_h, None, ACC[i], rope_slot)
+        STATUS[i, 0] = st
+        STATUS[i, 1] = rs
+        STATUS[i, 2] = rows
 
 
 @kernel

@@ -42,6 +42,8 @@ baselines ``shaper``, ``mpc``, ``planner`` and ``cbf:``), the parallel batch ker
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -93,27 +95,36 @@ def hoist_stiffest_rate(p, ph, position_gain: float, velocity_gain: float) -> fl
     return max(lam, omega, swing)
 
 
-def simulate_hoist(scn, controller, record: bool = True):
-    """Run the hoisting scenario ``scn`` with the compiled ``controller`` (the trolley law).
+@dataclass(frozen=True)
+class HoistPacked:
+    """Everything the compiled hoisting loop needs for one run, as flat arrays: what
+    :func:`simulate_hoist` passes to :func:`antiswing.hoist_loop.run_hoist_sampled` /
+    ``run_hoist_digital``, and what a campaign stacks, row by row, for
+    :func:`run_hoist_packed` (so both paths call the kernel with the same numbers)."""
 
-    Returns
-    -------
-    SimulationResult
-        With the hoist channels in ``telemetry``; ``info["hoist"]`` holds the packed hoist
-        and ``info["substeps"]`` the RK4 steps per period actually taken.
+    pr: Any  # the trolley's PackedRun (plant at l(0), law, rail, drive, sensors, timing)
+    ph: np.ndarray  # packed hoist (pack_hoist)
+    hc: np.ndarray  # the hoist position loop (HC_* slots)
+    hp: np.ndarray  # open-loop hoist force / stick profile ([n, t.., v..]) or [0]
+    s0: np.ndarray  # [x, xdot, theta, thetadot, l, ldot] at t = 0
+    substeps: int  # RK4 steps per period (raised to resolve the hoist's stiffest rate)
+    digital: bool  # the digital loop (drive, sensors, timing, hoist encoder/drive)
+    dgh: np.ndarray  # packed hoist encoder and drive (pack_hoist_digital), or [0]
+    slot: int  # the law's measured_rope_slot, or -1
+    acc0: np.ndarray  # the accumulator as metrics_init leaves it
 
-    Raises
-    ------
-    InputError
-        A Python controller (one line naming it).
-    """
-    from .engine import (
-        SimulationResult,
-        _status_message,
-        _telemetry_units,
-        check_record_size,
-        pack_run,
-    )
+    @property
+    def group_key(self) -> tuple:
+        """Runs with the same key can share one batch call."""
+        pr = self.pr
+        return ("hoist", pr.law, self.digital, pr.cp.shape[0], pr.z0.shape[0],
+                self.hp.shape[0], pr.T, pr.n_periods, pr.max_swing, self.slot)
+
+
+def pack_hoist_sample(scn, controller) -> HoistPacked:
+    """Pack one run of the hoisting scenario ``scn`` with the compiled ``controller``."""
+    from .engine import pack_run, release_of
+    from .hoist import pack_hoist_digital
     from .hoist_loop import (
         HC_ACCEL,
         HC_INERTIA,
@@ -124,17 +135,7 @@ def simulate_hoist(scn, controller, record: bool = True):
         HC_OPEN,
         HC_SPEED,
         HC_WEIGHT,
-        HOIST_CHANNELS,
-        HOIST_UNITS,
         N_HC,
-    )
-    from .status import (
-        REASON_HARD_STOP,
-        REASON_NONFINITE_FORCE,
-        REASON_ROPE_RANGE,
-        REASON_SLACK_ROPE,
-        REASON_SWING_LIMIT,
-        STATUS_NAMES,
     )
 
     if not controller.is_compiled():
@@ -143,7 +144,6 @@ def simulate_hoist(scn, controller, record: bool = True):
                          "built-ins, open-loop and antiswing.CompiledController subclasses)")
     hoist: HoistParams = scn.hoist
     settings = scn.simulation
-    check_record_size(settings, record)
     l0, lf = hoist.lengths(scn.plant.rope_length)
     plant = scn.plant.model_copy(update={"rope_length": l0})
     digital = scn.digital_effects or hoist.digital or scn.guard.enabled
@@ -178,13 +178,52 @@ def simulate_hoist(scn, controller, record: bool = True):
     else:
         hp = np.zeros(1)
     s0 = np.concatenate([pr.s0, [l0, 0.0]])
-    T = pr.T
-    n = pr.n_periods
     acc = np.zeros(N_METRICS)
-    from .engine import release_of
-
     metrics_init.py_func(acc, scn.rail.limit, scn.rail.target, l0,
                          *release_of(controller).values())
+    return HoistPacked(pr=pr, ph=ph, hc=hc, hp=hp, s0=s0, substeps=int(substeps),
+                       digital=bool(digital),
+                       dgh=pack_hoist_digital(hoist, pr.T) if digital else np.zeros(1),
+                       slot=_rope_slot(controller), acc0=acc)
+
+
+def simulate_hoist(scn, controller, record: bool = True):
+    """Run the hoisting scenario ``scn`` with the compiled ``controller`` (the trolley law).
+
+    Returns
+    -------
+    SimulationResult
+        With the hoist channels in ``telemetry``; ``info["hoist"]`` holds the packed hoist
+        and ``info["substeps"]`` the RK4 steps per period actually taken.
+
+    Raises
+    ------
+    InputError
+        A Python controller (one line naming it).
+    """
+    from .engine import (
+        SimulationResult,
+        _status_message,
+        _telemetry_units,
+        check_record_size,
+    )
+    from .hoist_loop import HOIST_CHANNELS, HOIST_UNITS
+    from .status import (
+        REASON_HARD_STOP,
+        REASON_NONFINITE_FORCE,
+        REASON_ROPE_RANGE,
+        REASON_SLACK_ROPE,
+        REASON_SWING_LIMIT,
+        STATUS_NAMES,
+    )
+
+    settings = scn.simulation
+    check_record_size(settings, record)
+    hk = pack_hoist_sample(scn, controller)
+    pr, ph, hc, hp, s0, acc = hk.pr, hk.ph, hk.hc, hk.hp, hk.s0, hk.acc0.copy()
+    digital, substeps = hk.digital, hk.substeps
+    T = pr.T
+    n = pr.n_periods
     units = _telemetry_units(controller)
     units.update(zip(HOIST_CHANNELS, HOIST_UNITS, strict=True))
     if settings.mode == "continuous":
@@ -199,19 +238,18 @@ def simulate_hoist(scn, controller, record: bool = True):
     z = pr.z0.copy()
     mod = _hoist_loops(pr.law)
     # a law that reads the measured rope length gets it in its own copy of cp
-    slot = _rope_slot(controller)
+    slot = hk.slot
     if digital:
         # the digital loop: the fixed-rope loop's drive, sensor, timing (and guard) kernels
         # with the hoist encoder and the hoist drive beside them
         from .digital import DIGITAL_CHANNELS
         from .engine import _EXTRA_UNITS
-        from .hoist import pack_hoist_digital
         from .hoist_loop import HOIST_DIGITAL_CHANNELS, HOIST_DIGITAL_UNITS, N_HOIST_DIGITAL
 
         dig = np.zeros((rows, N_HOIST_DIGITAL))
         status, reason, done = mod.run_hoist_digital(
             pr.p, ph, hc, hp, pr.cp.copy(), z, s0, T, substeps, n, pr.stop, pr.max_swing,
-            pr.kick_period, pr.kick_rate, pr.dg, pack_hoist_digital(hoist, T), pr.rng.copy(),
+            pr.kick_period, pr.kick_rate, pr.dg, hk.dgh, pr.rng.copy(),
             None, record, t_out, s_out, f_out, h_out, tel if record else None, dig, acc, slot)
         channels = (*DIGITAL_CHANNELS, *HOIST_DIGITAL_CHANNELS)
         units.update({nm: _EXTRA_UNITS[nm] for nm in DIGITAL_CHANNELS})
@@ -245,6 +283,59 @@ def simulate_hoist(scn, controller, record: bool = True):
         info={"internal_final": z[: len(controller.initial_internal())], "accumulator": acc,
               "periods": int(n), "reason": int(reason), "instants": int(done),
               "telemetry_units": units, "hoist": ph, "substeps": int(substeps)})
+
+
+def run_hoist_packed(runs: list[HoistPacked]) -> tuple[np.ndarray, np.ndarray]:
+    """Run many packed hoisting runs (metrics only), in parallel over samples: the
+    hoisting crane's batch path (:func:`antiswing.hoist_loop.run_hoist_batch`, prange over
+    the single-run kernels), as :func:`antiswing.engine.run_packed` is the fixed rope's.
+
+    Returns
+    -------
+    acc : ndarray, shape (n, N_METRICS)
+        Accumulators, row i for ``runs[i]`` (bit-identical to a single run of it).
+    status : ndarray of int64, shape (n, 3)
+        ``(status, reason, rows)`` per run.
+    """
+    import numba
+
+    n = len(runs)
+    ACC = np.zeros((n, N_METRICS))
+    STATUS = np.zeros((n, 3), dtype=np.int64)
+    groups: dict[tuple, list[int]] = {}
+    for i, r in enumerate(runs):
+        groups.setdefault(r.group_key, []).append(i)
+    for idx in groups.values():
+        r0 = runs[idx[0]].pr
+        rs = [runs[i] for i in idx]
+        prs = [r.pr for r in rs]
+        n_k = max(q.kick_period.shape[0] for q in prs)
+        KP = np.full((len(idx), n_k), r0.n_periods + 1, dtype=np.int64)  # never reached
+        KR = np.zeros((len(idx), n_k))
+        for j, q in enumerate(prs):
+            nk = q.kick_period.shape[0]
+            KP[j, :nk] = q.kick_period
+            KR[j, :nk] = q.kick_rate
+        acc = np.stack([r.acc0 for r in rs])
+        st = np.zeros((len(idx), 3), dtype=np.int64)
+        threads = numba.get_num_threads()
+        numba.set_num_threads(max(1, min(threads, len(idx))))
+        try:
+            _hoist_loops(r0.law).run_hoist_batch(
+                np.stack([q.p for q in prs]), np.stack([r.ph for r in rs]),
+                np.stack([r.hc for r in rs]), np.stack([r.hp for r in rs]),
+                np.stack([q.cp for q in prs]), np.stack([q.z0 for q in prs]),
+                np.stack([r.s0 for r in rs]), r0.T,
+                np.array([r.substeps for r in rs], dtype=np.int64), r0.n_periods,
+                np.array([q.stop for q in prs]), r0.max_swing, KP, KR,
+                runs[idx[0]].digital, np.stack([q.dg for q in prs]),
+                np.stack([r.dgh for r in rs]), np.stack([q.rng for q in prs]),
+                acc, runs[idx[0]].slot, st)
+        finally:
+            numba.set_num_threads(threads)
+        ACC[idx] = acc
+        STATUS[idx] = st
+    return ACC, STATUS
 
 
 def _hoist_loops(law: type):
