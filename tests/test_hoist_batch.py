@@ -77,3 +77,29 @@ def test_campaign_on_the_hoist_uses_the_batch_path(tmp_path, monkeypatch):
             "simulation.seed": row["seed"]}).simulate(row["controller"], record=False)
         assert row["max_abs_theta_deg"] == single.metrics["max_abs_theta_deg"]
         assert row["final_error"] == single.metrics["final_error"]
+
+
+def test_smc_reads_the_measured_rope_on_the_hoist():
+    """The SMC law of [36] uses l: on the hoisting crane it reads the measured rope at
+    every period (its gains unchanged), so each recorded force is the law evaluated at the
+    row's state with l = the row's rope length, exactly; with the hoist locked it keeps
+    the nominal model's l (the fixed-rope crane).  A hoist range reaching |alpha_21| is
+    refused in one line (the law divides by l - alpha_21 cos theta)."""
+    from antiswing.controllers.smc import S_l, smc_law
+    from antiswing.errors import InputError
+
+    scn = load_scenario("transport-lower", {"simulation.t_final": 3.0})
+    r = scn.simulate("smc")
+    ctrl = scn.make_controller("smc")
+    cp = ctrl.packed.copy()
+    z = np.zeros(1)
+    rope = r.telemetry["rope_length"]
+    assert rope[-1] - rope[0] > 0.4  # the rope moved
+    for k in range(0, len(r.time), 97):
+        cp[S_l] = rope[k]
+        x, xd, th, thd = r.state[k]
+        assert smc_law(r.time[k], x, xd, th, thd, cp, z, z) == r.force[k]
+    assert ctrl.packed[S_l] == scn.model_params.rope_length == 0.4
+    with pytest.raises(InputError, match=r"controller.smc.alpha_21 = 0.2: must satisfy "
+                                         r"\|alpha_21\| < hoist.min_length = 0.2"):
+        load_scenario("transport-lower", {"hoist.min_length": 0.2}).simulate("smc")

@@ -193,7 +193,7 @@ def test_open_loop_hoist_force_has_the_known_answer():
     1e-12 m at every sample of 0.6 s (l: 0.4 -> 0.28 m); the tension is m_h lddot - F_l = 11.8 - 4/3 N."""
     scn = load_scenario("transport-lower", {
         "controller.kind": "open-loop", "simulation.t_final": 0.6, "hoist.viscous": 0.0,
-        "hoist.static": 0.0,
+        "hoist.static": 0.0, "hoist.min_length": 0.2,
         "open_loop": [{"time": 0.0, "force": 0.0, "hoist_force": -9.8 - 2.0}]})
     r = scn.simulate()
     assert r.status == "ok"

@@ -5,8 +5,9 @@ run is the compiled loop of :mod:`antiswing.hoist_loop`, generated per trolley l
 as the fixed-rope loop is (:func:`antiswing.laws.loops_for` with
 ``source="hoist_loop.py"``), so every compiled law (the built-ins, open loop, a user's
 :class:`~antiswing.CompiledController`) runs on it unchanged, at the measured trolley
-state, with its gains and nominal model unchanged (a law that uses l uses the nominal
-``model.rope_length``, not the moving rope).  The rope length is driven by a hoist position
+state, with its gains and nominal model unchanged.  A law that uses l and declares a
+``measured_rope_slot`` (smc, lqr_scheduled, shaper, operator) reads the measured rope
+length there every period; the others (adaptive, active, pd) do not use l at run time.  The rope length is driven by a hoist position
 loop (:func:`antiswing.hoist_loop.hoist_command`) from ``initial_length`` to
 ``target_length`` (trapezoidal speed profile: ``acceleration``, ``speed``), or, when the ``[[open_loop]]`` breakpoints carry a
 ``hoist_force`` (all of them), by that profile open loop (held from each breakpoint, 0
@@ -21,8 +22,7 @@ on the trolley and the swing angle.
 
 ``simulation.mode = "continuous"`` puts the law and the hoist position loop inside the ODE
 (:func:`_continuous`; its stop tests and rows are on the output grid only).  Campaigns run
-hoisting samples one by one (:mod:`antiswing.campaign` sends them the way of a Python
-controller's runs).
+hoisting samples through :func:`run_hoist_packed` (prange over the single-run kernels).
 
 With ``[drive]``, ``[sensors]``, ``[timing]`` or the hoist's encoder and drive keys
 (``hoist.encoder_resolution``, ``encoder_noise``, ``drive_lag``, ``drive_slew_rate``,
@@ -34,9 +34,9 @@ kernel (its delay, lag, slew rate and ``force_limit``).  The digital channels
 are added to ``telemetry``.
 
 Not (yet) on the hoisting crane, each refused with a one-line error naming it: the
-rail guard, Python controllers (the
-baselines ``shaper``, ``mpc``, ``planner`` and ``cbf:``), the parallel batch kernel
-(``Scenario.packed``), and an open-loop hoist force in continuous mode.
+rail guard, Python controllers (the baselines ``mpc``, ``nmpc``, ``planner`` and
+``cbf:``), ``Scenario.packed`` (the fixed rope's packing: the gym/stepping API), and an
+open-loop hoist force in continuous mode.
 """
 
 from __future__ import annotations
@@ -184,7 +184,7 @@ def pack_hoist_sample(scn, controller) -> HoistPacked:
     return HoistPacked(pr=pr, ph=ph, hc=hc, hp=hp, s0=s0, substeps=int(substeps),
                        digital=bool(digital),
                        dgh=pack_hoist_digital(hoist, pr.T) if digital else np.zeros(1),
-                       slot=_rope_slot(controller), acc0=acc)
+                       slot=_rope_slot(controller, hoist), acc0=acc)
 
 
 def simulate_hoist(scn, controller, record: bool = True):
@@ -379,7 +379,7 @@ def _continuous(scn, controller, pr, ph, hc, s0, acc, units, record):
     settings = scn.simulation
     mod = _hoist_loops(pr.law)
     p, cp = pr.p, pr.cp.copy()  # the law's own copy: a measured rope length goes in it
-    slot = _rope_slot(controller)
+    slot = _rope_slot(controller, scn.hoist)
     c = hoist_constants(p, ph)
     nz = len(controller.initial_internal())
     T = pr.T
@@ -489,8 +489,19 @@ def _continuous(scn, controller, pr, ph, hc, s0, acc, units, record):
               "instants": len(rows_t), "telemetry_units": units, "hoist": ph})
 
 
-def _rope_slot(controller) -> int:
+def _rope_slot(controller, hoist: HoistParams) -> int:
     """Where ``controller``'s law reads the measured rope length in its packed parameters
-    (its ``measured_rope_slot``), or -1: the law uses its nominal model's."""
+    (its ``measured_rope_slot``), or -1: the law uses its nominal model's.
+
+    A locked hoist is the fixed-rope crane (the brake holds the rope; nothing measures a
+    moving length), so there the law keeps its nominal model's l and the run equals the
+    fixed-rope run bit for bit (``tests/test_hoist_run.py``).  A law that reads l may
+    check the hoist's length range (``validate_rope_range(min_length, max_length)``,
+    e.g. the SMC law divides by ``l - alpha_21 cos(theta)``)."""
     slot = getattr(controller, "measured_rope_slot", None)
-    return -1 if slot is None else int(slot)
+    if slot is None or hoist.locked:
+        return -1
+    check = getattr(controller, "validate_rope_range", None)
+    if check is not None:
+        check(hoist.min_length, hoist.max_length)
+    return int(slot)

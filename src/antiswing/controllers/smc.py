@@ -116,6 +116,9 @@ class SMCController(BuiltinController):
     gains_model = SMCGains
     telemetry_names = ("sliding_variable",)
     telemetry_units = ("m/s",)
+    #: On a hoisting crane the loop writes the measured rope length into the law's l
+    #: every period (the law uses l; its gains are unchanged).
+    measured_rope_slot = S_l
 
     def __init__(self, lambda_11: float = 0.9, lambda_21: float = -2.0,
                  alpha_21: float = 0.2, k_s: float = 1.1, beta: float = 5.0,
@@ -133,6 +136,16 @@ class SMCController(BuiltinController):
                 f"controller.smc.alpha_21 = {self.gains.alpha_21!r}: must satisfy "
                 f"|alpha_21| < model.rope_length = {self.model.rope_length:g} "
                 "(the law divides by l - alpha_21 cos(theta))")
+
+    def validate_rope_range(self, min_length: float, max_length: float) -> None:
+        """On a hoisting crane the law reads the measured l in ``[min_length, max_length]``
+        [m]: ``|alpha_21| < min_length`` keeps ``l - alpha_21 cos(theta)`` away from zero."""
+        if not abs(self.gains.alpha_21) < min_length:
+            raise InputError(
+                f"controller.smc.alpha_21 = {self.gains.alpha_21!r}: must satisfy "
+                f"|alpha_21| < hoist.min_length = {min_length:g} on the hoisting crane (the "
+                "law reads the measured rope and divides by l - alpha_21 cos(theta)); raise "
+                "hoist.min_length or lower |alpha_21|")
 
     @property
     def supports_continuous(self) -> bool:
