@@ -24,6 +24,7 @@ max_swing_deg``; a solver that cannot continue gives ``solver_failed``.
 from __future__ import annotations
 
 import math
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -559,6 +560,43 @@ def pack_run(controller: Controller, plant: PlantParams, friction: FrictionParam
         **release_of(controller))
 
 
+def stack_kicks(runs: list[PackedRun]) -> tuple[np.ndarray, np.ndarray]:
+    """The runs' kick periods and rates as two rows-per-run arrays for a batch kernel,
+    padded with a period after the last (never reached) and a zero rate."""
+    n_k = max(r.kick_period.shape[0] for r in runs)
+    KP = np.full((len(runs), n_k), runs[0].n_periods + 1, dtype=np.int64)
+    KR = np.zeros((len(runs), n_k))
+    for j, r in enumerate(runs):
+        nk = r.kick_period.shape[0]
+        KP[j, :nk] = r.kick_period
+        KR[j, :nk] = r.kick_rate
+    return KP, KR
+
+
+def batch_groups(runs) -> tuple[np.ndarray, np.ndarray, list[list[int]]]:
+    """Zeroed ``(ACC, STATUS)`` for ``runs`` and the indices of the runs that can share one
+    batch call (the same ``group_key``), in order of first appearance."""
+    ACC = np.zeros((len(runs), N_METRICS))
+    STATUS = np.zeros((len(runs), 3), dtype=np.int64)
+    groups: dict[tuple, list[int]] = {}
+    for i, r in enumerate(runs):
+        groups.setdefault(r.group_key, []).append(i)
+    return ACC, STATUS, list(groups.values())
+
+
+@contextmanager
+def batch_threads(n: int):
+    """Run a batch kernel of ``n`` samples on at most ``n`` threads: an idle OpenMP
+    thread spinning against a busy core made a one-sample batch 10x slower than the bare
+    kernel."""
+    threads = numba.get_num_threads()
+    numba.set_num_threads(max(1, min(threads, n)))
+    try:
+        yield
+    finally:
+        numba.set_num_threads(threads)
+
+
 def run_packed(runs: list[PackedRun]) -> tuple[np.ndarray, np.ndarray]:
     """Run many packed runs (metrics only), in parallel over samples.
 
@@ -569,13 +607,8 @@ def run_packed(runs: list[PackedRun]) -> tuple[np.ndarray, np.ndarray]:
     status : ndarray of int64, shape (n, 3)
         ``(status, reason, rows)`` per run.
     """
-    n = len(runs)
-    ACC = np.zeros((n, N_METRICS))
-    STATUS = np.zeros((n, 3), dtype=np.int64)
-    groups: dict[tuple, list[int]] = {}
-    for i, r in enumerate(runs):
-        groups.setdefault(r.group_key, []).append(i)
-    for idx in groups.values():
+    ACC, STATUS, groups = batch_groups(runs)
+    for idx in groups:
         r0 = runs[idx[0]]
         P = np.stack([runs[i].p for i in idx])
         CP = np.stack([runs[i].cp for i in idx])
@@ -585,27 +618,15 @@ def run_packed(runs: list[PackedRun]) -> tuple[np.ndarray, np.ndarray]:
         DG = np.stack([runs[i].dg for i in idx])
         RNG = np.stack([runs[i].rng for i in idx])  # copies: the kernel advances them
         GP = np.stack([runs[i].gp for i in idx])
-        n_k = max(runs[i].kick_period.shape[0] for i in idx)
-        KP = np.full((len(idx), n_k), r0.n_periods + 1, dtype=np.int64)  # never reached
-        KR = np.zeros((len(idx), n_k))
-        for j, i in enumerate(idx):
-            nk = runs[i].kick_period.shape[0]
-            KP[j, :nk] = runs[i].kick_period
-            KR[j, :nk] = runs[i].kick_rate
+        KP, KR = stack_kicks([runs[i] for i in idx])
         acc = np.zeros((len(idx), N_METRICS))
         for j, i in enumerate(idx):
             metrics_init(acc[j], runs[i].chi, runs[i].x_f, runs[i].p[P_l], runs[i].release,
                          runs[i].quiet, runs[i].sway_band)
         st = np.zeros((len(idx), 3), dtype=np.int64)
-        # never more threads than samples: an idle OpenMP thread spinning against a busy
-        # core made a one-sample batch 10x slower than the bare kernel
-        threads = numba.get_num_threads()
-        numba.set_num_threads(max(1, min(threads, len(idx))))
-        try:
+        with batch_threads(len(idx)):
             r0.law.loops().run_sampled_batch(P, CP, Z, S0, r0.T, r0.substeps, r0.n_periods, stop,
                               r0.max_swing, KP, KR, DG, RNG, GP, acc, st)
-        finally:
-            numba.set_num_threads(threads)
         ACC[idx] = acc
         STATUS[idx] = st
     return ACC, STATUS

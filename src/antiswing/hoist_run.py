@@ -288,39 +288,21 @@ def simulate_hoist(scn, controller, record: bool = True):
 def run_hoist_packed(runs: list[HoistPacked]) -> tuple[np.ndarray, np.ndarray]:
     """Run many packed hoisting runs (metrics only), in parallel over samples: the
     hoisting crane's batch path (:func:`antiswing.hoist_loop.run_hoist_batch`, prange over
-    the single-run kernels), as :func:`antiswing.engine.run_packed` is the fixed rope's.
-
-    Returns
-    -------
-    acc : ndarray, shape (n, N_METRICS)
-        Accumulators, row i for ``runs[i]`` (bit-identical to a single run of it).
-    status : ndarray of int64, shape (n, 3)
-        ``(status, reason, rows)`` per run.
+    the single-run kernels), as :func:`antiswing.engine.run_packed` is the fixed rope's,
+    and returning the same ``(acc, status)`` arrays, row i for ``runs[i]`` (bit-identical
+    to a single run of it).
     """
-    import numba
+    from .engine import batch_groups, batch_threads, stack_kicks
 
-    n = len(runs)
-    ACC = np.zeros((n, N_METRICS))
-    STATUS = np.zeros((n, 3), dtype=np.int64)
-    groups: dict[tuple, list[int]] = {}
-    for i, r in enumerate(runs):
-        groups.setdefault(r.group_key, []).append(i)
-    for idx in groups.values():
+    ACC, STATUS, groups = batch_groups(runs)
+    for idx in groups:
         r0 = runs[idx[0]].pr
         rs = [runs[i] for i in idx]
         prs = [r.pr for r in rs]
-        n_k = max(q.kick_period.shape[0] for q in prs)
-        KP = np.full((len(idx), n_k), r0.n_periods + 1, dtype=np.int64)  # never reached
-        KR = np.zeros((len(idx), n_k))
-        for j, q in enumerate(prs):
-            nk = q.kick_period.shape[0]
-            KP[j, :nk] = q.kick_period
-            KR[j, :nk] = q.kick_rate
+        KP, KR = stack_kicks(prs)
         acc = np.stack([r.acc0 for r in rs])
         st = np.zeros((len(idx), 3), dtype=np.int64)
-        threads = numba.get_num_threads()
-        numba.set_num_threads(max(1, min(threads, len(idx))))
-        try:
+        with batch_threads(len(idx)):
             _hoist_loops(r0.law).run_hoist_batch(
                 np.stack([q.p for q in prs]), np.stack([r.ph for r in rs]),
                 np.stack([r.hc for r in rs]), np.stack([r.hp for r in rs]),
@@ -331,8 +313,6 @@ def run_hoist_packed(runs: list[HoistPacked]) -> tuple[np.ndarray, np.ndarray]:
                 runs[idx[0]].digital, np.stack([q.dg for q in prs]),
                 np.stack([r.dgh for r in rs]), np.stack([q.rng for q in prs]),
                 acc, runs[idx[0]].slot, st)
-        finally:
-            numba.set_num_threads(threads)
         ACC[idx] = acc
         STATUS[idx] = st
     return ACC, STATUS
