@@ -23,6 +23,15 @@ them left the rail, and runs ended by a non-finite command.
 
 Run: ``nohup python bench/bench_guard_attack.py --json attack.json > attack.log &``
 (about 200,000 runs with the defaults; ~15-30 min on 2 shared cores).
+
+``--hoist``: the same families on the hoisting crane (bundled ``transport-lower``, the
+digital loop of :func:`antiswing.hoist_loop.run_hoist_digital`, one run at a time): each
+attack has ``N_HOIST_GENES`` more genes for a hoist move
+(:func:`antiswing.controllers.attack.hoist_attack_overrides`: lowering from the short end
+or lifting from the long end of the rope's travel, top speeds 0.1-1 m/s, accelerations
+0.5-1.8 m/s^2, timed anywhere in the run), and the moving rope's flags (1024: the rope
+left ``guard.rope_length``, 2048: its acceleration left ``guard.hoist_acceleration``)
+count as left bounds.
 """
 
 from __future__ import annotations
@@ -38,16 +47,41 @@ import time
 import numpy as np
 
 import antiswing as asw
-from antiswing.controllers.attack import FAMILIES, N_GENES, pack_attack
+from antiswing.controllers.attack import (
+    FAMILIES,
+    N_GENES,
+    N_HOIST_GENES,
+    pack_attack,
+    run_hoist_attack,
+)
 from antiswing.engine import run_packed
 from antiswing.metrics import M_CHI, M_G_FLAGS, M_MAX_ABS_X, M_VIOLATED
+from antiswing.status import STATUS_NAMES
 
-#: flags of a left bound (and the two-sided hypothesis, 512); 64 and 128 are failures
-BOUND_FLAGS = 1 | 2 | 4 | 8 | 16 | 32 | 256 | 512
+#: flags of a left bound (and the two-sided hypothesis, 512; the moving rope's 1024 and
+#: 2048 on the hoisting crane); 64 and 128 are failures
+BOUND_FLAGS = 1 | 2 | 4 | 8 | 16 | 32 | 256 | 512 | 1024 | 2048
+
+
+def evaluate_hoist(base, family, genes, t_final):
+    """The hoisting crane's attacks ``genes`` (rows of N_GENES + N_HOIST_GENES), one run at
+    a time; the same per-run arrays as :func:`evaluate`."""
+    out = {"margin": [], "flags": [], "violated": [], "status": [], "reason": []}
+    for g in genes:
+        r = run_hoist_attack(base, family, g[:N_GENES], g[N_GENES:], t_final)
+        acc = r.info["accumulator"]
+        out["margin"].append(acc[M_CHI] - acc[M_MAX_ABS_X])
+        out["flags"].append(int(acc[M_G_FLAGS]))
+        out["violated"].append(acc[M_VIOLATED] != 0.0)
+        out["status"].append(STATUS_NAMES.index(r.status))
+        out["reason"].append(r.info["reason"])
+    return {k: np.array(v) for k, v in out.items()}
 
 
 def evaluate(base, family, genes, t_final, chunk=4000):
     """Run the attacks ``genes`` (rows); returns a dict of per-run arrays."""
+    if base.has_hoist:
+        return evaluate_hoist(base, family, genes, t_final)
     out = {"margin": [], "flags": [], "violated": [], "status": [], "reason": []}
     for i in range(0, len(genes), chunk):
         runs = [pack_attack(base, family, g, t_final) for g in genes[i:i + chunk]]
@@ -73,13 +107,15 @@ def summarize_family(res):
         "conflict512": int(((res["flags"] & 512) != 0).sum()),
         "conflict512_left_rail": int((((res["flags"] & 512) != 0) & res["violated"]).sum()),
         "start_flag256": int(((res["flags"] & 256) != 0).sum()),
+        "rope_flag1024": int(((res["flags"] & 1024) != 0).sum()),
+        "rope_flag2048": int(((res["flags"] & 2048) != 0).sum()),
         "violations_all": int(res["violated"].sum()),
         "nonfinite_command_stops": int((res["reason"] == 4).sum()),
     }
 
 
 def attack_family(base, family, rng, n0, rounds, keep, children, t_final, log):
-    genes = rng.random((n0, N_GENES))
+    genes = rng.random((n0, N_GENES + (N_HOIST_GENES if base.has_hoist else 0)))
     res = evaluate(base, family, genes, t_final)
     all_genes, all_res = [genes], [res]
     sigma = 0.15
@@ -122,9 +158,11 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=20261215)
     ap.add_argument("--families", default=",".join(FAMILIES))
     ap.add_argument("--json", default=None)
+    ap.add_argument("--hoist", action="store_true",
+                    help="attack the hoisting crane (transport-lower) instead")
     a = ap.parse_args(argv)
     rng = np.random.default_rng(a.seed)
-    base = asw.load_scenario("exp1")
+    base = asw.load_scenario("transport-lower" if a.hoist else "exp1")
     t0 = time.time()
 
     def log(msg):
@@ -139,15 +177,17 @@ def main(argv=None):
     print()
     print("| family | runs | inside the stated bounds | worst margin inside [mm] | left the "
           "rail inside | flag 64 inside | flag 128 inside | limit conflict (512): runs / left "
-          "the rail | start flagged (256) | stopped on a non-finite command |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+          "the rail | start flagged (256) | rope flagged (1024 / 2048) | stopped on a "
+          "non-finite command |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for fam, s in out.items():
         wm = s["worst_margin_inside_m"]
         print(f"| {fam} | {s['runs']} | {s['inside']} | "
               f"{'-' if wm is None else f'{wm * 1e3:.4g}'} | {s['violations_inside']} | "
               f"{s['flag64_inside']} | {s['flag128_inside']} | {s['conflict512']} / "
               f"{s['conflict512_left_rail']} | "
-              f"{s['start_flag256']} | {s['nonfinite_command_stops']} |")
+              f"{s['start_flag256']} | {s['rope_flag1024']} / {s['rope_flag2048']} | "
+              f"{s['nonfinite_command_stops']} |")
     print(f"\ntotal runs: {total}, wall {time.time() - t0:.0f} s")
     if a.json:
         try:

@@ -153,7 +153,6 @@ def test_rope_leaving_its_range_ends_the_run():
 def test_hoist_refusals_are_one_line():
     """What the hoisting crane does not run yet is refused with one line naming it."""
     cases = [
-        ({"guard.enabled": True, "drive.force_limit": 20.0}, "[guard] is not available"),
         ({"hoist.initial_length": 0.1}, "hoist.initial_length = 0.1: must be within"),
         ({"hoist.foo": 1}, "unknown key 'hoist.foo'"),
     ]

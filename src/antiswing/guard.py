@@ -79,7 +79,11 @@ GP_BETA = 26  # braking fraction beta credited under lag/slew [-]
 GP_FAILSAFE_KX = 27  # position gain of the fail-safe (towards the middle) [N/m]
 GP_OBS = 28  # 1.0: use the model-based velocity bound (_velocity_bound) [-]
 GP_OBS_N = 29  # longest observer window [samples]
-N_GUARD = 32
+GP_HOIST = 30  # 1.0: the hoisting crane (the rope's checks of guard_check_rope are on)
+GP_AH = 31  # bound on the rope's acceleration |lddot| [m/s^2] (hoisting crane)
+GP_L_LO = 32  # the rope's range [m] (guard.rope_length; hoisting crane)
+GP_L_HI = 33
+N_GUARD = 36
 #: Bisection steps for the closest safe force (F_b 2^-26: micro-newtons).
 BISECTIONS = 26
 #: Scale of the measurement-error bounds when a command is accepted (see guard_margin).
@@ -108,6 +112,11 @@ OBS_MAX = 40
 #: Flag bits raised by the guard and the simulator's checks (antiswing.metrics has the text).
 FLAG_START = 256
 FLAG_CONFLICT = 512
+FLAG_ROPE_RANGE = 1024  # the moving rope left guard.rope_length
+FLAG_ROPE_ACCEL = 2048  # |lddot| exceeded guard.hoist_acceleration
+#: The rope's acceleration bound [m/s^2] on the hoisting crane when
+#: ``guard.hoist_acceleration`` is not given: twice the default hoist reference's.
+DEFAULT_HOIST_ACCELERATION = 2.0
 
 
 class GuardParams(Frozen):
@@ -136,6 +145,9 @@ class GuardParams(Frozen):
     observer: bool = Field(
         True, description="bound the velocity from the encoder positions and the forces "
         "the guard applied (a model-based observer, docs/GUARD.md); false: only e_v")
+    hoist_acceleration: float | None = Field(
+        None, ge=0, le=100, description="bound on the rope's acceleration |lddot| [m/s^2] "
+        "on the hoisting crane (docs/GUARD.md, 'A moving rope'); unset: 2 m/s^2")
 
     @model_validator(mode="after")
     def _ranges(self) -> GuardParams:
@@ -264,11 +276,17 @@ def guard_label(scenario) -> str | None:
 
 
 def pack_guard(guard: GuardParams, plant, drive, sensors, timing, rail,
-               control_period: float) -> np.ndarray | None:
+               control_period: float, hoist=None) -> np.ndarray | None:
     """Packed guard parameters for the compiled loop, or None when the guard is off.
 
     ``plant`` is the true plant: it is only used to flag, before the run, whether it
-    lies inside the guard's ranges (the guard itself never sees it).
+    lies inside the guard's ranges (the guard itself never sees it).  ``hoist`` (a
+    :class:`antiswing.hoist.HoistParams` with ``present``) is the hoisting crane: the
+    rope then moves within ``guard.rope_length`` with ``|lddot| <= a_h``
+    (``guard.hoist_acceleration``; 0 for a locked hoist, whose rope cannot accelerate),
+    the swing force bound gains ``m_hi sin(theta_b) a_h`` (docs/GUARD.md, "A moving
+    rope") and the loop checks the rope (:func:`guard_check_rope`).  Without it the
+    numbers are exactly the fixed rope's.
     """
     from .errors import InputError
 
@@ -288,6 +306,14 @@ def pack_guard(guard: GuardParams, plant, drive, sensors, timing, rail,
     # worst-case force the swing exerts on the trolley, from (28)
     d_max = (guard.pivot_damping_max / l_lo * w_b + m_hi * l_hi * w_b * w_b * math.sin(th_b)
              + m_hi * g_hi * sc)
+    a_h = 0.0
+    hoisting = hoist is not None and hoist.present
+    if hoisting and not hoist.locked:
+        # a moving rope: (M + m s^2) xddot = F - F_r + D - m s lddot (docs/GUARD.md, "A
+        # moving rope"; the Coriolis terms of (H1) and (H3) cancel), |m s lddot| <= this
+        a_h = (DEFAULT_HOIST_ACCELERATION if guard.hoist_acceleration is None
+               else guard.hoist_acceleration)
+        d_max += m_hi * math.sin(th_b) * a_h
     a1 = (f_b + d_max) / M_lo
     beta = guard.braking_fraction
     a2 = (beta * f_b - d_max) / (M_hi + m_hi * math.sin(th_b) ** 2)
@@ -359,6 +385,11 @@ def pack_guard(guard: GuardParams, plant, drive, sensors, timing, rail,
     # commands of its window in the kept history
     gp[GP_OBS] = 1.0 if (guard.observer and l_drive == 0.0 and gp[GP_HIST] >= 0.0) else 0.0
     gp[GP_OBS_N] = float(observer_window(gp))
+    if hoisting:
+        gp[GP_HOIST] = 1.0
+        gp[GP_AH] = a_h
+        gp[GP_L_LO] = l_lo
+        gp[GP_L_HI] = l_hi
     return gp
 
 
@@ -949,6 +980,20 @@ def guard_check_swing(theta, thetadot, gp, acc):
         if abs(thetadot) > gp[GP_W_B]:
             flags |= 8
         acc[M_G_FLAGS] = float(flags)
+
+
+@kernel
+def guard_check_rope(l, lddot, gp, acc):
+    """Simulator-side check of the moving rope (hoisting crane), at every integration
+    node: the rope length within ``guard.rope_length`` (flag 1024) and its acceleration
+    within ``guard.hoist_acceleration`` (flag 2048; a relative 1e-9 and 1e-12 m/s^2 of
+    rounding allowed), the bounds the guard's argument assumes for it."""
+    flags = int(acc[M_G_FLAGS])
+    if l < gp[GP_L_LO] or l > gp[GP_L_HI]:
+        flags |= FLAG_ROPE_RANGE
+    if abs(lddot) > gp[GP_AH] * (1.0 + 1e-9) + 1e-12:
+        flags |= FLAG_ROPE_ACCEL
+    acc[M_G_FLAGS] = float(flags)
 
 
 @kernel

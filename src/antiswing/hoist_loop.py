@@ -58,6 +58,7 @@ from antiswing.dynamics import plant_constants, rk4_step_c
 from antiswing.guard import (
     GP_ON,
     N_GUARD_WORK,
+    guard_check_rope,
     guard_check_start,
     guard_check_swing,
     guard_check_truth,
@@ -640,6 +641,10 @@ def run_hoist_digital(p, ph, hc, hp, cp, z, s0, T, substeps, n_periods, stop, ma
                     # new inputs change the tension at once: check it before integrating
                     slack = not tension_now(have_grad, t_r, g_f, g_l, f_prev, fl_prev, x, xd,
                                             th, thd, l, ld, f_app, fl_app, c) > 0.0
+                    if gp is not None:
+                        if gp[GP_ON] != 0.0:  # the rope's acceleration under them
+                            guard_check_rope(l, hoist_accelerations_c(
+                                x, xd, th, thd, l, ld, f_app, fl_app, c)[2], gp, acc)
             acc[M_ROPE] = l  # the payload metrics use the rope's current length
             metrics_update(acc, t, x, xd, th, f_app)
             if row_pending:
@@ -670,6 +675,9 @@ def run_hoist_digital(p, ph, hc, hp, cp, z, s0, T, substeps, n_periods, stop, ma
             if gp is not None:
                 if gp[GP_ON] != 0.0:
                     guard_check_swing(th, thd, gp, acc)
+                    if not locked:
+                        guard_check_rope(l, hoist_accelerations_c(
+                            x, xd, th, thd, l, ld, f_app, fl_app, c)[2], gp, acc)
             t = t_next
             if next_on_grid:
                 j += 1

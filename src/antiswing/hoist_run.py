@@ -33,8 +33,13 @@ kernel (its delay, lag, slew rate and ``force_limit``).  The digital channels
 (:data:`antiswing.digital.DIGITAL_CHANNELS`, ``rope_length_measured``, ``hoist_command``)
 are added to ``telemetry``.
 
-Not (yet) on the hoisting crane, each refused with a one-line error naming it: the
-rail guard, Python controllers (the
+The rail guard (``[guard]``) runs in the digital loop as on the fixed rope, its argument
+extended to the moving rope (docs/GUARD.md, "A moving rope": the rope within
+``guard.rope_length``, its acceleration within ``guard.hoist_acceleration``, both checked
+at every integration node, flags 1024 and 2048).
+
+Not (yet) on the hoisting crane, each refused with a one-line error naming it: Python
+controllers (the
 baselines ``shaper``, ``mpc``, ``planner`` and ``cbf:``), the parallel batch kernel
 (``Scenario.packed``), and an open-loop hoist force in continuous mode.
 """
@@ -65,9 +70,6 @@ def check_hoist_scenario(scn) -> None:
     if scn.simulation.mode == "continuous" and hoist.digital:
         raise ValueError("simulation.mode = 'continuous': the hoist encoder and drive keys "
                          "(hoist.encoder_*, hoist.drive_*) exist only in sampled mode")
-    if scn.guard.enabled:
-        raise ValueError("hoist.present = true: [guard] is not available on the hoisting "
-                         "plant yet (remove it)")
     l0, _ = hoist.lengths(scn.plant.rope_length)
     if not hoist.min_length <= l0 <= hoist.max_length:
         raise ValueError(f"hoist.initial_length (default plant.rope_length) = {l0:g}: must "
@@ -212,7 +214,8 @@ def simulate_hoist(scn, controller, record: bool = True):
         status, reason, done = mod.run_hoist_digital(
             pr.p, ph, hc, hp, pr.cp.copy(), z, s0, T, substeps, n, pr.stop, pr.max_swing,
             pr.kick_period, pr.kick_rate, pr.dg, pack_hoist_digital(hoist, T), pr.rng.copy(),
-            None, record, t_out, s_out, f_out, h_out, tel if record else None, dig, acc, slot)
+            _hoist_guard(scn, plant), record, t_out, s_out, f_out, h_out,
+            tel if record else None, dig, acc, slot)
         channels = (*DIGITAL_CHANNELS, *HOIST_DIGITAL_CHANNELS)
         units.update({nm: _EXTRA_UNITS[nm] for nm in DIGITAL_CHANNELS})
         units.update(zip(HOIST_DIGITAL_CHANNELS, HOIST_DIGITAL_UNITS, strict=True))
@@ -245,6 +248,16 @@ def simulate_hoist(scn, controller, record: bool = True):
         info={"internal_final": z[: len(controller.initial_internal())], "accumulator": acc,
               "periods": int(n), "reason": int(reason), "instants": int(done),
               "telemetry_units": units, "hoist": ph, "substeps": int(substeps)})
+
+
+def _hoist_guard(scn, plant):
+    """The packed rail guard of the hoisting crane (None when it is off): the moving rope
+    within ``guard.rope_length`` and ``guard.hoist_acceleration``
+    (:func:`antiswing.guard.pack_guard` with the hoist; ``plant`` has l(0))."""
+    from .guard import pack_guard
+
+    return pack_guard(scn.guard, plant, scn.drive, scn.sensors, scn.timing, scn.rail,
+                      scn.simulation.control_period, hoist=scn.hoist)
 
 
 def _hoist_loops(law: type):

@@ -199,13 +199,15 @@ GUARD_FLAG_TEXT = (
     (256, "start not recoverable under the stated bounds (or outside the rail)"),
     (512, "limits conflict: each limit could be protected but no command protects both "
           "(the rail is too short for the stated bounds and force limit)"),
+    (1024, "rope length left guard.rope_length (hoisting crane)"),
+    (2048, "rope acceleration exceeded guard.hoist_acceleration (hoisting crane)"),
 )
 #: Flags that mean the run left the guard's assumptions.  64 and 128 are not among them:
 #: they are the guard's own failures (its argument proves neither can happen while the
 #: stated bounds hold), and a run with only those flags counts against the guard.  512 is
 #: the two-sided hypothesis of the argument (one command safe for both limits exists at
 #: every sample), checked at run time (docs/GUARD.md, "What it cannot promise").
-GUARD_ASSUMPTION_FLAGS = 1 | 2 | 4 | 8 | 16 | 32 | 256 | 512
+GUARD_ASSUMPTION_FLAGS = 1 | 2 | 4 | 8 | 16 | 32 | 256 | 512 | 1024 | 2048
 
 
 def _opt(v: float):

@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 
 from .._jit import kernel
-from .base import LawModule
+from .base import Controller, LawModule
 
 A_MODE = 0
 A_AMP = 1
@@ -233,3 +233,120 @@ def pack_attack(base, family: str, genes, t_final: float = 2.0):
     for name, value in cpv.items():
         cp[globals()["A_" + name.upper()]] = value
     return dataclasses.replace(pr, law=AttackLaw, cp=cp, z0=np.zeros(2))
+
+
+class AttackController(Controller):
+    """The adversarial laws as a controller object, for the runs that take one (the
+    hoisting crane, :func:`antiswing.hoist_run.simulate_hoist`); ``cp`` holds the packed
+    ``A_*`` values (the same kernel as :class:`AttackLaw`)."""
+
+    name = "attack"
+    law_kernel = staticmethod(attack_law)
+
+    def __init__(self, cp) -> None:
+        import numpy as np
+
+        super().__init__()
+        self.packed = np.asarray(cp, dtype=float)
+
+    def initial_internal(self):
+        import numpy as np
+
+        return np.zeros(2)
+
+
+#: Number of genes of the hoist's part of an attack (:func:`hoist_attack_overrides`).
+N_HOIST_GENES = 6
+HOIST_SPEEDS = (0.1, 0.25, 0.5, 1.0)  # [m/s]
+#: The rope's travel in the hoisting attacks [m] (the guard's default rope_length) ...
+HOIST_RANGE = (0.4, 1.5)
+#: ... the range they declare to the guard (``guard.rope_length``: the travel and 2 cm for
+#: the hoist loop's own excursions) and the declared acceleration bound [m/s^2]: twice the
+#: largest move's (the trolley's force reaches the rope's acceleration through (H5)).
+HOIST_DECLARED_RANGE = (0.38, 1.52)
+HOIST_DECLARED_ACCELERATION = 4.0
+
+
+def hoist_attack_overrides(family: str, genes, hoist_genes, t_final: float = 2.0):
+    """Overrides (for the bundled ``transport-lower``) and the law's packed values of one
+    attack on the hoisting crane: :func:`attack_overrides` for the trolley, plus a hoist
+    move chosen by ``hoist_genes`` (``N_HOIST_GENES`` values in [0, 1]).
+
+    The rope starts at an end of its travel :data:`HOIST_RANGE` (lowering from 0.4 m or
+    lifting from 1.5 m) or inside it, and moves once, by a trapezoidal speed demand
+    (``[[operator]] hoist_velocity``, which the hoist position loop follows) at a top
+    speed of :data:`HOIST_SPEEDS`, with an acceleration of 0.5-1.8 m/s^2, starting at any
+    time of the run (so the search can time it against the rail), over 20-97 % of the way
+    to the far end.  The guard is told :data:`HOIST_DECLARED_RANGE` and
+    :data:`HOIST_DECLARED_ACCELERATION`; the force limit is drawn as in
+    :func:`attack_overrides` but from the lowest the guard accepts with the moving rope's
+    term.  The hoist's gains are scaled down at low control rates so that its own sampled
+    loop stays stable; its force limit is four times the payload's weight.
+    """
+    import math as _m
+
+    over, cp = attack_overrides(family, genes, t_final)
+    h = [min(max(float(v), 0.0), 1.0) for v in hoist_genes]
+    l_lo, l_hi = HOIST_RANGE
+    d_lo, d_hi = HOIST_DECLARED_RANGE
+    a_h = HOIST_DECLARED_ACCELERATION
+    T = over["simulation.control_period"]
+    m = over["plant.payload_mass"]
+    # the force limit from the lowest the guard accepts with the moving rope (pack_guard)
+    g = [min(max(float(v), 0.0), 1.0) for v in genes]
+    th_b = _m.radians(over["guard.swing_bound_deg"])
+    w_b = _m.radians(over["guard.swing_rate_bound_deg_s"])
+    d_max = (0.05 / d_lo * w_b + 3.0 * d_hi * w_b * w_b * _m.sin(th_b)
+             + 3.0 * 9.81 * _m.sin(th_b) * _m.cos(th_b) + 3.0 * _m.sin(th_b) * a_h)
+    over["drive.force_limit"] = d_max / 0.8 * (1.02 + 4.98 * g[7] ** 2)
+    if h[0] < 1.0 / 3.0:
+        l0, down = l_lo, True
+    elif h[0] < 2.0 / 3.0:
+        l0, down = l_hi, False
+    else:
+        l0 = l_lo + (l_hi - l_lo) * (3.0 * h[0] - 2.0)
+        down = h[5] >= 0.5
+    v = _pick(h[1], HOIST_SPEEDS)
+    a = 0.5 + 1.3 * h[2]
+    t_s = 0.9 * t_final * h[3]
+    dist = 0.97 * ((l_hi - l0) if down else (l0 - l_lo)) * (0.2 + 0.8 * h[4])
+    m_tot = m + 2.0
+    k_d = min(80.0, 0.4 * m_tot / T)
+    over.update({
+        "plant.rope_length": l0, "model.payload_mass": m,
+        "hoist.present": True, "hoist.initial_length": l0, "hoist.target_length": l0,
+        "hoist.min_length": 0.3, "hoist.max_length": 1.6, "hoist.equivalent_mass": 2.0,
+        "hoist.force_limit": 4.0 * m * 9.81, "hoist.velocity_gain": k_d,
+        "hoist.position_gain": min(400.0, k_d * k_d / m_tot),
+        "guard.rope_length": [d_lo, d_hi], "guard.hoist_acceleration": a_h,
+    })
+    if dist > 1e-3:
+        t_a = v / a
+        if a * t_a * t_a >= dist:
+            t_a = _m.sqrt(dist / a)
+            v = a * t_a
+            t_c = 0.0
+        else:
+            t_c = (dist - a * t_a * t_a) / v
+        sv = v if down else -v
+        times = [t_s, t_s + t_a, t_s + t_a + t_c, t_s + 2.0 * t_a + t_c]
+        vels = [0.0, sv, sv, 0.0]
+        if t_c == 0.0:
+            del times[2], vels[2]
+        over["operator"] = [{"time": t, "trolley_velocity": 0.0, "hoist_velocity": w}
+                            for t, w in zip(times, vels, strict=True)]
+    return over, cp
+
+
+def run_hoist_attack(base, family: str, genes, hoist_genes, t_final: float = 2.0):
+    """One guarded attack on the hoisting crane (``base``: ``transport-lower``), metrics
+    only; returns its :class:`antiswing.engine.SimulationResult`."""
+    import numpy as np
+
+    from .base import BuiltinController
+
+    over, cpv = hoist_attack_overrides(family, genes, hoist_genes, t_final)
+    cp = np.zeros(BuiltinController.N_CP)
+    for name, value in cpv.items():
+        cp[globals()["A_" + name.upper()]] = value
+    return base.with_overrides(over).simulate(controller=AttackController(cp), record=False)
