@@ -19,7 +19,9 @@ paper's Experiment 1)::
     [hoist]       present, initial_length, target_length, equivalent_mass, force_limit,
                   viscous, static, smoothing, min_length, max_length, locked, speed,
                   acceleration,
-                  position_gain, velocity_gain (antiswing.hoist; absent: the fixed rope)
+                  position_gain, velocity_gain, encoder_resolution, encoder_noise,
+                  drive_lag, drive_slew_rate, drive_delay (antiswing.hoist; absent: the
+                  fixed rope)
 
 An unknown key names itself; a bad value names the field, the value and the allowed
 range (:class:`antiswing.errors.InputError`, one line).
