@@ -1,6 +1,6 @@
 """The hoisting crane's batch path (antiswing.hoist_run.run_hoist_packed, prange over the
 single-run kernels of antiswing.hoist_loop): every row equals the run alone bit for bit,
-ideal and digital runs, plants that need different RK4 substeps, runs that end early
+ideal, digital and guarded runs, plants that need different RK4 substeps, runs that end early
 (slack rope, rope range) beside runs that do not, and the campaign's rows through it."""
 
 from __future__ import annotations
@@ -14,6 +14,10 @@ from antiswing.scenario import load_scenario
 DIGITAL = {"drive.force_limit": 40.0, "drive.lag": 0.004, "sensors.encoder_resolution": 1e-5,
            "sensors.angle_noise_deg": 0.05, "timing.jitter": 0.0004,
            "hoist.encoder_resolution": 1e-4, "hoist.drive_lag": 0.005}
+
+GUARD = {"guard.enabled": True, "guard.rope_length": [0.38, 1.52],
+         "guard.hoist_acceleration": 4.0, "guard.swing_bound_deg": 25.0,
+         "guard.swing_rate_bound_deg_s": 120.0}
 
 CASES = [
     ("transport-lower", {}),
@@ -30,6 +34,10 @@ CASES = [
     ("transport-lower", {**DIGITAL, "simulation.seed": 1}),
     ("transport-lower", {**DIGITAL, "simulation.seed": 2, "plant.payload_mass": 2.0}),
     ("transport-lift", {**DIGITAL, "simulation.seed": 3}),
+    # the rail guard on the moving rope: one more batch call (guarded digital runs)
+    ("transport-lower", {**DIGITAL, **GUARD, "simulation.seed": 4}),
+    ("transport-lift", {**DIGITAL, **GUARD, "simulation.seed": 5,
+                        "plant.payload_mass": 2.5}),
 ]
 
 
@@ -39,7 +47,8 @@ def test_batch_rows_equal_single_runs_bit_for_bit(kind):
     scens = [load_scenario(name, {**base, **over}) for name, over in CASES]
     runs = [pack_hoist_sample(s, s.make_controller(kind)) for s in scens]
     assert len({r.substeps for r in runs}) > 1  # the plants need different substeps
-    assert len({r.group_key for r in runs}) == 2  # one ideal and one digital batch call
+    # one ideal, one digital and one guarded batch call
+    assert len({r.group_key for r in runs}) == 3
     acc, status = run_hoist_packed(runs)
     ended_early = 0
     for i, s in enumerate(scens):

@@ -59,6 +59,7 @@ from antiswing.dynamics import plant_constants, rk4_step_c
 from antiswing.guard import (
     GP_ON,
     N_GUARD_WORK,
+    guard_check_rope,
     guard_check_start,
     guard_check_swing,
     guard_check_truth,
@@ -641,6 +642,10 @@ def run_hoist_digital(p, ph, hc, hp, cp, z, s0, T, substeps, n_periods, stop, ma
                     # new inputs change the tension at once: check it before integrating
                     slack = not tension_now(have_grad, t_r, g_f, g_l, f_prev, fl_prev, x, xd,
                                             th, thd, l, ld, f_app, fl_app, c) > 0.0
+                    if gp is not None:
+                        if gp[GP_ON] != 0.0:  # the rope's acceleration under them
+                            guard_check_rope(l, hoist_accelerations_c(
+                                x, xd, th, thd, l, ld, f_app, fl_app, c)[2], gp, acc)
             acc[M_ROPE] = l  # the payload metrics use the rope's current length
             metrics_update(acc, t, x, xd, th, f_app)
             if row_pending:
@@ -671,6 +676,9 @@ def run_hoist_digital(p, ph, hc, hp, cp, z, s0, T, substeps, n_periods, stop, ma
             if gp is not None:
                 if gp[GP_ON] != 0.0:
                     guard_check_swing(th, thd, gp, acc)
+                    if not locked:
+                        guard_check_rope(l, hoist_accelerations_c(
+                            x, xd, th, thd, l, ld, f_app, fl_app, c)[2], gp, acc)
             t = t_next
             if next_on_grid:
                 j += 1
@@ -723,13 +731,15 @@ def _hoist_stop_row(r, t, x, xd, th, thd, l, ld, F, f_l, c, cp, z, p, t_out, s_o
 
 @parallel_kernel
 def run_hoist_batch(P, PH, HC, HP, CP, Z, S0, T, SUBSTEPS, n_periods, stop, max_swing,
-                    KICK_PERIOD, KICK_RATE, digital, DG, DGH, RNG, ACC, rope_slot, STATUS):
+                    KICK_PERIOD, KICK_RATE, digital, DG, DGH, RNG, guarded, GP, ACC, rope_slot,
+                    STATUS):
     """Many runs of the hoisting crane (metrics only), in parallel over samples.
 
     Row i of every array is run i, exactly the arguments :func:`run_hoist_sampled` (or,
     with ``digital``, :func:`run_hoist_digital`) takes for a single run; ``SUBSTEPS[i]``
-    its RK4 steps per period (raised per plant to resolve the hoist's stiffest rate).
-    Each run is the single-run kernel, so a row equals that run alone bit for bit.
+    its RK4 steps per period (raised per plant to resolve the hoist's stiffest rate);
+    with ``guarded`` the digital runs have the rail guard ``GP[i]``.  Each run is the
+    single-run kernel, so a row equals that run alone bit for bit.
     ``CP`` and ``Z`` rows are each run's own copies (a law's rope slot is written into
     them).  ``STATUS[i]`` = (status, reason, rows).
     """
@@ -739,7 +749,13 @@ def run_hoist_batch(P, PH, HC, HP, CP, Z, S0, T, SUBSTEPS, n_periods, stop, max_
     dummy_h = np.zeros((1, 4))
     dummy_d = np.zeros((1, N_HOIST_DIGITAL))
     for i in prange(n):
-        if digital:
+        if digital and guarded:
+            st, rs, rows = run_hoist_digital(
+                P[i], PH[i], HC[i], HP[i], CP[i], Z[i], S0[i], T, SUBSTEPS[i], n_periods,
+                stop[i], max_swing, KICK_PERIOD[i], KICK_RATE[i], DG[i], DGH[i], RNG[i],
+                GP[i], False, dummy_t, dummy_s, dummy_t, dummy_h, None, dummy_d, ACC[i],
+                rope_slot)
+        elif digital:
             st, rs, rows = run_hoist_digital(
                 P[i], PH[i], HC[i], HP[i], CP[i], Z[i], S0[i], T, SUBSTEPS[i], n_periods,
                 stop[i], max_swing, KICK_PERIOD[i], KICK_RATE[i], DG[i], DGH[i], RNG[i], None,

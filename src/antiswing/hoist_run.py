@@ -33,10 +33,15 @@ kernel (its delay, lag, slew rate and ``force_limit``).  The digital channels
 (:data:`antiswing.digital.DIGITAL_CHANNELS`, ``rope_length_measured``, ``hoist_command``)
 are added to ``telemetry``.
 
-Not (yet) on the hoisting crane, each refused with a one-line error naming it: the
-rail guard, Python controllers (the baselines ``mpc``, ``nmpc``, ``planner`` and
-``cbf:``), ``Scenario.packed`` (the fixed rope's packing: the gym/stepping API), and an
-open-loop hoist force in continuous mode.
+The rail guard (``[guard]``) runs in the digital loop as on the fixed rope, its argument
+extended to the moving rope (docs/GUARD.md, "A moving rope": the rope within
+``guard.rope_length``, its acceleration within ``guard.hoist_acceleration``, both checked
+at every integration node, flags 1024 and 2048).
+
+Not (yet) on the hoisting crane, each refused with a one-line error naming it: Python
+controllers (the baselines ``mpc``, ``nmpc``, ``planner`` and ``cbf:``),
+``Scenario.packed`` (the fixed rope's packing: the gym/stepping API), and an open-loop
+hoist force in continuous mode.
 """
 
 from __future__ import annotations
@@ -67,9 +72,6 @@ def check_hoist_scenario(scn) -> None:
     if scn.simulation.mode == "continuous" and hoist.digital:
         raise ValueError("simulation.mode = 'continuous': the hoist encoder and drive keys "
                          "(hoist.encoder_*, hoist.drive_*) exist only in sampled mode")
-    if scn.guard.enabled:
-        raise ValueError("hoist.present = true: [guard] is not available on the hoisting "
-                         "plant yet (remove it)")
     l0, _ = hoist.lengths(scn.plant.rope_length)
     if not hoist.min_length <= l0 <= hoist.max_length:
         raise ValueError(f"hoist.initial_length (default plant.rope_length) = {l0:g}: must "
@@ -110,6 +112,7 @@ class HoistPacked:
     substeps: int  # RK4 steps per period (raised to resolve the hoist's stiffest rate)
     digital: bool  # the digital loop (drive, sensors, timing, hoist encoder/drive)
     dgh: np.ndarray  # packed hoist encoder and drive (pack_hoist_digital), or [0]
+    gp: np.ndarray | None  # packed rail guard (moving rope), None when it is off
     slot: int  # the law's measured_rope_slot, or -1
     acc0: np.ndarray  # the accumulator as metrics_init leaves it
 
@@ -117,8 +120,8 @@ class HoistPacked:
     def group_key(self) -> tuple:
         """Runs with the same key can share one batch call."""
         pr = self.pr
-        return ("hoist", pr.law, self.digital, pr.cp.shape[0], pr.z0.shape[0],
-                self.hp.shape[0], pr.T, pr.n_periods, pr.max_swing, self.slot)
+        return ("hoist", pr.law, self.digital, self.gp is not None, pr.cp.shape[0],
+                pr.z0.shape[0], self.hp.shape[0], pr.T, pr.n_periods, pr.max_swing, self.slot)
 
 
 def pack_hoist_sample(scn, controller) -> HoistPacked:
@@ -184,7 +187,7 @@ def pack_hoist_sample(scn, controller) -> HoistPacked:
     return HoistPacked(pr=pr, ph=ph, hc=hc, hp=hp, s0=s0, substeps=int(substeps),
                        digital=bool(digital),
                        dgh=pack_hoist_digital(hoist, pr.T) if digital else np.zeros(1),
-                       slot=_rope_slot(controller, hoist), acc0=acc)
+                       gp=_hoist_guard(scn, plant) if digital else None, slot=_rope_slot(controller, hoist), acc0=acc)
 
 
 def simulate_hoist(scn, controller, record: bool = True):
@@ -249,8 +252,8 @@ def simulate_hoist(scn, controller, record: bool = True):
         dig = np.zeros((rows, N_HOIST_DIGITAL))
         status, reason, done = mod.run_hoist_digital(
             pr.p, ph, hc, hp, pr.cp.copy(), z, s0, T, substeps, n, pr.stop, pr.max_swing,
-            pr.kick_period, pr.kick_rate, pr.dg, hk.dgh, pr.rng.copy(),
-            None, record, t_out, s_out, f_out, h_out, tel if record else None, dig, acc, slot)
+            pr.kick_period, pr.kick_rate, pr.dg, hk.dgh, pr.rng.copy(), hk.gp, record,
+            t_out, s_out, f_out, h_out, tel if record else None, dig, acc, slot)
         channels = (*DIGITAL_CHANNELS, *HOIST_DIGITAL_CHANNELS)
         units.update({nm: _EXTRA_UNITS[nm] for nm in DIGITAL_CHANNELS})
         units.update(zip(HOIST_DIGITAL_CHANNELS, HOIST_DIGITAL_UNITS, strict=True))
@@ -312,10 +315,22 @@ def run_hoist_packed(runs: list[HoistPacked]) -> tuple[np.ndarray, np.ndarray]:
                 np.array([q.stop for q in prs]), r0.max_swing, KP, KR,
                 runs[idx[0]].digital, np.stack([q.dg for q in prs]),
                 np.stack([r.dgh for r in rs]), np.stack([q.rng for q in prs]),
+                rs[0].gp is not None,
+                np.stack([r.gp for r in rs]) if rs[0].gp is not None else np.zeros((1, 1)),
                 acc, runs[idx[0]].slot, st)
         ACC[idx] = acc
         STATUS[idx] = st
     return ACC, STATUS
+
+
+def _hoist_guard(scn, plant):
+    """The packed rail guard of the hoisting crane (None when it is off): the moving rope
+    within ``guard.rope_length`` and ``guard.hoist_acceleration``
+    (:func:`antiswing.guard.pack_guard` with the hoist; ``plant`` has l(0))."""
+    from .guard import pack_guard
+
+    return pack_guard(scn.guard, plant, scn.drive, scn.sensors, scn.timing, scn.rail,
+                      scn.simulation.control_period, hoist=scn.hoist)
 
 
 def _hoist_loops(law: type):
