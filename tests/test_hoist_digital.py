@@ -51,6 +51,7 @@ def test_locked_hoist_with_digital_effects_equals_the_fixed_rope_digital_run(kin
         assert np.array_equal(a.telemetry[name], col, equal_nan=True), name
     assert np.all(a.telemetry["rope_length"] == 0.4)
     assert np.all(a.telemetry["rope_length_measured"] == 0.4)
+    assert np.all(np.isnan(a.telemetry["hoist_command"]))  # the brake, not the drive
     # the drive's lag moved the applied force away from the command: the effects acted
     assert np.max(np.abs(a.force - a.telemetry["guarded_command"])) > 1.0
 

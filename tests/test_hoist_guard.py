@@ -202,3 +202,27 @@ def test_bad_hoist_acceleration_bound_is_one_line():
     msg = str(exc.value)
     assert "guard.hoist_acceleration = -1.0: must be greater than or equal to 0" in msg
     assert "\n" not in msg
+
+
+def test_guard_holds_with_the_hoists_own_digital_effects():
+    """The argument reads nothing of the hoist drive or encoder (they act on the trolley
+    only through the rope's acceleration, which is checked): a 20 ms hoist lag, a 5 ms
+    hoist delay and a 0.1 mm hoist encoder (noise 0.05 mm) during a fast lowering timed
+    to the trolley's arrival leave the guard's bounds and chi intact."""
+    l0, l1 = 0.4, 1.5
+    over = {"drive.force_limit": 40.0, "sensors.encoder_resolution": 1e-5,
+            "timing.jitter": 2e-4, "simulation.t_final": 6.0, "simulation.seed": 9,
+            "plant.rope_length": l0, "hoist.initial_length": l0, "hoist.target_length": l0,
+            "hoist.min_length": 0.3, "hoist.max_length": 1.6, "hoist.drive_lag": 0.02,
+            "hoist.drive_delay": 0.005, "hoist.encoder_resolution": 1e-4,
+            "hoist.encoder_noise": 5e-5, "operator": _move(l0, l1, 1.0, 1.8, 2.1),
+            "guard.rope_length": [0.38, 1.52], "guard.hoist_acceleration": 4.0,
+            "guard.swing_bound_deg": 25.0, "guard.swing_rate_bound_deg_s": 120.0,
+            "guard.enabled": True}
+    r = load_scenario("transport-lower", over).simulate(controller=_push(6.0))
+    m = r.metrics
+    assert m["guard_assumptions_ok"], m["guard_violations"]
+    assert CHI - max(m["max_x"], -m["min_x"]) > 0.0 and m["guard_interventions"] > 0
+    assert abs(r.telemetry["rope_length"][-1] - l1) < 0.02
+    err = np.abs(r.telemetry["rope_length_measured"] - r.telemetry["rope_length"])
+    assert np.max(err) > 5e-5  # the encoder's noise and counts acted

@@ -109,7 +109,8 @@ N_HC = 9
 HOIST_CHANNELS = ("rope_length", "rope_rate", "hoist_force", "rope_tension")
 HOIST_UNITS = ("m", "m/s", "N", "N")
 #: Columns the digital loop adds after :data:`antiswing.digital.DIGITAL_CHANNELS`: the hoist
-#: encoder's reading and the hoist command (before the hoist drive's delay, lag and limit).
+#: encoder's reading and the hoist command (before the hoist drive's delay, lag and limit;
+#: NaN with the hoist locked: the brake holds the rope).
 HOIST_DIGITAL_CHANNELS = ("rope_length_measured", "hoist_command")
 HOIST_DIGITAL_UNITS = ("m", "N")
 N_HOIST_DIGITAL = N_DIGITAL_CHANNELS + 2
@@ -535,7 +536,7 @@ def run_hoist_digital(p, ph, hc, hp, cp, z, s0, T, substeps, n_periods, stop, ma
     f_drive = 0.0  # trolley drive output
     u_l = hoist_force_applied(-hc[HC_WEIGHT], ph)  # hoist command in effect: holding
     fl_drive = u_l  # hoist drive output
-    fl_cmd = u_l
+    fl_cmd = np.nan if locked else u_l  # (the brake holds a locked rope: no command)
     f_app = 0.0
     fl_app = u_l
     have_grad = False
