@@ -395,3 +395,30 @@ def test_violation_map_titles_neither_overlap_nor_leave_the_figure(tmp_path, mon
         assert fig_box.x0 <= b.x0 and b.x1 <= fig_box.x1 and b.y1 <= fig_box.y1, (b, fig_box)
     for a, b in zip(boxes, boxes[1:], strict=False):
         assert a.x1 < b.x0, (a, b)  # left to right, with a gap
+
+
+def test_seed_only_samples_pack_as_each_sample_alone():
+    """With nothing varied, pack_chunk packs one scenario per controller and swaps in each
+    sample's PRNG state: every field of every run equals the packing of that sample's own
+    validated scenario (sensor noise and jitter on, so the seeds matter)."""
+    import dataclasses
+
+    from antiswing.campaign import _tasks, pack_chunk
+
+    spec = build_spec("exp1", n=5, vary=(), t_final=0.5, seed=SEED,
+                      overrides={"sensors.angle_noise_deg": 0.1, "timing.jitter": 1e-4})
+    design = make_design(spec)
+    task = _tasks(spec, design, 5, [0])[0]
+    runs = pack_chunk(task)
+    assert len(runs) == 5 * len(CONTROLLERS)
+    for i in range(5):
+        scen = sample_scenario(spec.base, design, i)
+        for j, kind in enumerate(spec.controller_refs):
+            want, got = scen.packed(kind), runs[i * len(CONTROLLERS) + j]
+            for f in dataclasses.fields(want):
+                a, b = getattr(want, f.name), getattr(got, f.name)
+                assert (np.array_equal(a, b) and a.dtype == b.dtype
+                        if isinstance(a, np.ndarray) else a == b or (a != a and b != b)), f.name
+    # distinct seeds, distinct states; no state array shared between runs
+    assert len({r.rng.tobytes() for r in runs[::len(CONTROLLERS)]}) == 5
+    assert len({id(r.rng) for r in runs}) == len(runs)

@@ -38,6 +38,7 @@ freezes it to the base scenario's resolved value before varying the plant.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import hashlib
 import io
 import itertools
@@ -456,24 +457,39 @@ def sample_seeds(seed: int, n: int) -> np.ndarray:
 
 
 def unit_design(d: int, n: int, sampler: str, seed: int) -> np.ndarray:
-    """``n`` points of a ``d``-dimensional design in [0, 1)^d (scipy.stats.qmc).
+    """``n`` points of a ``d``-dimensional design in [0, 1)^d.
 
-    ``lhs``: :class:`~scipy.stats.qmc.LatinHypercube` (each of the n strata of every
-    coordinate holds exactly one point); ``sobol``: scrambled
-    :class:`~scipy.stats.qmc.Sobol` (balanced when n is a power of 2; other n are
-    allowed, the first n points of the sequence).  Seeded from ``seed`` by a stream
-    independent of the per-sample seeds.
+    ``lhs``: Latin hypercube, the points of :class:`scipy.stats.qmc.LatinHypercube`
+    (each of the n strata of every coordinate holds exactly one point; written out in
+    :func:`latin_hypercube`, so that a campaign does not import :mod:`scipy.stats`);
+    ``sobol``: scrambled :class:`~scipy.stats.qmc.Sobol` (balanced when n is a power of 2;
+    other n are allowed, the first n points of the sequence).  Seeded from ``seed`` by a
+    stream independent of the per-sample seeds.
     """
-    from scipy.stats import qmc
-
     if d == 0:
         return np.zeros((n, 0))
     rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(DESIGN_STREAM,)))
     if sampler == "lhs":
-        return qmc.LatinHypercube(d=d, rng=rng).random(n)
+        return latin_hypercube(d, n, rng)
+    from scipy.stats import qmc
+
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*balance properties.*")
         return qmc.Sobol(d=d, scramble=True, rng=rng).random(n)
+
+
+def latin_hypercube(d: int, n: int, rng: np.random.Generator) -> np.ndarray:
+    """``scipy.stats.qmc.LatinHypercube(d=d, rng=rng).random(n)`` (scipy 1.17, strength 1,
+    scrambled, no optimisation), bit for bit (pinned by ``tests/test_stats.py``): the
+    engine draws from a child of ``rng``'s seed sequence, point i of coordinate j is
+    ``(perm_j[i] - u_ij) / n`` with ``perm_j`` a shuffle of 1..n and ``u`` uniform."""
+    bg = rng.bit_generator
+    child = np.random.Generator(type(bg)(bg.seed_seq.spawn(1)[0]))
+    u = child.uniform(size=(n, d))
+    perms = np.tile(np.arange(1, n + 1), (d, 1))
+    for i in range(d):
+        child.shuffle(perms[i, :])
+    return (perms.T - u) / n
 
 
 def make_design(spec: CampaignSpec) -> Design:
@@ -568,6 +584,21 @@ def pack_chunk(task: ChunkTask) -> list:
     """
     scenario_of = _Overrider(task.base)
     python = _python_refs(task.controllers)
+    if not task.keys and not python and not task.base.has_hoist:
+        # nothing varied: the samples differ only in simulation.seed, which enters a packed
+        # run only as its PRNG state (engine.pack_run: rng_state(settings.seed)), so one
+        # validated scenario and one packing per controller stand for every sample and
+        # each sample gets its seed's state: the same PackedRuns as packing each sample
+        # (pinned by tests/test_campaign.py) without ~1.5 ms of pydantic validation and
+        # packing per sample on the hot path
+        from .rng import rng_state
+
+        scen = scenario_of(task.first, sample_overrides((), (), (), task.seeds[0]))
+        templates = [scen.packed(kind) for kind in task.controllers]
+        # the state is drawn once per sample; each run gets its own copy (a kernel may
+        # advance a run's state in place)
+        return [dataclasses.replace(t, rng=st.copy())
+                for st in (rng_state(int(seed)) for seed in task.seeds) for t in templates]
     runs = []
     for j in range(task.size):
         ov = sample_overrides(task.keys, task.integer, task.values[j], task.seeds[j])
@@ -1671,7 +1702,9 @@ def _execute(spec, design, out, tasks, done, n_chunks, chunk_size, client, dask,
 
     # assemble from the chunk files (the same bytes whether or not the run was resumed)
     t_fin = time.perf_counter()
-    parts = _unify([pq.read_table(_chunk_path(out, c)).replace_schema_metadata(None)
+    # ParquetFile.read, not pq.read_table: the latter goes through pyarrow.dataset, whose
+    # import pulls in pandas (0.4-0.7 s); the table read is the same
+    parts = _unify([pq.ParquetFile(_chunk_path(out, c)).read().replace_schema_metadata(None)
                     for c in range(n_chunks)])
     table = pa.concat_tables(parts).combine_chunks()  # one layout, whatever the chunking
     del parts

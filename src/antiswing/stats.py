@@ -8,10 +8,17 @@ quantity that does not exist, never NaN), so its output goes straight into JSON.
 * :func:`quantile_summary`: count, mean and the 5/25/50/75/95 % quantiles of the finite
   values.
 * :func:`paired_mean_difference`: mean of ``a - b`` over the pairs where both exist, with a
-  bootstrap confidence interval (:func:`scipy.stats.bootstrap`, seeded).
+  bootstrap confidence interval (:func:`bootstrap_mean_ci`, seeded).
 * :func:`violation_table`: the 2x2 table of paired binary outcomes (both, only A, only B,
-  neither) and McNemar's exact test on the discordant pairs.
+  neither) and McNemar's exact test on the discordant pairs (:func:`binom_two_sided_p`).
 * :func:`spearman`: Spearman's rank correlation over the finite pairs.
+
+None of them imports :mod:`scipy.stats`: its import costs 0.8 s of CPU on a quiet machine
+(2.4 s under load), more than a whole small campaign, because it builds the docstrings
+of every distribution.  The few pieces used here are written out from scipy 1.17's own
+code (same operations in the same order, so the same bits: ``tests/test_stats.py`` pins
+each against :mod:`scipy.stats`), with the special functions taken from
+:mod:`scipy.special` (0.06 s once numba has loaded :mod:`scipy.linalg`).
 """
 
 from __future__ import annotations
@@ -53,11 +60,12 @@ def wilson_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, fl
         ``(p + z^2/2n -+ z sqrt(p(1-p)/n + z^2/4n^2)) / (1 + z^2/n)`` with ``p = k/n`` and
         ``z`` the ``(1 + confidence)/2`` normal quantile; always inside [0, 1].
     """
-    from scipy.stats import norm
+    from scipy.special import ndtri
 
     if n < 1 or not 0 <= k <= n:
         raise ValueError(f"wilson_interval needs 0 <= k <= n and n >= 1, got k={k}, n={n}")
-    z = float(norm.ppf(0.5 + 0.5 * confidence))
+    # scipy.stats.norm.ppf(q) is ndtri(q) * 1 + 0: the same bits
+    z = float(ndtri(0.5 + 0.5 * confidence))
     p = k / n
     z2 = z * z
     denom = 1.0 + z2 / n
@@ -108,7 +116,7 @@ def paired_mean_difference(a: np.ndarray, b: np.ndarray, rng: np.random.Generato
         The same metric for the same samples under two controllers; pairs where either is
         not finite are left out.
     rng : numpy.random.Generator
-        Seeded generator for :func:`scipy.stats.bootstrap` (reproducible intervals).
+        Seeded generator for :func:`bootstrap_mean_ci` (reproducible intervals).
     confidence : float
         Two-sided confidence level.
 
@@ -120,8 +128,6 @@ def paired_mean_difference(a: np.ndarray, b: np.ndarray, rng: np.random.Generato
         difference is the same), ``method`` (``BCa`` up to :data:`BCA_MAX_PAIRS` pairs,
         else ``percentile``) and ``n_resamples``.
     """
-    from scipy.stats import bootstrap
-
     a = np.asarray(a, dtype=float)
     b = np.asarray(b, dtype=float)
     ok = np.isfinite(a) & np.isfinite(b)
@@ -140,13 +146,102 @@ def paired_mean_difference(a: np.ndarray, b: np.ndarray, rng: np.random.Generato
         out["ci"] = [out["mean"], out["mean"]]
         return out
     batch = max(1, int(4e6 // n))
-    with warnings.catch_warnings():
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
         warnings.simplefilter("ignore")
-        res = bootstrap((d,), np.mean, n_resamples=R, batch=batch, vectorized=True,
-                        confidence_level=confidence, method=method, rng=rng)
-    lo, hi = res.confidence_interval
+        lo, hi = bootstrap_mean_ci(d, R, batch, confidence, method, rng)
     out["ci"] = [_num(lo), _num(hi)]
     return out
+
+
+def bootstrap_mean_ci(d: np.ndarray, n_resamples: int, batch: int, confidence: float,
+                      method: str, rng: np.random.Generator) -> tuple[float, float]:
+    """Two-sided bootstrap confidence interval of the mean of ``d``.
+
+    The same numbers as ``scipy.stats.bootstrap((d,), np.mean, n_resamples=n_resamples,
+    batch=batch, vectorized=True, confidence_level=confidence, method=method, rng=rng)
+    .confidence_interval`` (scipy 1.17; pinned by ``tests/test_stats.py``), without
+    importing :mod:`scipy.stats`: resamples of ``rng.integers(0, n, (batch, n))`` rows,
+    their means, then the percentile interval or the bias-corrected and accelerated
+    (BCa) one (Efron & Tibshirani 1993, eqs. 14.14-14.15: z0 from the share of resampled
+    means below the mean, the acceleration from the jackknife means), read off the sorted
+    resampled means by linear interpolation (Hyndman & Fan's type 7).
+
+    Parameters
+    ----------
+    d : ndarray, shape (n,)
+        Finite values, n >= 2.
+    n_resamples, batch : int
+        Resamples, drawn ``batch`` at a time (the batching fixes the draws' order).
+    confidence : float
+        Two-sided confidence level, in (0, 1).
+    method : {"BCa", "percentile"}
+    rng : numpy.random.Generator
+        Advanced by the draws.
+
+    Returns
+    -------
+    (low, high) : tuple of float
+        NaN where BCa is undefined (a degenerate bootstrap distribution).
+    """
+    from scipy.special import ndtr, ndtri
+
+    d = np.asarray(d, dtype=float)
+    n = d.shape[-1]
+    theta_b = []
+    for k in range(0, n_resamples, batch):
+        i = rng.integers(0, n, size=(min(batch, n_resamples - k), n), dtype=np.int64)
+        theta_b.append(np.mean(d[..., i], axis=-1))
+    theta_b = np.concatenate(theta_b, axis=-1)
+    alpha = (1 - confidence) / 2
+    if method.lower() == "bca":
+        theta_hat = np.expand_dims(np.mean(d, axis=-1), axis=-1)
+        below = np.count_nonzero(theta_b < theta_hat, axis=-1) + np.count_nonzero(
+            theta_b <= theta_hat, axis=-1)
+        z0 = ndtri(np.asarray(np.asarray(below).astype(theta_hat.dtype)
+                              / (2 * theta_b.shape[-1]), dtype=theta_hat.dtype))
+        # the acceleration from the jackknife means: row r of a block leaves out
+        # observation k + r (the same blocks as scipy, so the same sums)
+        theta_i = []
+        for k in range(0, n, batch):
+            rows = min(batch, n - k)
+            keep = np.ones((rows, n), dtype=bool)
+            np.fill_diagonal(keep[:, k:k + rows], False)
+            idx = np.broadcast_to(np.arange(n), (rows, n))[keep].reshape((rows, n - 1))
+            theta_i.append(np.mean(d[..., idx], axis=-1))
+        theta_i = np.concatenate(theta_i, axis=-1)
+        nj = float(theta_i.shape[-1])
+        U = (nj - 1) * (np.mean(theta_i, axis=-1, keepdims=True) - theta_i)
+        num = np.sum(U**3, axis=-1) / nj**3
+        den = np.sum(U**2, axis=-1) / nj**2
+        a_hat = 1 / 6 * sum([num]) / sum([den])**(3 / 2)
+        z_alpha = float(ndtri(alpha))
+        num1 = z0 + z_alpha
+        num2 = z0 + -z_alpha
+        p = np.stack((ndtr(z0 + num1 / (1 - a_hat * num1)),
+                      ndtr(z0 + num2 / (1 - a_hat * num2))), axis=-1)
+    else:
+        a = np.asarray(alpha, dtype=theta_b.dtype)
+        p = np.stack((a, 1 - a), axis=-1)
+    return tuple(float(v) for v in _quantile_linear(theta_b, p))
+
+
+def _quantile_linear(x: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Quantiles ``p`` of the 1-d ``x`` by linear interpolation between order statistics
+    (``scipy.stats.quantile(x, p)``'s default, Hyndman & Fan type 7, with its operations);
+    NaN for a ``p`` outside [0, 1] or NaN."""
+    y = np.sort(x, axis=-1)
+    n = np.asarray([y.shape[-1]], dtype=y.dtype)
+    bad = (p > 1) | (p < 0) | np.isnan(p)
+    p = np.where(bad, 0.5, p)
+    jg = p * n + (1 - p)
+    jp1 = jg // 1
+    j = jp1 - 1
+    g = jg % 1
+    g = np.where(j < 0, 0.0, g)
+    j = np.clip(j, 0., n - 1)
+    jp1 = np.clip(jp1, 0., n - 1)
+    res = (1 - g) * y[j.astype(np.int64)] + g * y[jp1.astype(np.int64)]
+    return np.where(bad, np.nan, res)
 
 
 def violation_table(va: np.ndarray, vb: np.ndarray) -> dict:
@@ -164,14 +259,12 @@ def violation_table(va: np.ndarray, vb: np.ndarray) -> dict:
         two-sided exact McNemar p-value (binomial test of ``only_a`` out of ``only_a +
         only_b`` against 1/2; 1.0 when there is no discordant pair).
     """
-    from scipy.stats import binomtest
-
     va = np.asarray(va, dtype=bool)
     vb = np.asarray(vb, dtype=bool)
     only_a = int(np.sum(va & ~vb))
     only_b = int(np.sum(~va & vb))
     disc = only_a + only_b
-    p = 1.0 if disc == 0 else float(binomtest(only_a, disc, 0.5).pvalue)
+    p = 1.0 if disc == 0 else binom_two_sided_p(only_a, disc)
     return {"both": int(np.sum(va & vb)), "only_a": only_a, "only_b": only_b,
             "neither": int(np.sum(~va & ~vb)), "mcnemar_p": min(1.0, p)}
 
@@ -179,11 +272,81 @@ def violation_table(va: np.ndarray, vb: np.ndarray) -> dict:
 def spearman(x: np.ndarray, y: np.ndarray) -> float | None:
     """Spearman's rho between ``x`` and ``y`` over the pairs where both are finite
     (``None`` with fewer than 3 pairs or a constant input)."""
-    from scipy.stats import spearmanr
-
     x = np.asarray(x, dtype=float)
     y = np.asarray(y, dtype=float)
     ok = np.isfinite(x) & np.isfinite(y)
     if ok.sum() < 3 or np.all(x[ok] == x[ok][0]) or np.all(y[ok] == y[ok][0]):
         return None
-    return _num(spearmanr(x[ok], y[ok]).statistic)
+    # scipy.stats.spearmanr's steps: average ranks column by column, then np.corrcoef
+    ranked = np.apply_along_axis(_average_ranks, 0, np.column_stack((x[ok], y[ok])))
+    return _num(np.corrcoef(ranked, rowvar=False)[1, 0])
+
+
+def _average_ranks(v: np.ndarray) -> np.ndarray:
+    """Ranks 1..n of ``v``, ties given the mean of their ranks (``scipy.stats.rankdata``'s
+    default): exact halves, so the same floats whatever the sort."""
+    order = np.argsort(v, kind="mergesort")
+    s = v[order]
+    start = np.flatnonzero(np.concatenate(([True], s[1:] != s[:-1])))
+    count = np.diff(start, append=s.size)
+    ranks = np.empty(v.size, dtype=float)
+    ranks[order] = np.repeat(start + (count + 1) / 2.0, count)
+    return ranks
+
+
+def binom_two_sided_p(k: int, n: int, p: float = 0.5) -> float:
+    """Two-sided exact binomial test p-value of ``k`` successes in ``n`` trials.
+
+    ``scipy.stats.binomtest(k, n, p).pvalue`` (scipy 1.17; pinned by
+    ``tests/test_stats.py``): the probability of every outcome no more likely than ``k``
+    (relative slack 1e-7), found by scipy's binary search on the far side of the mode,
+    with the binomial pmf, cdf and sf of :mod:`scipy.special` (the ufuncs behind
+    ``scipy.stats.binom``).  Falls back to :func:`scipy.stats.binomtest` when those
+    ufuncs are missing (another scipy).
+    """
+    try:
+        from scipy.special._ufuncs import _binom_cdf, _binom_pmf, _binom_sf
+    except ImportError:  # pragma: no cover - another scipy: the slow, same answer
+        from scipy.stats import binomtest
+
+        return float(binomtest(k, n, p).pvalue)
+
+    def pmf(x):  # rv_discrete.pmf: 0 off the support 0..n
+        return 0.0 if not 0 <= x <= n else float(
+            np.clip(_binom_pmf(float(x), float(n), p), 0, 1))
+
+    def cdf(x):  # rv_discrete.cdf: 0 below the support, 1 from n on
+        x = math.floor(x)
+        return 0.0 if x < 0 else 1.0 if x >= n else float(
+            np.clip(_binom_cdf(float(x), float(n), p), 0, 1))
+
+    def sf(x):  # rv_discrete.sf: 1 below the support, 0 from n on
+        x = math.floor(x)
+        return 1.0 if x < 0 else 0.0 if x >= n else float(
+            np.clip(_binom_sf(float(x), float(n), p), 0, 1))
+
+    def search(a, d, lo, hi):  # scipy.stats._binomtest._binary_search_for_binom_tst
+        while lo < hi:
+            mid = lo + (hi - lo) // 2
+            midval = a(mid)
+            if midval < d:
+                lo = mid + 1
+            elif midval > d:
+                hi = mid - 1
+            else:
+                return mid
+        return lo if a(lo) <= d else lo - 1
+
+    d = pmf(k)
+    rerr = 1 + 1e-7
+    if k == p * n:
+        return 1.0
+    if k < p * n:
+        ix = search(lambda x1: -pmf(x1), -d * rerr, float(math.ceil(p * n)), n)
+        y = n - ix + int(d * rerr == pmf(ix))
+        pval = cdf(k) + sf(n - y)
+    else:
+        ix = search(pmf, d * rerr, 0, float(math.floor(p * n)))
+        y = ix + 1
+        pval = cdf(y - 1) + sf(k - 1)
+    return min(1.0, pval)
