@@ -116,10 +116,10 @@ def test_wilson_z_is_scipys_normal_quantile(confidence):
 @pytest.mark.parametrize("d,n", [(1, 1), (1, 2), (2, 7), (3, 100), (6, 2000)])
 def test_latin_hypercube_equals_scipy_qmc(d, n):
     for seed in range(5):
-        def rng():
-            return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(3,)))
-        assert (latin_hypercube(d, n, rng()).tobytes()
-                == qmc.LatinHypercube(d=d, rng=rng()).random(n).tobytes())
+        ours, theirs = (np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(3,)))
+                        for _ in range(2))
+        assert (latin_hypercube(d, n, ours).tobytes()
+                == qmc.LatinHypercube(d=d, rng=theirs).random(n).tobytes())
 
 
 def test_a_campaign_does_not_import_scipy_stats_pandas_or_matplotlib_in_its_process(tmp_path):
