@@ -422,3 +422,39 @@ def test_seed_only_samples_pack_as_each_sample_alone():
     # distinct seeds, distinct states; no state array shared between runs
     assert len({r.rng.tobytes() for r in runs[::len(CONTROLLERS)]}) == 5
     assert len({id(r.rng) for r in runs}) == len(runs)
+
+
+def test_arrow_columns_without_pyarrow_conversions_equal_pyarrows():
+    """campaign._arrow_array and column_numpy (Arrow arrays built from numpy buffers and
+    read back from them, so that pyarrow does not import pandas) give what pa.array and
+    to_numpy give: equal arrays, with nulls, with slices (offsets), for every type a
+    results table holds."""
+    import pyarrow as pa
+
+    from antiswing.campaign import _arrow_array, column_numpy
+
+    cases = [
+        (np.array([3, -1, 2**62], dtype=np.int64), pa.int64()),
+        (np.array([0.5, np.nan, -0.0, np.inf]), pa.float64()),
+        ([0.25, None, -0.0, float("nan")], pa.float64()),
+        ([None, None], pa.float64()),
+        ([7, None, -(2**63)], pa.int64()),
+        ([True, None, False, True, True, False, True, False, True], pa.bool_()),
+        ([False] * 3, pa.bool_()),
+        (["ok", None, "", "diverged", "ünï"], pa.string()),
+    ]
+    for values, t in cases:
+        ours, ref = _arrow_array(values, t), pa.array(values, type=t)
+        # repr tells NaN, -0.0 and None apart (Arrow's equals has NaN != NaN)
+        assert ours.type == ref.type and ours.null_count == ref.null_count, (values, t)
+        assert [repr(v) for v in ours.to_pylist()] == [repr(v) for v in ref.to_pylist()]
+        table = pa.Table.from_arrays([ref], names=["c"])
+        for tab in (table, table.slice(1)):
+            got = column_numpy(tab, "c")
+            want = tab.column("c").to_numpy(zero_copy_only=False)
+            if t == pa.bool_():
+                want = want.astype(bool)  # None -> False, as the campaign reads it
+            elif t == pa.string():
+                want = np.array(["" if v is None else v for v in want], dtype=object)
+            assert got.dtype == want.dtype and got.shape == want.shape, (values, t)
+            assert np.array_equal(got, want, equal_nan=got.dtype.kind == "f"), (values, t)

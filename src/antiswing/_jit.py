@@ -46,6 +46,51 @@ def _configure_cache() -> None:
 
 _configure_cache()
 
+
+def _defer_numba_blas_probe() -> None:
+    """Import ``numba.np.arraymath`` with its BLAS probe reduced to a file check.
+
+    Numba loads every cached function through its target context's ``refresh``, which
+    imports ``numba.np.arraymath``; that module's import-time probe ``_check_blas()``
+    imports ``scipy.linalg`` (0.2-0.4 s of CPU, two thirds of it scipy's array-API
+    layer importing ``numpy.f2py`` and ``numpy.testing``) only to learn whether
+    ``scipy.linalg.cython_blas`` exists, for the compile-time choice of a BLAS inner
+    product in ``np.convolve``-like functions.  No kernel of this package uses BLAS, and
+    every numba function that does calls the real ``ensure_blas()`` (import and integer
+    width check) when it compiles; so here the probe only checks that scipy ships the
+    module.  Any other numba than the pinned one, or an import already done: nothing
+    is changed.
+    """
+    import importlib.util
+    import sys
+
+    if "numba.np.arraymath" in sys.modules:
+        return
+    try:
+        from numba.np import linalg
+    except ImportError:  # pragma: no cover - another numba layout
+        return
+    real = getattr(linalg, "ensure_blas", None)
+    if real is None:  # pragma: no cover
+        return
+
+    def ships_blas() -> None:
+        spec = importlib.util.find_spec("scipy")  # the package, not scipy.linalg
+        roots = list(spec.submodule_search_locations or ()) if spec else []
+        if not any(any((Path(r) / "linalg").glob("cython_blas*")) for r in roots):
+            raise ImportError("scipy.linalg.cython_blas not found")
+
+    linalg.ensure_blas = ships_blas
+    try:
+        from numba.np import arraymath
+    finally:
+        linalg.ensure_blas = real
+    if getattr(arraymath, "ensure_blas", None) is ships_blas:
+        arraymath.ensure_blas = real  # the name it bound at import: the real one again
+
+
+_defer_numba_blas_probe()
+
 kernel = njit(cache=True, error_model="numpy", nogil=True)
 
 #: The same, for loops over independent samples (``numba.prange``).

@@ -811,10 +811,10 @@ def _metric_array(name: str, values: list):
 
     hint = METRIC_TYPE_HINTS.get(name)
     if hint is not None:
-        return pa.array(values, type=pa.type_for_alias(hint))
+        return _arrow_array(values, pa.type_for_alias(hint))
     kinds = {type(v) for v in values if v is not None}
     if kinds <= {float, int}:
-        return pa.array(values, type=pa.float64())
+        return _arrow_array(values, pa.float64())
     return pa.array(values)  # a metric this module does not know: typed by its values
 
 
@@ -842,7 +842,7 @@ def _unify(parts: list) -> list:
                 col = pa.nulls(p.num_rows, t) if col.null_count == p.num_rows \
                     else pc.cast(col, t)
             cols.append(col)
-        out.append(pa.table(cols, names=p.column_names))
+        out.append(pa.Table.from_arrays(cols, names=p.column_names))
     return out
 
 
@@ -877,13 +877,60 @@ def chunk_table(spec: CampaignSpec, task: ChunkTask, acc: np.ndarray, status: np
     fixed = {"sample": pa.int64(), "controller": pa.string(), "seed": pa.int64(),
              **{v.key: pa.int64() if v.integer else pa.float64() for v in spec.vary},
              "status": pa.string(), "reason": pa.int64(), "instants": pa.int64()}
-    arrays = {k: pa.array(cols[k], type=t) for k, t in fixed.items()}
+    arrays = {k: _arrow_array(cols[k], t) for k, t in fixed.items()}
     for k in metric_keys():
         arrays[k] = _metric_array(k, [m[k] for m in metrics])
-    arrays[MARGIN] = pa.array([None if (m["upper_margin"] is None or m["lower_margin"] is None)
+    arrays[MARGIN] = _arrow_array([None if (m["upper_margin"] is None or m["lower_margin"] is None)
                                else min(m["upper_margin"], m["lower_margin"])
-                               for m in metrics], type=pa.float64())
-    return pa.table(list(arrays.values()), names=list(arrays))
+                               for m in metrics], pa.float64())
+    return pa.Table.from_arrays(list(arrays.values()), names=list(arrays))
+
+
+def _arrow_array(values, type_):
+    """``pa.array(values, type=type_)``, built from numpy buffers where it can be.
+
+    ``pa.array`` imports pandas (0.3-0.7 s) the first time it is called, whatever it is
+    given, to ask whether the input is a pandas object; so the columns of a campaign's
+    table (int64 and float64 numpy arrays, and lists of float, int, bool or str with
+    None for a missing value) are assembled here as Arrow arrays over buffers of the
+    same values and validity bits.  Anything else goes to ``pa.array``.
+    """
+    import pyarrow as pa
+
+    n = len(values)
+    if isinstance(values, np.ndarray):
+        dtype = {pa.int64(): np.int64, pa.float64(): np.float64}.get(type_)
+        if dtype is None or values.dtype != dtype or values.ndim != 1:
+            return pa.array(values, type=type_)
+        a = np.ascontiguousarray(values)  # NaN stays a value, as in pa.array
+        return pa.Array.from_buffers(type_, n, [None, pa.py_buffer(a)], null_count=0)
+    valid = np.fromiter((v is not None for v in values), dtype=bool, count=n)
+    present = [v for v in values if v is not None]
+    kinds = {type(v) for v in present}
+    nulls = n - len(present)
+    bits = None if nulls == 0 else pa.py_buffer(np.packbits(valid, bitorder="little"))
+    if type_ == pa.float64() and kinds <= {float}:
+        data = np.zeros(n)
+        data[valid] = present
+        return pa.Array.from_buffers(type_, n, [bits, pa.py_buffer(data)], null_count=nulls)
+    if type_ == pa.int64() and kinds <= {int} and all(-2**63 <= v < 2**63 for v in present):
+        data = np.zeros(n, dtype=np.int64)
+        data[valid] = present
+        return pa.Array.from_buffers(type_, n, [bits, pa.py_buffer(data)], null_count=nulls)
+    if type_ == pa.bool_() and kinds <= {bool}:
+        data = np.zeros(n, dtype=bool)
+        data[valid] = present
+        return pa.Array.from_buffers(type_, n, [bits, pa.py_buffer(
+            np.packbits(data, bitorder="little"))], null_count=nulls)
+    if type_ == pa.string() and kinds <= {str}:
+        enc = [v.encode("utf-8") for v in present]
+        lengths = np.zeros(n, dtype=np.int64)
+        lengths[valid] = [len(b) for b in enc]
+        offsets = np.concatenate(([0], np.cumsum(lengths)))
+        if offsets[-1] < 2**31:
+            return pa.Array.from_buffers(type_, n, [bits, pa.py_buffer(
+                offsets.astype(np.int32)), pa.py_buffer(b"".join(enc))], null_count=nulls)
+    return pa.array(values, type=type_)
 
 
 def _parquet_bytes(table):
@@ -967,9 +1014,50 @@ def _label(name: str, unit: str) -> str:
     return f"{name} [{unit_text(unit)}]" if unit else name
 
 
+def column_numpy(table, name: str) -> np.ndarray:
+    """Column ``name`` of a table as numpy, read off its Arrow buffers.
+
+    float64 (NaN for null) and int64 (float64 with NaN when it has nulls) as
+    ``to_numpy(zero_copy_only=False)`` gives them; bool with False for null; strings as
+    an object array ('' for null).  pyarrow's own ``to_numpy`` (and its compute
+    functions) import pandas on first use, 0.3-0.7 s; other types go to ``to_numpy``.
+    """
+    import pyarrow as pa
+
+    col = table.column(name)
+    if col.num_chunks != 1:
+        return col.to_numpy(zero_copy_only=False)
+    arr = col.chunk(0)
+    n, off, t = len(arr), arr.offset, arr.type
+    bufs = arr.buffers()
+
+    def bits(buf):
+        return np.unpackbits(np.frombuffer(buf, dtype=np.uint8),
+                             bitorder="little")[off:off + n].astype(bool)
+
+    valid = bits(bufs[0]) if arr.null_count else None
+    if t == pa.float64() or t == pa.int64():
+        vals = np.frombuffer(bufs[1], dtype=np.float64 if t == pa.float64() else np.int64,
+                             count=off + n)[off:].copy()
+        if valid is not None:
+            vals = vals.astype(np.float64)
+            vals[~valid] = np.nan
+        return vals
+    if t == pa.bool_():
+        vals = bits(bufs[1])
+        return vals if valid is None else vals & valid
+    if t == pa.string():
+        offsets = np.frombuffer(bufs[1], dtype=np.int32, count=off + n + 1)[off:]
+        data = bytes(bufs[2]) if bufs[2] is not None else b""
+        out = np.empty(n, dtype=object)
+        out[:] = [data[offsets[i]:offsets[i + 1]].decode("utf-8") for i in range(n)]
+        return out
+    return col.to_numpy(zero_copy_only=False)
+
+
 def _as_grid(table, name: str, n: int, nc: int) -> np.ndarray:
     """Column ``name`` as an (n samples, n controllers) float array (NaN for null)."""
-    col = table.column(name).to_numpy(zero_copy_only=False)
+    col = column_numpy(table, name)
     if col.dtype == object:
         col = np.array([np.nan if v is None else float(v) for v in col])
     return np.asarray(col, dtype=float).reshape(n, nc)
@@ -1036,7 +1124,6 @@ def summarize_campaign(spec: CampaignSpec, design: Design, table) -> dict:
     controller's ``rail_margin``.
     """
     import pyarrow as pa
-    import pyarrow.compute as pc
 
     from .stats import (
         paired_mean_difference,
@@ -1051,11 +1138,9 @@ def summarize_campaign(spec: CampaignSpec, design: Design, table) -> dict:
     numeric = [k for k in (*metric_keys(), MARGIN)
                if pa.types.is_floating(table.schema.field(k).type)
                or pa.types.is_integer(table.schema.field(k).type)]
-    violated = table.column("violated").to_numpy(zero_copy_only=False).astype(bool)
-    violated = violated.reshape(n, nc)
-    status = table.column("status")
-    by_status = {s: pc.equal(status, s).to_numpy(zero_copy_only=False).reshape(n, nc)
-                 for s in _status_names()}
+    violated = column_numpy(table, "violated").astype(bool).reshape(n, nc)
+    status = column_numpy(table, "status")
+    by_status = {s: (status == s).reshape(n, nc) for s in _status_names()}
 
     per: dict[str, Any] = {}
     for j, name in enumerate(spec.controllers):
@@ -1343,8 +1428,7 @@ def plot_violation_map(spec: CampaignSpec, design: Design, table, summary: dict,
     n, nc = spec.n, len(spec.controllers)
     axes_keys = summary["sensitivity"]["map_axes"]
     rho = summary["sensitivity"]["spearman_rho_vs_rail_margin"]
-    violated = table.column("violated").to_numpy(zero_copy_only=False).astype(bool)
-    violated = violated.reshape(n, nc)
+    violated = column_numpy(table, "violated").astype(bool).reshape(n, nc)
     margin = _as_grid(table, MARGIN, n, nc) * 1e3
     cols = {k: design.values[:, design.keys.index(k)] for k in axes_keys}
     fig, axes = plt.subplots(1, nc, figsize=(4.8 * nc, 4.6), sharex=True, sharey=True,
@@ -1711,7 +1795,7 @@ def _execute(spec, design, out, tasks, done, n_chunks, chunk_size, client, dask,
     pool = pa.default_memory_pool()
     pool.release_unused()
     expect = np.repeat(np.arange(spec.n, dtype=np.int64), nc)
-    if not np.array_equal(table.column("sample").to_numpy(), expect):
+    if not np.array_equal(column_numpy(table, "sample"), expect):
         raise RuntimeError("campaign chunks do not add up to the design (a chunk is missing "
                            "or duplicated)")
     guard = campaign_guard(spec, design)
