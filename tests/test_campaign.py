@@ -385,10 +385,14 @@ def test_violation_map_titles_neither_overlap_nor_leave_the_figure(tmp_path, mon
         saved[Path(path).name] = [ax.title.get_window_extent() for ax in fig.axes
                                   if ax.get_title()], fig.bbox
 
-    monkeypatch.setattr(campaign, "_save", keep)
     spec = build_spec("exp1", n=6, vary=["sensors.encoder_resolution=0:1e-4",
                                          "plant.payload_mass=0.5:3"], t_final=0.5)
-    run_campaign(spec, tmp_path / "c", progress=False)
+    res = run_campaign(spec, tmp_path / "c", progress=False, figures=False)
+    # the campaign draws its figures in a child process: draw this one here, from the
+    # same table and summary, to look at it
+    monkeypatch.setattr(campaign, "_save", keep)
+    campaign.plot_violation_map(spec, make_design(spec), res.table, res.summary,
+                                tmp_path / "violation_map.png")
     boxes, fig_box = saved["violation_map.png"]
     assert len(boxes) == 3  # one panel per controller
     for b in boxes:

@@ -1024,6 +1024,8 @@ def column_numpy(table, name: str) -> np.ndarray:
     """
     import pyarrow as pa
 
+    if isinstance(table, dict):  # the figure columns sent to the figure process
+        return table[name]
     col = table.column(name)
     if col.num_chunks != 1:
         return col.to_numpy(zero_copy_only=False)
@@ -1740,7 +1742,111 @@ def run_campaign(spec: CampaignSpec, out, resume: bool = False, dask: str | None
 
 def _execute(spec, design, out, tasks, done, n_chunks, chunk_size, client, dask, keep_worst,
              progress, figures, started, t_start) -> CampaignResult:
-    """Run the chunks of ``tasks`` and assemble the campaign's files in ``out``."""
+    """Run the chunks of ``tasks`` and assemble the campaign's files in ``out``.
+
+    With ``figures`` and a local run, the figures are drawn by a child process forked
+    here (:class:`_FigureProcess`): it imports matplotlib while this process loads the
+    kernels and runs them, and draws while this one writes the results.
+    """
+    painter = _FigureProcess.start(spec, design, out) if figures and client is None \
+        else None
+    try:
+        return _execute_in(spec, design, out, tasks, done, n_chunks, chunk_size, client,
+                           dask, keep_worst, progress, figures, started, t_start, painter)
+    finally:
+        if painter is not None:
+            painter.close()
+
+
+#: The table columns the figures read.
+FIGURE_COLUMNS = (*MAIN_METRICS, MARGIN, "violated")
+
+
+def draw_figures(spec: CampaignSpec, design: Design, table, summary: dict, out: Path,
+                 guard: str | None) -> None:
+    """``figures/ecdf.png`` and (when something is varied) ``figures/violation_map.png``
+    (``table``: the results, or a dict of its :data:`FIGURE_COLUMNS` as numpy)."""
+    plot_ecdfs(spec, table, out / "figures" / "ecdf.png", guard=guard)
+    plot_violation_map(spec, design, table, summary, out / "figures" / "violation_map.png")
+
+
+def _figure_worker(conn, spec, design, out) -> None:
+    """The figure process: import matplotlib, then draw the one job it is sent."""
+    import signal
+    import traceback
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    try:
+        _plt()
+        job = conn.recv()
+    except (EOFError, OSError):  # the parent is gone
+        return
+    if job is None:
+        return
+    try:
+        cols, summary, guard = job
+        draw_figures(spec, design, cols, summary, out, guard)
+        conn.send(("ok", None))
+    except BaseException:  # noqa: BLE001 - reported to the parent, which raises it
+        conn.send(("error", traceback.format_exc()))
+
+
+class _FigureProcess:
+    """A forked child that draws a campaign's figures (see :func:`_execute`).
+
+    Forked before any kernel runs, it holds the campaign's spec and design (no pickling);
+    it is sent the figure columns as numpy arrays (pyarrow is not used in the child) and
+    the summary.  Where ``fork`` is not available the figures are drawn in-process.
+    """
+
+    def __init__(self, proc, conn) -> None:
+        self.proc, self.conn, self.done = proc, conn, False
+
+    @classmethod
+    def start(cls, spec, design, out):
+        import multiprocessing
+
+        if "fork" not in multiprocessing.get_all_start_methods():
+            return None
+        ctx = multiprocessing.get_context("fork")
+        parent, child = ctx.Pipe()
+        proc = ctx.Process(target=_figure_worker, args=(child, spec, design, Path(out)),
+                           name="antiswing-figures", daemon=True)
+        proc.start()
+        child.close()
+        return cls(proc, parent)
+
+    def submit(self, table, summary: dict, guard: str | None) -> None:
+        cols = {name: column_numpy(table, name) for name in FIGURE_COLUMNS}
+        self.conn.send((cols, summary, guard))
+
+    def wait(self) -> None:
+        try:
+            kind, info = self.conn.recv()
+        except EOFError:
+            self.proc.join(5)
+            raise RuntimeError("the campaign's figure process ended without drawing the "
+                               f"figures (exit code {self.proc.exitcode})") from None
+        self.done = True
+        self.proc.join()
+        if kind != "ok":
+            raise RuntimeError(f"drawing the campaign's figures failed:\n{info}")
+
+    def close(self) -> None:
+        if not self.done:
+            try:
+                self.conn.send(None)
+            except OSError:
+                pass
+            self.proc.join(5)
+            if self.proc.is_alive():
+                self.proc.terminate()
+                self.proc.join()
+        self.conn.close()
+
+
+def _execute_in(spec, design, out, tasks, done, n_chunks, chunk_size, client, dask,
+                keep_worst, progress, figures, started, t_start, painter) -> CampaignResult:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -1803,18 +1909,22 @@ def _execute(spec, design, out, tasks, done, n_chunks, chunk_size, client, dask,
                                            "antiswing.design": sha,
                                            "antiswing.guard": guard["label"] if guard
                                            else "off"})
+    summary = summarize_campaign(spec, design, table)
+    t_fig = time.perf_counter()
+    guard_label = guard["label"] if guard else None
+    if painter is not None:  # the child draws while the results are written here
+        painter.submit(table, summary, guard_label)
     atomic_write_bytes(out / "results.parquet", _parquet_bytes(table))
     atomic_write_bytes(out / "results.csv", _csv_bytes(table.replace_schema_metadata(None)))
     pool.release_unused()
-    summary = summarize_campaign(spec, design, table)
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=2, allow_nan=False)
                       + "\n")
     atomic_write_text(out / "summary.md", summary_markdown(summary))
-    t_fig = time.perf_counter()
     if figures:
-        plot_ecdfs(spec, table, out / "figures" / "ecdf.png",
-                   guard=guard["label"] if guard else None)
-        plot_violation_map(spec, design, table, summary, out / "figures" / "violation_map.png")
+        if painter is not None:
+            painter.wait()
+        else:
+            draw_figures(spec, design, table, summary, out, guard_label)
     fig_s = time.perf_counter() - t_fig
     worst = keep_worst_runs(spec, design, table, out, keep_worst) if keep_worst else []
     finalize_s = time.perf_counter() - t_fin
