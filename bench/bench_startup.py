@@ -20,14 +20,33 @@ function, named after the module and the function.  ``--phases`` adds the split 
 warm call's CPU time (numpy, numba, pydantic, the package's modules, numba's target
 context, the cache load and run), measured inside a fresh process.
 
+Campaigns (issue 15, "campaign overhead"), on a warm cache of each tree:
+
+(campaign 2)    ``antiswing campaign exp1 --n 2`` (3 controllers, 15 s): its wall time is
+                the fixed part of a campaign call (the kernel runs 6 x 15 s of plant,
+                ~20 ms); ``--campaign-repeats`` of them per tree (default 5);
+(campaign 2000) ``antiswing campaign exp1 --n 2000 --controllers adaptive,active,smc
+                --t-final 15`` end to end, with the split its ``run.json`` records (the
+                kernel's wall time ``worker_run_packed_s``, the figures', the rest);
+                ``--big N`` of them per tree (default 0: skipped; each takes 10-60 s).
+Both trees must write the same ``results.csv`` and ``summary.json`` (checked by digest).
+
+CPU times include the children a run waits for (the figure process of a campaign).
+Give the baseline as a copy of the older tree (``git archive <commit> src | tar -x -C
+DIR``), not a live checkout: every tree given is byte-compiled first (``compileall``),
+so that neither pays for compiling its sources (this machine sets
+``PYTHONDONTWRITEBYTECODE``).
+
 Run from the repository root: ``python bench/bench_startup.py [--repeats 5]
-[--baseline /path/to/other/src] [--json startup.json]``.  Targets (issue 10): cold <= 4 s,
-warm <= 0.7 s on this machine.
+[--baseline /path/to/other/src] [--big 3] [--json startup.json]``.  Targets (issue 10):
+cold <= 4 s, warm <= 0.7 s on this machine; (issue 15) the fixed part of a campaign call
+< 1 s, the 2,000-sample campaign <= 5 s end to end.
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import resource
@@ -104,7 +123,7 @@ sc = load_scenario("exp1")
 marks.append(("load and validate exp1", cpu()))
 from numba.core.registry import cpu_target
 cpu_target.target_context.refresh()
-marks.append(("numba target context (its registries import scipy.linalg)", cpu()))
+marks.append(("numba target context (its registries)", cpu()))
 r = sc.simulate("adaptive", record=False)
 marks.append(("cache load of run_sampled + the run", cpu()))
 sc.simulate("adaptive", record=False)
@@ -144,6 +163,33 @@ def one_round(src: Path, warm_calls: int, record: dict) -> None:
         record["python_cpu"].append(c)
 
 
+SMALL = ["campaign", "exp1", "--n", "2"]
+BIG = ["campaign", "exp1", "--n", "2000", "--controllers", "adaptive,active,smc",
+       "--t-final", "15"]
+
+
+def campaign_run(src: Path, cache: Path, args: list, record: dict, key: str) -> None:
+    """One campaign as a subprocess on a warm cache: wall, CPU, its run.json split and a
+    digest of its results and summary."""
+    with tempfile.TemporaryDirectory(prefix="bench-campaign-") as tmp:
+        out = Path(tmp) / "c"
+        w, c, _ = timed([sys.executable, "-m", "antiswing", *args, "--out", str(out)],
+                        env_for(src, cache))
+        run = json.loads((out / "run.json").read_text())
+        h = hashlib.sha256()
+        for name in ("results.csv", "summary.json"):
+            h.update((out / name).read_bytes())
+    record.setdefault(key, {"wall": [], "cpu": [], "kernel": [], "figures": [],
+                            "in_process": [], "digest": set()})
+    r = record[key]
+    r["wall"].append(w)
+    r["cpu"].append(c)
+    r["kernel"].append(run["worker_run_packed_s"])
+    r["figures"].append(run["figures_s"])
+    r["in_process"].append(run["wall_s"])
+    r["digest"].add(h.hexdigest())
+
+
 def med(xs):
     return statistics.median(xs) if xs else float("nan")
 
@@ -156,6 +202,10 @@ def main(argv=None) -> int:
     ap.add_argument("--baseline", type=Path, default=None,
                     help="a second source tree (its src/ folder) measured side by side")
     ap.add_argument("--json", type=Path, default=None, help="write every number here")
+    ap.add_argument("--campaign-repeats", type=int, default=5,
+                    help="2-sample campaigns per tree (default 5; 0 skips them)")
+    ap.add_argument("--big", type=int, default=0,
+                    help="2000 x 3 x 15 s campaigns per tree (default 0: skipped)")
     ap.add_argument("--phases", action="store_true",
                     help="also split a warm call's CPU time by phase (this tree only)")
     args = ap.parse_args(argv)
@@ -163,6 +213,8 @@ def main(argv=None) -> int:
     trees = {"this": HERE / "src"}
     if args.baseline is not None:
         trees = {"baseline": args.baseline.resolve(), **trees}
+    for src in trees.values():  # neither tree pays for compiling its sources
+        subprocess.run([sys.executable, "-m", "compileall", "-q", str(src)], check=True)
     keys = ("cold_wall", "cold_cpu", "warm_wall", "warm_cpu", "import_wall", "import_cpu",
             "python_wall", "python_cpu")
     rec = {name: {k: [] for k in keys} for name in trees}
@@ -208,8 +260,45 @@ def main(argv=None) -> int:
         print("warm call of this tree, CPU time by phase (medians):")
         for name, t in split:
             print(f"  {t:7.3f} s  {name}")
+    camp: dict = {name: {} for name in trees}
+    if args.campaign_repeats or args.big:
+        with tempfile.TemporaryDirectory(prefix="bench-campaign-cache-") as tmp:
+            caches = {name: Path(tmp) / name for name in trees}
+            for name in trees:  # compile the batch kernels once per tree
+                campaign_run(trees[name], caches[name], SMALL, {}, "warm-up")
+            jobs = [("campaign 2", SMALL)] * args.campaign_repeats + \
+                [("campaign 2000", BIG)] * args.big
+            for i, (key, cmd) in enumerate(jobs):
+                order = list(trees) if i % 2 == 0 else list(reversed(trees))
+                for name in order:
+                    campaign_run(trees[name], caches[name], cmd, camp[name], key)
+                print(f"{key} {i + 1}/{len(jobs)} done, load {os.getloadavg()[0]:.2f}",
+                      file=sys.stderr)
+        print(f"campaigns on a warm cache, medians; load average now "
+              f"{os.getloadavg()[0]:.2f}")
+        print(f"{'tree':10s} {'campaign':14s} {'wall':>7s} {'cpu':>7s} {'kernel':>7s} "
+              f"{'figures':>8s} {'rest':>7s}   [s] (kernel, figures: wall, from run.json; "
+              "rest = wall - kernel)")
+        for key in ("campaign 2", "campaign 2000"):
+            for name in trees:
+                r = camp[name].get(key)
+                if not r:
+                    continue
+                rest = med([w - k for w, k in zip(r["wall"], r["kernel"], strict=True)])
+                print(f"{name:10s} {key:14s} {med(r['wall']):7.2f} {med(r['cpu']):7.2f} "
+                      f"{med(r['kernel']):7.2f} {med(r['figures']):8.2f} {rest:7.2f}")
+            if args.baseline is not None and camp["this"].get(key):
+                b, t = camp["baseline"][key], camp["this"][key]
+                print(f"  {key}: ratio this/baseline wall "
+                      f"{med(t['wall']) / med(b['wall']):.2f}, cpu "
+                      f"{med(t['cpu']) / med(b['cpu']):.2f}; same results.csv and "
+                      f"summary.json from both trees and every repeat: "
+                      f"{len(b['digest'] | t['digest']) == 1}")
+        for name in trees:
+            for r in camp[name].values():
+                r["digest"] = sorted(r["digest"])
     if args.json:
-        out = {"phases": split,"load_start": load0, "load_end": load1, "repeats": args.repeats,
+        out = {"phases": split, "campaigns": camp,"load_start": load0, "load_end": load1, "repeats": args.repeats,
                "warm": args.warm, "trees": {n: str(p) for n, p in trees.items()},
                "results": rec, "numba_floor": floor}
         args.json.write_text(json.dumps(out, indent=2) + "\n")

@@ -113,6 +113,17 @@ def test_wilson_z_is_scipys_normal_quantile(confidence):
         assert wilson_interval(k, n, confidence) == (lo, hi)
 
 
+def test_tabulated_normal_quantiles_are_ndtris():
+    from scipy.special import ndtri
+
+    from antiswing.stats import NORMAL_QUANTILES, normal_quantile
+
+    assert 0.5 + 0.5 * 0.95 in NORMAL_QUANTILES  # the key the 95 % intervals look up
+    for q, z in NORMAL_QUANTILES.items():
+        assert z == float(ndtri(q)) == float(stats.norm.ppf(q))
+    assert normal_quantile(0.9) == float(stats.norm.ppf(0.9))
+
+
 @pytest.mark.parametrize("d,n", [(1, 1), (1, 2), (2, 7), (3, 100), (6, 2000)])
 def test_latin_hypercube_equals_scipy_qmc(d, n):
     for seed in range(5):

@@ -60,12 +60,9 @@ def wilson_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, fl
         ``(p + z^2/2n -+ z sqrt(p(1-p)/n + z^2/4n^2)) / (1 + z^2/n)`` with ``p = k/n`` and
         ``z`` the ``(1 + confidence)/2`` normal quantile; always inside [0, 1].
     """
-    from scipy.special import ndtri
-
     if n < 1 or not 0 <= k <= n:
         raise ValueError(f"wilson_interval needs 0 <= k <= n and n >= 1, got k={k}, n={n}")
-    # scipy.stats.norm.ppf(q) is ndtri(q) * 1 + 0: the same bits
-    z = float(ndtri(0.5 + 0.5 * confidence))
+    z = normal_quantile(0.5 + 0.5 * confidence)
     p = k / n
     z2 = z * z
     denom = 1.0 + z2 / n
@@ -75,6 +72,24 @@ def wilson_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, fl
     lo = 0.0 if k == 0 else max(0.0, center - half)
     hi = 1.0 if k == n else min(1.0, center + half)
     return lo, hi
+
+
+#: ``scipy.special.ndtri`` at the quantile levels every campaign asks for (0.975: the
+#: two-sided 95 % intervals), so that a campaign whose other statistics need no special
+#: function does not import scipy.special (0.15-0.2 s); ``tests/test_stats.py`` pins each
+#: to ndtri's own value.
+NORMAL_QUANTILES = {0.975: 1.959963984540054}
+
+
+def normal_quantile(q: float) -> float:
+    """The standard normal quantile at ``q``: ``scipy.stats.norm.ppf(q)``, which is
+    ``scipy.special.ndtri(q)`` bit for bit (from :data:`NORMAL_QUANTILES` when there)."""
+    z = NORMAL_QUANTILES.get(q)
+    if z is None:
+        from scipy.special import ndtri
+
+        z = float(ndtri(q))
+    return z
 
 
 def quantile_summary(values: np.ndarray, probs=QUANTILES) -> dict:
