@@ -462,3 +462,26 @@ def test_arrow_columns_without_pyarrow_conversions_equal_pyarrows():
                 want = np.array(["" if v is None else v for v in want], dtype=object)
             assert got.dtype == want.dtype and got.shape == want.shape, (values, t)
             assert np.array_equal(got, want, equal_nan=got.dtype.kind == "f"), (values, t)
+
+
+def test_figures_from_the_figure_process_are_the_in_process_figures(tmp_path, monkeypatch):
+    """The forked figure process draws byte-identical PNGs to drawing them here from the
+    finished table (what a platform without fork, or a dask run, does); a failure in the
+    child is an error of the campaign, not a missing file."""
+    import antiswing.campaign as campaign
+
+    spec = build_spec("exp1", n=4, vary=["plant.payload_mass=0.5:3"], t_final=0.5)
+    res = run_campaign(spec, tmp_path / "c", progress=False)
+    here = tmp_path / "here"
+    campaign.draw_figures(spec, make_design(spec), res.table, res.summary, here,
+                          res.summary["campaign"]["guard"])
+    for name in ("ecdf.png", "violation_map.png"):
+        assert (tmp_path / "c" / "figures" / name).read_bytes() == \
+            (here / "figures" / name).read_bytes(), name
+
+    def broken(*args, **kwargs):
+        raise ValueError("no figure today")
+
+    monkeypatch.setattr(campaign, "plot_ecdfs", broken)  # inherited by the forked child
+    with pytest.raises(RuntimeError, match="no figure today"):
+        run_campaign(spec, tmp_path / "d", progress=False)

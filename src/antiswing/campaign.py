@@ -1778,10 +1778,17 @@ def _figure_worker(conn, spec, design, out) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
     try:
         _plt()
+        failed = None
+    except BaseException:  # noqa: BLE001 - reported with the job
+        failed = traceback.format_exc()
+    try:
         job = conn.recv()
     except (EOFError, OSError):  # the parent is gone
         return
     if job is None:
+        return
+    if failed is not None:
+        conn.send(("error", failed))
         return
     try:
         cols, summary, guard = job
