@@ -385,13 +385,103 @@ def test_violation_map_titles_neither_overlap_nor_leave_the_figure(tmp_path, mon
         saved[Path(path).name] = [ax.title.get_window_extent() for ax in fig.axes
                                   if ax.get_title()], fig.bbox
 
-    monkeypatch.setattr(campaign, "_save", keep)
     spec = build_spec("exp1", n=6, vary=["sensors.encoder_resolution=0:1e-4",
                                          "plant.payload_mass=0.5:3"], t_final=0.5)
-    run_campaign(spec, tmp_path / "c", progress=False)
+    res = run_campaign(spec, tmp_path / "c", progress=False, figures=False)
+    # the campaign draws its figures in a child process: draw this one here, from the
+    # same table and summary, to look at it
+    monkeypatch.setattr(campaign, "_save", keep)
+    campaign.plot_violation_map(spec, make_design(spec), res.table, res.summary,
+                                tmp_path / "violation_map.png")
     boxes, fig_box = saved["violation_map.png"]
     assert len(boxes) == 3  # one panel per controller
     for b in boxes:
         assert fig_box.x0 <= b.x0 and b.x1 <= fig_box.x1 and b.y1 <= fig_box.y1, (b, fig_box)
     for a, b in zip(boxes, boxes[1:], strict=False):
         assert a.x1 < b.x0, (a, b)  # left to right, with a gap
+
+
+def test_seed_only_samples_pack_as_each_sample_alone():
+    """With nothing varied, pack_chunk packs one scenario per controller and swaps in each
+    sample's PRNG state: every field of every run equals the packing of that sample's own
+    validated scenario (sensor noise and jitter on, so the seeds matter)."""
+    import dataclasses
+
+    from antiswing.campaign import _tasks, pack_chunk
+
+    spec = build_spec("exp1", n=5, vary=(), t_final=0.5, seed=SEED,
+                      overrides={"sensors.angle_noise_deg": 0.1, "timing.jitter": 1e-4})
+    design = make_design(spec)
+    task = _tasks(spec, design, 5, [0])[0]
+    runs = pack_chunk(task)
+    assert len(runs) == 5 * len(CONTROLLERS)
+    for i in range(5):
+        scen = sample_scenario(spec.base, design, i)
+        for j, kind in enumerate(spec.controller_refs):
+            want, got = scen.packed(kind), runs[i * len(CONTROLLERS) + j]
+            for f in dataclasses.fields(want):
+                a, b = getattr(want, f.name), getattr(got, f.name)
+                assert (np.array_equal(a, b) and a.dtype == b.dtype
+                        if isinstance(a, np.ndarray) else a == b or (a != a and b != b)), f.name
+    # distinct seeds, distinct states; no state array shared between runs
+    assert len({r.rng.tobytes() for r in runs[::len(CONTROLLERS)]}) == 5
+    assert len({id(r.rng) for r in runs}) == len(runs)
+
+
+def test_arrow_columns_without_pyarrow_conversions_equal_pyarrows():
+    """campaign._arrow_array and column_numpy (Arrow arrays built from numpy buffers and
+    read back from them, so that pyarrow does not import pandas) give what pa.array and
+    to_numpy give: equal arrays, with nulls, with slices (offsets), for every type a
+    results table holds."""
+    import pyarrow as pa
+
+    from antiswing.campaign import _arrow_array, column_numpy
+
+    cases = [
+        (np.array([3, -1, 2**62], dtype=np.int64), pa.int64()),
+        (np.array([0.5, np.nan, -0.0, np.inf]), pa.float64()),
+        ([0.25, None, -0.0, float("nan")], pa.float64()),
+        ([None, None], pa.float64()),
+        ([7, None, -(2**63)], pa.int64()),
+        ([True, None, False, True, True, False, True, False, True], pa.bool_()),
+        ([False] * 3, pa.bool_()),
+        (["ok", None, "", "diverged", "ünï"], pa.string()),
+    ]
+    for values, t in cases:
+        ours, ref = _arrow_array(values, t), pa.array(values, type=t)
+        # repr tells NaN, -0.0 and None apart (Arrow's equals has NaN != NaN)
+        assert ours.type == ref.type and ours.null_count == ref.null_count, (values, t)
+        assert [repr(v) for v in ours.to_pylist()] == [repr(v) for v in ref.to_pylist()]
+        table = pa.Table.from_arrays([ref], names=["c"])
+        for tab in (table, table.slice(1)):
+            got = column_numpy(tab, "c")
+            want = tab.column("c").to_numpy(zero_copy_only=False)
+            if t == pa.bool_():
+                want = want.astype(bool)  # None -> False, as the campaign reads it
+            elif t == pa.string():
+                want = np.array(["" if v is None else v for v in want], dtype=object)
+            assert got.dtype == want.dtype and got.shape == want.shape, (values, t)
+            assert np.array_equal(got, want, equal_nan=got.dtype.kind == "f"), (values, t)
+
+
+def test_figures_from_the_figure_process_are_the_in_process_figures(tmp_path, monkeypatch):
+    """The forked figure process draws byte-identical PNGs to drawing them here from the
+    finished table (what a platform without fork, or a dask run, does); a failure in the
+    child is an error of the campaign, not a missing file."""
+    import antiswing.campaign as campaign
+
+    spec = build_spec("exp1", n=4, vary=["plant.payload_mass=0.5:3"], t_final=0.5)
+    res = run_campaign(spec, tmp_path / "c", progress=False)
+    here = tmp_path / "here"
+    campaign.draw_figures(spec, make_design(spec), res.table, res.summary, here,
+                          res.summary["campaign"]["guard"])
+    for name in ("ecdf.png", "violation_map.png"):
+        assert (tmp_path / "c" / "figures" / name).read_bytes() == \
+            (here / "figures" / name).read_bytes(), name
+
+    def broken(*args, **kwargs):
+        raise ValueError("no figure today")
+
+    monkeypatch.setattr(campaign, "plot_ecdfs", broken)  # inherited by the forked child
+    with pytest.raises(RuntimeError, match="no figure today"):
+        run_campaign(spec, tmp_path / "d", progress=False)

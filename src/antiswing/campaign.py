@@ -38,6 +38,7 @@ freezes it to the base scenario's resolved value before varying the plant.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import hashlib
 import io
 import itertools
@@ -456,24 +457,39 @@ def sample_seeds(seed: int, n: int) -> np.ndarray:
 
 
 def unit_design(d: int, n: int, sampler: str, seed: int) -> np.ndarray:
-    """``n`` points of a ``d``-dimensional design in [0, 1)^d (scipy.stats.qmc).
+    """``n`` points of a ``d``-dimensional design in [0, 1)^d.
 
-    ``lhs``: :class:`~scipy.stats.qmc.LatinHypercube` (each of the n strata of every
-    coordinate holds exactly one point); ``sobol``: scrambled
-    :class:`~scipy.stats.qmc.Sobol` (balanced when n is a power of 2; other n are
-    allowed, the first n points of the sequence).  Seeded from ``seed`` by a stream
-    independent of the per-sample seeds.
+    ``lhs``: Latin hypercube, the points of :class:`scipy.stats.qmc.LatinHypercube`
+    (each of the n strata of every coordinate holds exactly one point; written out in
+    :func:`latin_hypercube`, so that a campaign does not import :mod:`scipy.stats`);
+    ``sobol``: scrambled :class:`~scipy.stats.qmc.Sobol` (balanced when n is a power of 2;
+    other n are allowed, the first n points of the sequence).  Seeded from ``seed`` by a
+    stream independent of the per-sample seeds.
     """
-    from scipy.stats import qmc
-
     if d == 0:
         return np.zeros((n, 0))
     rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(DESIGN_STREAM,)))
     if sampler == "lhs":
-        return qmc.LatinHypercube(d=d, rng=rng).random(n)
+        return latin_hypercube(d, n, rng)
+    from scipy.stats import qmc
+
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*balance properties.*")
         return qmc.Sobol(d=d, scramble=True, rng=rng).random(n)
+
+
+def latin_hypercube(d: int, n: int, rng: np.random.Generator) -> np.ndarray:
+    """``scipy.stats.qmc.LatinHypercube(d=d, rng=rng).random(n)`` (scipy 1.17, strength 1,
+    scrambled, no optimisation), bit for bit (pinned by ``tests/test_stats.py``): the
+    engine draws from a child of ``rng``'s seed sequence, point i of coordinate j is
+    ``(perm_j[i] - u_ij) / n`` with ``perm_j`` a shuffle of 1..n and ``u`` uniform."""
+    bg = rng.bit_generator
+    child = np.random.Generator(type(bg)(bg.seed_seq.spawn(1)[0]))
+    u = child.uniform(size=(n, d))
+    perms = np.tile(np.arange(1, n + 1), (d, 1))
+    for i in range(d):
+        child.shuffle(perms[i, :])
+    return (perms.T - u) / n
 
 
 def make_design(spec: CampaignSpec) -> Design:
@@ -568,6 +584,21 @@ def pack_chunk(task: ChunkTask) -> list:
     """
     scenario_of = _Overrider(task.base)
     python = _python_refs(task.controllers)
+    if not task.keys and not python and not task.base.has_hoist:
+        # nothing varied: the samples differ only in simulation.seed, which enters a packed
+        # run only as its PRNG state (engine.pack_run: rng_state(settings.seed)), so one
+        # validated scenario and one packing per controller stand for every sample and
+        # each sample gets its seed's state: the same PackedRuns as packing each sample
+        # (pinned by tests/test_campaign.py) without ~1.5 ms of pydantic validation and
+        # packing per sample on the hot path
+        from .rng import rng_state
+
+        scen = scenario_of(task.first, sample_overrides((), (), (), task.seeds[0]))
+        templates = [scen.packed(kind) for kind in task.controllers]
+        # the state is drawn once per sample; each run gets its own copy (a kernel may
+        # advance a run's state in place)
+        return [dataclasses.replace(t, rng=st.copy())
+                for st in (rng_state(int(seed)) for seed in task.seeds) for t in templates]
     runs = []
     for j in range(task.size):
         ov = sample_overrides(task.keys, task.integer, task.values[j], task.seeds[j])
@@ -790,10 +821,10 @@ def _metric_array(name: str, values: list):
 
     hint = METRIC_TYPE_HINTS.get(name)
     if hint is not None:
-        return pa.array(values, type=pa.type_for_alias(hint))
+        return _arrow_array(values, pa.type_for_alias(hint))
     kinds = {type(v) for v in values if v is not None}
     if kinds <= {float, int}:
-        return pa.array(values, type=pa.float64())
+        return _arrow_array(values, pa.float64())
     return pa.array(values)  # a metric this module does not know: typed by its values
 
 
@@ -821,7 +852,7 @@ def _unify(parts: list) -> list:
                 col = pa.nulls(p.num_rows, t) if col.null_count == p.num_rows \
                     else pc.cast(col, t)
             cols.append(col)
-        out.append(pa.table(cols, names=p.column_names))
+        out.append(pa.Table.from_arrays(cols, names=p.column_names))
     return out
 
 
@@ -856,13 +887,60 @@ def chunk_table(spec: CampaignSpec, task: ChunkTask, acc: np.ndarray, status: np
     fixed = {"sample": pa.int64(), "controller": pa.string(), "seed": pa.int64(),
              **{v.key: pa.int64() if v.integer else pa.float64() for v in spec.vary},
              "status": pa.string(), "reason": pa.int64(), "instants": pa.int64()}
-    arrays = {k: pa.array(cols[k], type=t) for k, t in fixed.items()}
+    arrays = {k: _arrow_array(cols[k], t) for k, t in fixed.items()}
     for k in metric_keys():
         arrays[k] = _metric_array(k, [m[k] for m in metrics])
-    arrays[MARGIN] = pa.array([None if (m["upper_margin"] is None or m["lower_margin"] is None)
+    arrays[MARGIN] = _arrow_array([None if (m["upper_margin"] is None or m["lower_margin"] is None)
                                else min(m["upper_margin"], m["lower_margin"])
-                               for m in metrics], type=pa.float64())
-    return pa.table(list(arrays.values()), names=list(arrays))
+                               for m in metrics], pa.float64())
+    return pa.Table.from_arrays(list(arrays.values()), names=list(arrays))
+
+
+def _arrow_array(values, type_):
+    """``pa.array(values, type=type_)``, built from numpy buffers where it can be.
+
+    ``pa.array`` imports pandas (0.3-0.7 s) the first time it is called, whatever it is
+    given, to ask whether the input is a pandas object; so the columns of a campaign's
+    table (int64 and float64 numpy arrays, and lists of float, int, bool or str with
+    None for a missing value) are assembled here as Arrow arrays over buffers of the
+    same values and validity bits.  Anything else goes to ``pa.array``.
+    """
+    import pyarrow as pa
+
+    n = len(values)
+    if isinstance(values, np.ndarray):
+        dtype = {pa.int64(): np.int64, pa.float64(): np.float64}.get(type_)
+        if dtype is None or values.dtype != dtype or values.ndim != 1:
+            return pa.array(values, type=type_)
+        a = np.ascontiguousarray(values)  # NaN stays a value, as in pa.array
+        return pa.Array.from_buffers(type_, n, [None, pa.py_buffer(a)], null_count=0)
+    valid = np.fromiter((v is not None for v in values), dtype=bool, count=n)
+    present = [v for v in values if v is not None]
+    kinds = {type(v) for v in present}
+    nulls = n - len(present)
+    bits = None if nulls == 0 else pa.py_buffer(np.packbits(valid, bitorder="little"))
+    if type_ == pa.float64() and kinds <= {float}:
+        data = np.zeros(n)
+        data[valid] = present
+        return pa.Array.from_buffers(type_, n, [bits, pa.py_buffer(data)], null_count=nulls)
+    if type_ == pa.int64() and kinds <= {int} and all(-2**63 <= v < 2**63 for v in present):
+        data = np.zeros(n, dtype=np.int64)
+        data[valid] = present
+        return pa.Array.from_buffers(type_, n, [bits, pa.py_buffer(data)], null_count=nulls)
+    if type_ == pa.bool_() and kinds <= {bool}:
+        data = np.zeros(n, dtype=bool)
+        data[valid] = present
+        return pa.Array.from_buffers(type_, n, [bits, pa.py_buffer(
+            np.packbits(data, bitorder="little"))], null_count=nulls)
+    if type_ == pa.string() and kinds <= {str}:
+        enc = [v.encode("utf-8") for v in present]
+        lengths = np.zeros(n, dtype=np.int64)
+        lengths[valid] = [len(b) for b in enc]
+        offsets = np.concatenate(([0], np.cumsum(lengths)))
+        if offsets[-1] < 2**31:
+            return pa.Array.from_buffers(type_, n, [bits, pa.py_buffer(
+                offsets.astype(np.int32)), pa.py_buffer(b"".join(enc))], null_count=nulls)
+    return pa.array(values, type=type_)
 
 
 def _parquet_bytes(table):
@@ -946,9 +1024,52 @@ def _label(name: str, unit: str) -> str:
     return f"{name} [{unit_text(unit)}]" if unit else name
 
 
+def column_numpy(table, name: str) -> np.ndarray:
+    """Column ``name`` of a table as numpy, read off its Arrow buffers.
+
+    float64 (NaN for null) and int64 (float64 with NaN when it has nulls) as
+    ``to_numpy(zero_copy_only=False)`` gives them; bool with False for null; strings as
+    an object array ('' for null).  pyarrow's own ``to_numpy`` (and its compute
+    functions) import pandas on first use, 0.3-0.7 s; other types go to ``to_numpy``.
+    """
+    import pyarrow as pa
+
+    if isinstance(table, dict):  # the figure columns sent to the figure process
+        return table[name]
+    col = table.column(name)
+    if col.num_chunks != 1:
+        return col.to_numpy(zero_copy_only=False)
+    arr = col.chunk(0)
+    n, off, t = len(arr), arr.offset, arr.type
+    bufs = arr.buffers()
+
+    def bits(buf):
+        return np.unpackbits(np.frombuffer(buf, dtype=np.uint8),
+                             bitorder="little")[off:off + n].astype(bool)
+
+    valid = bits(bufs[0]) if arr.null_count else None
+    if t == pa.float64() or t == pa.int64():
+        vals = np.frombuffer(bufs[1], dtype=np.float64 if t == pa.float64() else np.int64,
+                             count=off + n)[off:].copy()
+        if valid is not None:
+            vals = vals.astype(np.float64)
+            vals[~valid] = np.nan
+        return vals
+    if t == pa.bool_():
+        vals = bits(bufs[1])
+        return vals if valid is None else vals & valid
+    if t == pa.string():
+        offsets = np.frombuffer(bufs[1], dtype=np.int32, count=off + n + 1)[off:]
+        data = bytes(bufs[2]) if bufs[2] is not None else b""
+        out = np.empty(n, dtype=object)
+        out[:] = [data[offsets[i]:offsets[i + 1]].decode("utf-8") for i in range(n)]
+        return out
+    return col.to_numpy(zero_copy_only=False)
+
+
 def _as_grid(table, name: str, n: int, nc: int) -> np.ndarray:
     """Column ``name`` as an (n samples, n controllers) float array (NaN for null)."""
-    col = table.column(name).to_numpy(zero_copy_only=False)
+    col = column_numpy(table, name)
     if col.dtype == object:
         col = np.array([np.nan if v is None else float(v) for v in col])
     return np.asarray(col, dtype=float).reshape(n, nc)
@@ -1015,7 +1136,6 @@ def summarize_campaign(spec: CampaignSpec, design: Design, table) -> dict:
     controller's ``rail_margin``.
     """
     import pyarrow as pa
-    import pyarrow.compute as pc
 
     from .stats import (
         paired_mean_difference,
@@ -1030,11 +1150,9 @@ def summarize_campaign(spec: CampaignSpec, design: Design, table) -> dict:
     numeric = [k for k in (*metric_keys(), MARGIN)
                if pa.types.is_floating(table.schema.field(k).type)
                or pa.types.is_integer(table.schema.field(k).type)]
-    violated = table.column("violated").to_numpy(zero_copy_only=False).astype(bool)
-    violated = violated.reshape(n, nc)
-    status = table.column("status")
-    by_status = {s: pc.equal(status, s).to_numpy(zero_copy_only=False).reshape(n, nc)
-                 for s in _status_names()}
+    violated = column_numpy(table, "violated").astype(bool).reshape(n, nc)
+    status = column_numpy(table, "status")
+    by_status = {s: (status == s).reshape(n, nc) for s in _status_names()}
 
     per: dict[str, Any] = {}
     for j, name in enumerate(spec.controllers):
@@ -1322,8 +1440,7 @@ def plot_violation_map(spec: CampaignSpec, design: Design, table, summary: dict,
     n, nc = spec.n, len(spec.controllers)
     axes_keys = summary["sensitivity"]["map_axes"]
     rho = summary["sensitivity"]["spearman_rho_vs_rail_margin"]
-    violated = table.column("violated").to_numpy(zero_copy_only=False).astype(bool)
-    violated = violated.reshape(n, nc)
+    violated = column_numpy(table, "violated").astype(bool).reshape(n, nc)
     margin = _as_grid(table, MARGIN, n, nc) * 1e3
     cols = {k: design.values[:, design.keys.index(k)] for k in axes_keys}
     fig, axes = plt.subplots(1, nc, figsize=(4.8 * nc, 4.6), sharex=True, sharey=True,
@@ -1635,7 +1752,118 @@ def run_campaign(spec: CampaignSpec, out, resume: bool = False, dask: str | None
 
 def _execute(spec, design, out, tasks, done, n_chunks, chunk_size, client, dask, keep_worst,
              progress, figures, started, t_start) -> CampaignResult:
-    """Run the chunks of ``tasks`` and assemble the campaign's files in ``out``."""
+    """Run the chunks of ``tasks`` and assemble the campaign's files in ``out``.
+
+    With ``figures`` and a local run, the figures are drawn by a child process forked
+    here (:class:`_FigureProcess`): it imports matplotlib while this process loads the
+    kernels and runs them, and draws while this one writes the results.
+    """
+    painter = _FigureProcess.start(spec, design, out) if figures and client is None \
+        else None
+    try:
+        return _execute_in(spec, design, out, tasks, done, n_chunks, chunk_size, client,
+                           dask, keep_worst, progress, figures, started, t_start, painter)
+    finally:
+        if painter is not None:
+            painter.close()
+
+
+#: The table columns the figures read.
+FIGURE_COLUMNS = (*MAIN_METRICS, MARGIN, "violated")
+
+
+def draw_figures(spec: CampaignSpec, design: Design, table, summary: dict, out: Path,
+                 guard: str | None) -> None:
+    """``figures/ecdf.png`` and (when something is varied) ``figures/violation_map.png``
+    (``table``: the results, or a dict of its :data:`FIGURE_COLUMNS` as numpy)."""
+    plot_ecdfs(spec, table, out / "figures" / "ecdf.png", guard=guard)
+    plot_violation_map(spec, design, table, summary, out / "figures" / "violation_map.png")
+
+
+def _figure_worker(conn, spec, design, out) -> None:
+    """The figure process: import matplotlib, then draw the one job it is sent."""
+    import signal
+    import traceback
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    try:
+        _plt()
+        failed = None
+    except BaseException:  # noqa: BLE001 - reported with the job
+        failed = traceback.format_exc()
+    try:
+        job = conn.recv()
+    except (EOFError, OSError):  # the parent is gone
+        return
+    if job is None:
+        return
+    if failed is not None:
+        conn.send(("error", failed))
+        return
+    try:
+        cols, summary, guard = job
+        draw_figures(spec, design, cols, summary, out, guard)
+        conn.send(("ok", None))
+    except BaseException:  # noqa: BLE001 - reported to the parent, which raises it
+        conn.send(("error", traceback.format_exc()))
+
+
+class _FigureProcess:
+    """A forked child that draws a campaign's figures (see :func:`_execute`).
+
+    Forked before any kernel runs, it holds the campaign's spec and design (no pickling);
+    it is sent the figure columns as numpy arrays (pyarrow is not used in the child) and
+    the summary.  Where ``fork`` is not available the figures are drawn in-process.
+    """
+
+    def __init__(self, proc, conn) -> None:
+        self.proc, self.conn, self.done = proc, conn, False
+
+    @classmethod
+    def start(cls, spec, design, out):
+        import multiprocessing
+
+        if "fork" not in multiprocessing.get_all_start_methods():
+            return None
+        ctx = multiprocessing.get_context("fork")
+        parent, child = ctx.Pipe()
+        proc = ctx.Process(target=_figure_worker, args=(child, spec, design, Path(out)),
+                           name="antiswing-figures", daemon=True)
+        proc.start()
+        child.close()
+        return cls(proc, parent)
+
+    def submit(self, table, summary: dict, guard: str | None) -> None:
+        cols = {name: column_numpy(table, name) for name in FIGURE_COLUMNS}
+        self.conn.send((cols, summary, guard))
+
+    def wait(self) -> None:
+        try:
+            kind, info = self.conn.recv()
+        except EOFError:
+            self.proc.join(5)
+            raise RuntimeError("the campaign's figure process ended without drawing the "
+                               f"figures (exit code {self.proc.exitcode})") from None
+        self.done = True
+        self.proc.join()
+        if kind != "ok":
+            raise RuntimeError(f"drawing the campaign's figures failed:\n{info}")
+
+    def close(self) -> None:
+        if not self.done:
+            try:
+                self.conn.send(None)
+            except OSError:
+                pass
+            self.proc.join(5)
+            if self.proc.is_alive():
+                self.proc.terminate()
+                self.proc.join()
+        self.conn.close()
+
+
+def _execute_in(spec, design, out, tasks, done, n_chunks, chunk_size, client, dask,
+                keep_worst, progress, figures, started, t_start, painter) -> CampaignResult:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -1681,14 +1909,16 @@ def _execute(spec, design, out, tasks, done, n_chunks, chunk_size, client, dask,
 
     # assemble from the chunk files (the same bytes whether or not the run was resumed)
     t_fin = time.perf_counter()
-    parts = _unify([pq.read_table(_chunk_path(out, c)).replace_schema_metadata(None)
+    # ParquetFile.read, not pq.read_table: the latter goes through pyarrow.dataset, whose
+    # import pulls in pandas (0.4-0.7 s); the table read is the same
+    parts = _unify([pq.ParquetFile(_chunk_path(out, c)).read().replace_schema_metadata(None)
                     for c in range(n_chunks)])
     table = pa.concat_tables(parts).combine_chunks()  # one layout, whatever the chunking
     del parts
     pool = pa.default_memory_pool()
     pool.release_unused()
     expect = np.repeat(np.arange(spec.n, dtype=np.int64), nc)
-    if not np.array_equal(table.column("sample").to_numpy(), expect):
+    if not np.array_equal(column_numpy(table, "sample"), expect):
         raise RuntimeError("campaign chunks do not add up to the design (a chunk is missing "
                            "or duplicated)")
     guard = campaign_guard(spec, design)
@@ -1696,18 +1926,22 @@ def _execute(spec, design, out, tasks, done, n_chunks, chunk_size, client, dask,
                                            "antiswing.design": sha,
                                            "antiswing.guard": guard["label"] if guard
                                            else "off"})
+    summary = summarize_campaign(spec, design, table)
+    t_fig = time.perf_counter()
+    guard_label = guard["label"] if guard else None
+    if painter is not None:  # the child draws while the results are written here
+        painter.submit(table, summary, guard_label)
     atomic_write_bytes(out / "results.parquet", _parquet_bytes(table))
     atomic_write_bytes(out / "results.csv", _csv_bytes(table.replace_schema_metadata(None)))
     pool.release_unused()
-    summary = summarize_campaign(spec, design, table)
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=2, allow_nan=False)
                       + "\n")
     atomic_write_text(out / "summary.md", summary_markdown(summary))
-    t_fig = time.perf_counter()
     if figures:
-        plot_ecdfs(spec, table, out / "figures" / "ecdf.png",
-                   guard=guard["label"] if guard else None)
-        plot_violation_map(spec, design, table, summary, out / "figures" / "violation_map.png")
+        if painter is not None:
+            painter.wait()
+        else:
+            draw_figures(spec, design, table, summary, out, guard_label)
     fig_s = time.perf_counter() - t_fig
     worst = keep_worst_runs(spec, design, table, out, keep_worst) if keep_worst else []
     finalize_s = time.perf_counter() - t_fin
