@@ -132,8 +132,8 @@ def _write_once(path: Path, text: str) -> None:
 
 
 #: Loop templates :func:`loops_for` can specialise: the fixed-rope crane's, the hoisting
-#: crane's (:mod:`antiswing.hoist_loop`).
-LOOP_SOURCES = ("loop.py", "hoist_loop.py")
+#: crane's (:mod:`antiswing.hoist_loop`), the lane-parallel batch (:mod:`antiswing.lanes`).
+LOOP_SOURCES = ("loop.py", "hoist_loop.py", "lanes.py")
 
 
 def _loop_source(source: str = "loop.py") -> str:

@@ -116,60 +116,86 @@ def metrics_init(acc, chi, x_f, rope_length, release_time, quiet_time, sway_band
 
 @kernel
 def metrics_update(acc, t, x, xdot, theta, force):
-    """Add the point ``(t [s], x [m], xdot [m/s], theta [rad], F [N])``; t is non-decreasing."""
+    """Add the point ``(t [s], x [m], xdot [m/s], theta [rad], F [N])``; t is non-decreasing.
+
+    Written without branches: every slot is read first, the conditions combined with
+    ``&`` (no short-circuit jumps) and every slot stored, its new value chosen by a
+    conditional expression.  The same numbers as the plain ``if`` form; and the lane
+    kernel (:mod:`antiswing.lanes`) runs this very source vectorised over lanes, which
+    needs straight-line code.
+    """
     chi = acc[M_CHI]
+    x_f = acc[M_XF]
+    count = acc[M_COUNT]
+    t_prev = acc[M_T_PREV]
+    out_prev = acc[M_OUT_PREV]
+    f_prev = acc[M_F_PREV]
+    max_x = acc[M_MAX_X]
+    min_x = acc[M_MIN_X]
+    max_ax = acc[M_MAX_ABS_X]
+    violated = acc[M_VIOLATED]
+    t_out = acc[M_TIME_OUTSIDE]
+    first_cross = acc[M_FIRST_CROSS]
+    cross_speed = acc[M_CROSS_SPEED]
+    max_ath = acc[M_MAX_ABS_TH]
+    arrival = acc[M_ARRIVAL]
+    residual = acc[M_RESIDUAL]
+    settle = acc[M_SETTLE]
+    max_af = acc[M_MAX_ABS_F]
+    f2 = acc[M_F2]
+    pos_tol = acc[M_POS_TOL]
+    th_tol = acc[M_TH_TOL]
+    rope = acc[M_ROPE]
+    p_settle = acc[M_P_SETTLE]
+    release = acc[M_RELEASE]
+    band = acc[M_BAND]
+    sway_max = acc[M_SWAY_MAX]
+    sway_settle = acc[M_SWAY_SETTLE]
+    quiet = acc[M_QUIET]
+
     ax = abs(x)
-    if acc[M_COUNT] > 0.0:
-        dt = t - acc[M_T_PREV]
-        if acc[M_OUT_PREV] != 0.0:
-            acc[M_TIME_OUTSIDE] += dt
-        acc[M_F2] += acc[M_F_PREV] * acc[M_F_PREV] * dt
-    acc[M_COUNT] += 1.0
+    seen = count > 0.0
+    dt = t - t_prev
+    t_out_new = t_out + dt
+    f2_new = f2 + f_prev * f_prev * dt
+    acc[M_TIME_OUTSIDE] = t_out_new if (seen & (out_prev != 0.0)) else t_out
+    acc[M_F2] = f2_new if seen else f2
+    acc[M_COUNT] = count + 1.0
     acc[M_T_PREV] = t
     acc[M_F_PREV] = force
-    if x > acc[M_MAX_X]:
-        acc[M_MAX_X] = x
-    if x < acc[M_MIN_X]:
-        acc[M_MIN_X] = x
-    if ax > acc[M_MAX_ABS_X]:
-        acc[M_MAX_ABS_X] = ax
-    outside = ax >= chi
-    acc[M_OUT_PREV] = 1.0 if outside else 0.0
-    if outside and acc[M_VIOLATED] == 0.0:
-        acc[M_VIOLATED] = 1.0
-        acc[M_FIRST_CROSS] = t
-        acc[M_CROSS_SPEED] = abs(xdot)
+    acc[M_MAX_X] = x if x > max_x else max_x
+    acc[M_MIN_X] = x if x < min_x else min_x
+    acc[M_MAX_ABS_X] = ax if ax > max_ax else max_ax
+    out_now = 1.0 if ax >= chi else 0.0
+    acc[M_OUT_PREV] = out_now
+    first = out_now > violated  # outside now, and not before (violated is 0 or 1)
+    acc[M_VIOLATED] = 1.0 if first else violated
+    acc[M_FIRST_CROSS] = t if first else first_cross
+    axd = abs(xdot)
+    acc[M_CROSS_SPEED] = axd if first else cross_speed
     ath = abs(theta)
-    if ath > acc[M_MAX_ABS_TH]:
-        acc[M_MAX_ABS_TH] = ath
-    e = abs(x - acc[M_XF])
-    if e <= acc[M_POS_TOL] and math.isnan(acc[M_ARRIVAL]):
-        acc[M_ARRIVAL] = t
-    if not math.isnan(acc[M_ARRIVAL]) and ath > acc[M_RESIDUAL]:
-        acc[M_RESIDUAL] = ath
-    if e <= acc[M_POS_TOL] and ath <= acc[M_TH_TOL]:
-        if math.isnan(acc[M_SETTLE]):
-            acc[M_SETTLE] = t
-    else:
-        acc[M_SETTLE] = np.nan
-    e_load = abs(x + acc[M_ROPE] * math.sin(theta) - acc[M_XF])
-    if e_load <= PAYLOAD_TOLERANCE and ath <= acc[M_TH_TOL]:
-        if math.isnan(acc[M_P_SETTLE]):
-            acc[M_P_SETTLE] = t
-    else:
-        acc[M_P_SETTLE] = np.nan
-    if t >= acc[M_RELEASE]:  # False for a NaN release: not an operator run
-        sway = abs(acc[M_ROPE] * math.sin(theta))
-        if t >= acc[M_QUIET] and sway > acc[M_SWAY_MAX]:
-            acc[M_SWAY_MAX] = sway
-        if sway <= acc[M_BAND]:
-            if math.isnan(acc[M_SWAY_SETTLE]):
-                acc[M_SWAY_SETTLE] = t
-        else:
-            acc[M_SWAY_SETTLE] = np.nan
+    acc[M_MAX_ABS_TH] = ath if ath > max_ath else max_ath
+    e = abs(x - x_f)
+    near = e <= pos_tol
+    arrival = t if (near & (arrival != arrival)) else arrival  # (x != x: x is NaN)
+    acc[M_ARRIVAL] = arrival
+    acc[M_RESIDUAL] = ath if ((arrival == arrival) & (ath > residual)) else residual
+    still = ath <= th_tol
+    settle = settle if settle == settle else t
+    acc[M_SETTLE] = settle if (near & still) else np.nan
+    s = math.sin(theta)
+    e_load = abs(x + rope * s - x_f)
+    p_settle = p_settle if p_settle == p_settle else t
+    acc[M_P_SETTLE] = p_settle if ((e_load <= PAYLOAD_TOLERANCE) & still) else np.nan
+    released = t >= release  # False for a NaN release: not an operator run
+    sway = abs(rope * s)
+    acc[M_SWAY_MAX] = (sway if (released & (t >= quiet) & (sway > sway_max))
+                       else sway_max)
+    s_settle = sway_settle if sway_settle == sway_settle else t
+    s_settle = s_settle if sway <= band else np.nan
+    acc[M_SWAY_SETTLE] = s_settle if released else sway_settle
     af = abs(force)
-    if af > acc[M_MAX_ABS_F]:
-        acc[M_MAX_ABS_F] = af
+    acc[M_MAX_ABS_F] = af if af > max_af else max_af
     acc[M_FINAL_X] = x
     acc[M_FINAL_T] = t
 

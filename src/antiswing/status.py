@@ -35,11 +35,10 @@ REASON_TEXT = ("", "non-finite state", "|x| reached the hard stop",
 
 @kernel
 def stop_reason(x, xdot, theta, thetadot, stop, max_swing):
-    if not (math.isfinite(x) and math.isfinite(xdot) and math.isfinite(theta)
-            and math.isfinite(thetadot)):
-        return REASON_NONFINITE_STATE
-    if abs(x) >= stop:
-        return REASON_HARD_STOP
-    if abs(theta) >= max_swing:
-        return REASON_SWING_LIMIT
-    return REASON_NONE
+    # one expression (no early returns): the lane kernel (antiswing.lanes) turns its
+    # conditional expressions into selects and runs it vectorised over lanes
+    finite = (math.isfinite(x) & math.isfinite(xdot) & math.isfinite(theta)
+              & math.isfinite(thetadot))
+    return (REASON_NONFINITE_STATE if not finite
+            else (REASON_HARD_STOP if abs(x) >= stop
+                  else (REASON_SWING_LIMIT if abs(theta) >= max_swing else REASON_NONE)))
