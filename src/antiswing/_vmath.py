@@ -9,11 +9,11 @@ the result selected), from arithmetic LLVM vectorises:
   ``r = ((x - n P1) - n P2) - n P3`` with Cephes' three-part pi/2 (``n P1`` is exact for
   ``|n| < 2^26``), then Cephes' minimax polynomials on ``|r| <= pi/4`` and the quadrant's
   sign and swap.  Accuracy (``tests/test_lanes.py`` measures it against numpy on dense
-  grids): <= 2 ulp (numpy as the reference) for ``|x| <= 2^20`` (measured max
-  :data:`SIN_COS_ULP`); beyond ~``2^26`` the reduction loses bits (absolute error grows
-  like ``|x| 2^-78``), and ``|x| >= 2^52`` or non-finite ``x`` give NaN (libm: NaN only
-  for non-finite ``x``).  The crane's angles stay below a few radians: a run stops at
-  ``max_swing_deg``.
+  grids up to ``|x| = 2^20``): <= 2 ulp (:data:`SIN_COS_ULP`) of the result, plus the
+  reduction's absolute error ``|x| 2^-99``, which only matters next to a zero
+  (``sin(pi)`` = 1.2e-16 comes out 7 ulp off, 1.7e-31 absolute).  ``|x| >= 2^52`` or
+  non-finite ``x`` give NaN (libm: NaN only for non-finite ``x``).  The crane's angles
+  stay below a few radians: a run stops at ``max_swing_deg``.
 * ``tanh``: the Cephes ``tanh`` of :mod:`antiswing._math` (the same rational function
   for ``|x| < 0.625``, bit for bit), and ``1 - 2/(e^{2|x|} + 1)`` above with a Cephes
   ``exp`` of the argument clamped to 44 (beyond it both give exactly 1.0): <= 2 ulp.
@@ -206,8 +206,9 @@ def ipow(a, e):
     return r
 
 
-#: Largest measured error of :func:`sin` and :func:`cos` [ulp] on ``|x| <= 2^20``
-#: (tests/test_lanes.py re-measures it against numpy and fails above this bound).
+#: Bound on the error of :func:`sin` and :func:`cos` [ulp of the result] on
+#: ``|x| <= 2^20``, plus ``|x| 2^-99`` absolute (measured max 2.0 away from the zeros;
+#: tests/test_lanes.py re-measures it against numpy and fails above this bound).
 SIN_COS_ULP = 2.0
 #: The same for :func:`tanh` on every float64.
 TANH_ULP = 2.0
