@@ -2,9 +2,11 @@
 (antiswing._vmath) pinned to numpy/libm.
 
 Where the bound on lane vs scalar comes from: a lane runs the scalar kernels' own source
-(law, RK4, accumulator, stop test) in the same order; only sin, cos and tanh (and the
-active law's integral pow) are the branch-free ones, <= 2 ulp from libm's (measured
-below; ipow <= e half-ulps).  So every RK4 stage differs by a few ulp of its terms, and
+(law, RK4, accumulator, stop test) in the same order; sin, cos and tanh (and the active
+law's integral pow) are the branch-free ones, <= 2 ulp from libm's (measured below, also
+for the lane copies with fused multiply-add; ipow <= e half-ulps), and a fused a * b + c
+rounds once where the scalar rounds twice (<= 1/2 ulp of the product's term).  So every
+RK4 stage differs by a few ulp of its terms, and
 two trajectories of a contracting closed loop that differ by c eps per step stay within
 N c eps of each other: N = 15,000 periods x 4 stages, c ~ 10 ulp, eps = 2.2e-16 gives
 ~1.3e-10 relative.  The tests allow RTOL = 1e-9 (8x that) plus an absolute floor, on the
@@ -53,6 +55,7 @@ ATOL = 1e-12
 EXACT_SLOTS = (M_COUNT, M_T_PREV, M_FINAL_T, M_ARRIVAL, M_SETTLE, M_P_SETTLE,
                M_FIRST_CROSS, M_SWAY_SETTLE, M_VIOLATED)
 VARY = ["plant.payload_mass=0.5:3", "plant.rope_length=0.4:1.5", "friction.static=2:5"]
+VARY_KEYS = tuple(v.split("=")[0] for v in VARY)
 
 
 @numba.njit
@@ -79,7 +82,10 @@ def test_sin_cos_within_stated_ulp_of_numpy_on_dense_grids():
                          np.linspace(-2.0 ** 20, 2.0 ** 20, 2_000_001),
                          np.logspace(-300, 0.5, 20_000), -np.logspace(-300, 0.5, 20_000),
                          [0.0, math.pi / 4, math.pi / 2, math.pi, 1e-8]])
-    for f, ref in ((_vmath.sin, np.sin), (_vmath.cos, np.cos)):
+    memo: dict = {}
+    fused = _vmath.relink(_vmath.sin, memo), _vmath.relink(_vmath.cos, memo)
+    for f, ref in ((_vmath.sin, np.sin), (_vmath.cos, np.cos), (fused[0], np.sin),
+                   (fused[1], np.cos)):
         got, want = _vals(f, xs), ref(xs)
         err = np.abs(got - want)
         # relative: <= SIN_COS_ULP ulp; near a zero (sin(pi) = 1.2e-16) the reduction's
@@ -96,6 +102,8 @@ def test_tanh_within_stated_ulp_and_equal_to_the_scalar_cephes_below_0625():
                          [0.625, np.nextafter(0.625, 0), 19.06, 22.0, 400.0, 1e308]])
     v = _vals(_vmath.tanh, xs)
     assert _ulps(v, np.tanh(xs)).max() <= _vmath.TANH_ULP
+    fused = _vals(_vmath.relink(_vmath.tanh, {}), xs)  # the lane copy (fused multiply-add)
+    assert _ulps(fused, np.tanh(xs)).max() <= _vmath.TANH_ULP
     small = np.abs(xs) < 0.625
     scalar = np.array([_math.tanh(x) for x in xs[small][::50]])
     assert np.array_equal(v[small][::50], scalar)  # the same rational function, bit for bit
@@ -222,3 +230,27 @@ def test_ineligible_runs_go_to_the_scalar_batch_bit_for_bit():
     acc_l, st_l = lanes.run_packed_lanes(runs)
     assert np.array_equal(acc_s[2], acc_l[2], equal_nan=True)
     _assert_close(acc_s, acc_l, st_s, st_l)
+
+
+def test_campaign_rows_through_lanes_match_the_scalar_rows(tmp_path, monkeypatch):
+    import antiswing.campaign as campaign
+
+    spec = build_spec("exp1", n=21, controllers="adaptive,active,smc", vary=VARY,
+                      t_final=4.0, seed=11)
+    monkeypatch.setattr(campaign, "LANE_KERNEL", False)
+    ref = campaign.run_campaign(spec, tmp_path / "scalar", progress=False, figures=False)
+    monkeypatch.setattr(campaign, "LANE_KERNEL", True)
+    got = campaign.run_campaign(spec, tmp_path / "lanes", progress=False, figures=False)
+    a, b = ref.table.to_pydict(), got.table.to_pydict()
+    assert a.keys() == b.keys() and len(a["controller"]) == 63
+    for key, col in a.items():
+        other = b[key]
+        if key.endswith("_time") or key in ("sample", "controller", "seed", "status",
+                                            "reason", "instants", "violated", *VARY_KEYS):
+            assert col == other, key  # labels, codes and sampling instants: equal
+            continue
+        for u, v in zip(col, other, strict=True):
+            if isinstance(u, float) and isinstance(v, float) and math.isfinite(u):
+                assert abs(u - v) <= RTOL * abs(u) + 1e-9 * max(1.0, abs(u)), (key, u, v)
+            else:
+                assert u == v or (u != u and v != v), (key, u, v)

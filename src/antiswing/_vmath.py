@@ -15,16 +15,18 @@ the result selected), from arithmetic LLVM vectorises:
   non-finite ``x`` give NaN (libm: NaN only for non-finite ``x``).  The crane's angles
   stay below a few radians: a run stops at ``max_swing_deg``.
 * ``tanh``: the Cephes ``tanh`` of :mod:`antiswing._math` (the same rational function
-  for ``|x| < 0.625``, bit for bit), and ``1 - 2/(e^{2|x|} + 1)`` above with a Cephes
-  ``exp`` of the argument clamped to 44 (beyond it both give exactly 1.0): <= 2 ulp.
+  for ``|x| < 0.625``, bit for bit), and ``1 - 2/(e^{2|x|} + 1)`` above with an ``exp``
+  of the argument clamped to 44 (beyond it both give exactly 1.0; Cephes' reduction, a
+  degree-13 Taylor polynomial instead of its Pade form, so no division): <= 2 ulp.
   NaN propagates, ``tanh(+-inf) = +-1``.
 * ``ipow(a, e)``: ``a**e`` by binary powering for integral ``0 <= e < 1024`` (the active
   law's exponent 2N+1, N <= 500): relative error <= ``e`` half-ulps (each squaring doubles
   the error already there), and the caller must ensure ``e`` is integral in range (the
   lane path checks before it runs).
 
-No ``fastmath``: IEEE semantics, so LLVM neither contracts nor reassociates, and each
-function computes what the source says.
+These kernels themselves are compiled with IEEE semantics; their lane copies
+(:func:`relink`) allow one thing more, ``contract`` (fused multiply-add), and
+``tests/test_lanes.py`` measures both against numpy.
 """
 
 from __future__ import annotations
@@ -62,13 +64,9 @@ _REDUCE_MAX = 4503599627370496.0  # 2^52: beyond, x has no fractional bits to re
 _LOG2E = 1.4426950408889634073599
 _EC1 = 6.93145751953125e-1
 _EC2 = 1.42860682030941723212e-6
-_EP0 = 1.26177193074810590878e-4
-_EP1 = 3.02994407707441961300e-2
-_EP2 = 9.99999999999999999910e-1
-_EQ0 = 3.00198505138664455042e-6
-_EQ1 = 2.52448340349684104192e-3
-_EQ2 = 2.27265548208155028766e-1
-_EQ3 = 2.00000000000000000009e0
+# 1/k! for the Taylor polynomial of exp
+_T3, _T4, _T5, _T6, _T7, _T8, _T9, _T10, _T11, _T12, _T13 = (
+    1.0 / math.factorial(k) for k in range(3, 14))
 _TANH_EXP_MAX = 44.0  # 1 - 2/(e^44 + 1) == 1.0 exactly, as for every larger argument
 
 
@@ -163,13 +161,13 @@ def cos(x):
 
 @kernel
 def _exp_pos(a):
-    """e^a for ``1 <= a <= 44`` or NaN (Cephes exp, branch-free, no range checks)."""
+    """e^a for ``1 <= a <= 44`` or NaN, branch-free and without a division: Cephes'
+    reduction ``a = n ln2 + r`` (``|r| <= ln2/2``) and the Taylor polynomial of e^r to
+    degree 13 (truncation < 4e-18 relative, far below the rounding of its evaluation)."""
     n = math.floor(a * _LOG2E + 0.5)
     r = (a - n * _EC1) - n * _EC2
-    rr = r * r
-    px = r * ((_EP0 * rr + _EP1) * rr + _EP2)
-    e = px / ((((_EQ0 * rr + _EQ1) * rr + _EQ2) * rr + _EQ3) - px)
-    e = 1.0 + 2.0 * e
+    e = 1.0 + r * (1.0 + r * (0.5 + r * (_T3 + r * (_T4 + r * (_T5 + r * (_T6 + r * (
+        _T7 + r * (_T8 + r * (_T9 + r * (_T10 + r * (_T11 + r * (_T12 + r * _T13))))))))))))
     # 2^n from its exponent bits (n + 1023 read off the mantissa of n + 1023 + 2^52, no
     # float-to-int conversion); a NaN n gives some scale, and e is NaN anyway
     biased = _f64_to_bits(n + (1023.0 + _MAGIC)) - _MAGIC_BITS
@@ -178,18 +176,22 @@ def _exp_pos(a):
 
 @kernel
 def tanh(x):
-    """tanh(x), branch-free: the Cephes algorithm of :func:`antiswing._math.tanh`."""
+    """tanh(x), branch-free: the Cephes algorithm of :func:`antiswing._math.tanh`
+    (``x + x s P(s)/Q(s)`` below 0.625, ``1 - 2/(e^{2|x|} + 1)`` above), its two
+    divisions as one: the branch's numerator and denominator are chosen first (the
+    divider is the lane kernel's scarcest unit)."""
     z = abs(x)
     s = x * x
     p = (_math._P0 * s + _math._P1) * s + _math._P2
     q = ((s + _math._Q0) * s + _math._Q1) * s + _math._Q2
-    small = x + x * s * (p / q)
     a = 2.0 * z
     a = select(a > _TANH_EXP_MAX, _TANH_EXP_MAX, a)
     a = select(a < 1.0, 1.0, a)  # the small branch is taken there; keeps exp in range
-    big = 1.0 - 2.0 / (_exp_pos(a) + 1.0)
+    small = z < 0.625
+    d = select(small, p, 2.0) / select(small, q, _exp_pos(a) + 1.0)
+    big = 1.0 - d
     big = select(x >= 0.0, big, -big)
-    return select(z < 0.625, small, big)
+    return select(small, x + x * s * d, big)
 
 
 @kernel
@@ -205,6 +207,11 @@ def ipow(a, e):
         m = h
     return r
 
+
+#: The one relaxation of IEEE order the lane copies allow: a * b + c may be one fused
+#: multiply-add (half the instructions of the polynomials and of RK4's combinations, each
+#: fused operation rounding once instead of twice).  Nothing is reassociated.
+CONTRACT = {"contract"}
 
 #: Bound on the error of :func:`sin` and :func:`cos` [ulp of the result] on
 #: ``|x| <= 2^20``, plus ``|x| 2^-99`` absolute (measured max 2.0 away from the zeros;
@@ -279,7 +286,8 @@ def relink(func, memo: dict | None = None, arrays: dict | None = None, block: in
     tree = _lane_ast(py, arrays, block, g, memo, masked)
     code = compile(tree, f"<lane copy of {py.__module__}.{py.__qualname__}>", "exec")
     exec(code, g)  # noqa: S102 - our own kernels' source, transformed
-    new = njit(error_model="numpy", nogil=True, inline="always")(g[py.__name__])
+    new = njit(error_model="numpy", nogil=True, inline="always", fastmath=CONTRACT)(
+        g[py.__name__])
     memo[key] = new
     return new
 

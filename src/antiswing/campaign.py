@@ -613,6 +613,12 @@ def python_run(run: PythonRun):
             (STATUS_NAMES.index(r.status), r.info["reason"], r.info["instants"]))
 
 
+#: Run the ideal compiled runs of campaigns in the lane kernel (:func:`antiswing.lanes.
+#: run_packed_lanes`): faster, and its rows agree with the scalar kernel's to the bound of
+#: tests/test_lanes.py instead of bit for bit.  Off unless ``ANTISWING_LANES=1``.
+LANE_KERNEL = os.environ.get("ANTISWING_LANES") == "1"
+
+
 def run_mixed(runs: list, pool=None) -> tuple[np.ndarray, np.ndarray]:
     """:func:`antiswing.engine.run_packed` over the compiled runs of ``runs`` and
     :func:`python_run` over its :class:`PythonRun` (in ``pool``, an executor, when given),
@@ -620,6 +626,8 @@ def run_mixed(runs: list, pool=None) -> tuple[np.ndarray, np.ndarray]:
     from .engine import run_packed
     from .metrics import N_METRICS
 
+    if LANE_KERNEL:
+        from .lanes import run_packed_lanes as run_packed
     compiled = [i for i, r in enumerate(runs) if not isinstance(r, PythonRun)]
     python = [i for i, r in enumerate(runs) if isinstance(r, PythonRun)]
     if not python:

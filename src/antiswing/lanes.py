@@ -12,17 +12,20 @@ LLVM vectorises the loop instead of unrolling it.
 What a lane runs is the scalar kernels' own source (one copy of each equation):
 :func:`antiswing._vmath.relink` recompiles the law, :func:`antiswing.dynamics.rk4_step_c`,
 :func:`antiswing.metrics.metrics_update` and :func:`antiswing.status.stop_reason` with
-branch-free ``sin``, ``cos``, ``tanh`` (and integral ``pow``) in place of libm's, inlined
-into the lane loop.  So the operations and their order are the scalar loop's; only the
-transcendental functions round differently (<= 2 ulp, :mod:`antiswing._vmath`), which is
-the whole difference to the scalar kernel (``tests/test_lanes.py`` bounds it).
+branch-free ``sin``, ``cos``, ``tanh`` (and integral ``pow``) in place of libm's, their
+conditional expressions as selects and their array parameters as rows of the block,
+inlined into the lane loop.  So the operations and their order are the scalar loop's;
+the transcendental functions round differently (<= 2 ulp, :mod:`antiswing._vmath`) and
+``a * b + c`` may be one fused multiply-add: that is the whole difference to the scalar
+kernel (``tests/test_lanes.py`` bounds it; not bit-identical, so a campaign uses the
+lanes only when asked, :data:`antiswing.campaign.LANE_KERNEL`).
 
 A lane that stops (divergence, hard stop, swing limit, non-finite force) keeps computing
 on its frozen state but its state, accumulator and status are no longer written (masked,
 not branched): the other lanes of its block run on; a block ends when its last lane stops.
 
 Scope: the ideal sampled loop (no drive, sensor or timing effects, no rail guard) of the
-laws in :data:`LANE_LAWS`, metrics only.  Everything else runs the scalar batch
+laws of :func:`lane_laws`, metrics only.  Everything else runs the scalar batch
 (:func:`run_packed_lanes` routes it there).
 """
 
@@ -31,10 +34,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import prange
+from numba import njit, prange
 
 from antiswing._jit import kernel, parallel_kernel
-from antiswing._vmath import relink, select
+from antiswing._vmath import CONTRACT, relink, select
 from antiswing.dynamics import plant_constants, rk4_step_c
 from antiswing.metrics import N_METRICS, metrics_update
 from antiswing.status import (
@@ -78,7 +81,8 @@ R_U = 4  # the force held over the period [N]
 R_LIVE = 5  # 1.0 while the lane runs
 R_STOP = 6  # hard stop [m]
 R_ST, R_RS, R_ROWS = 7, 8, 9  # status, reason, rows (as float64: exact integers)
-R_PC = 10  # plant_constants: 11 rows
+R_FEED = 10  # 1.0: the lane stopped in this step at a finite state, not yet fed
+R_PC = 11  # plant_constants: 11 rows
 N_PC = 11
 R_ACC = R_PC + N_PC  # the metric accumulator: N_METRICS rows
 R_Z = R_ACC + N_METRICS  # the law's internal state: NZ_MAX rows
@@ -87,6 +91,10 @@ R_ZD = R_Z + NZ_MAX  # its rate
 R_CP = R_ZD + NZ_MAX  # the law's packed parameters: CP_MAX rows
 CP_MAX = 24
 N_ROWS = R_CP + CP_MAX
+
+#: The lane kernels' decorator: the project's (cached, numpy error model), plus fused
+#: multiply-add (:data:`antiswing._vmath.CONTRACT`), which the scalar kernels never use.
+lane_kernel = njit(cache=True, error_model="numpy", nogil=True, fastmath=CONTRACT)
 
 _MEMO: dict = {}
 #: The lane copies (branch-free transcendental functions, rows of the work array, inlined)
@@ -99,7 +107,62 @@ LANE_METRICS = relink(metrics_update, _MEMO, {"acc": R_ACC}, BLOCK, masked=True)
 LANE_STOP = relink(stop_reason, _MEMO)
 
 
-@kernel
+#: Lane loops take lane i and lane i + nl/2 in one iteration: two independent dependency
+#: chains side by side, since one lane's period is one long chain (four RK4 stages, each
+#: behind a division) and LLVM does not interleave the vector loop by itself.
+INTERLEAVE = 2
+
+
+@njit(inline="always", error_model="numpy", fastmath=CONTRACT)
+def _law_lane(WK, i, t0, k):
+    """The law at kT in lane i (the sampling instant of the scalar loop)."""
+    B = BLOCK
+    F = LANE_LAW(t0, WK[R_X * B + i], WK[R_XD * B + i], WK[R_TH * B + i], WK[R_THD * B + i],
+                 WK, WK, WK, i)
+    lv = WK[R_LIVE * B + i] != 0.0
+    bad = lv & (not math.isfinite(F))  # never hold a NaN force: the lane stops here
+    lv = lv & (not bad)
+    WK[R_ST * B + i] = select(bad, float(STATUS_DIVERGED), WK[R_ST * B + i])
+    WK[R_RS * B + i] = select(bad, float(REASON_NONFINITE_FORCE), WK[R_RS * B + i])
+    WK[R_LIVE * B + i] = select(lv, 1.0, 0.0)
+    WK[R_U * B + i] = select(lv, F, WK[R_U * B + i])
+    WK[R_ROWS * B + i] = select(lv, float(k + 1), WK[R_ROWS * B + i])
+
+
+@njit(inline="always", error_model="numpy", fastmath=CONTRACT)
+def _step_lane(WK, i, t, t_next, h, max_swing):
+    """Feed (t, state, F), one RK4 step, the stop test, in lane i; 1 if it runs on."""
+    B = BLOCK
+    lv = WK[R_LIVE * B + i] != 0.0
+    x = WK[R_X * B + i]
+    xd = WK[R_XD * B + i]
+    th = WK[R_TH * B + i]
+    thd = WK[R_THD * B + i]
+    f = WK[R_U * B + i]
+    LANE_METRICS(WK, t, x, xd, th, f, i, lv)
+    c = (WK[R_PC * B + i], WK[(R_PC + 1) * B + i], WK[(R_PC + 2) * B + i],
+         WK[(R_PC + 3) * B + i], WK[(R_PC + 4) * B + i], WK[(R_PC + 5) * B + i],
+         WK[(R_PC + 6) * B + i], WK[(R_PC + 7) * B + i], WK[(R_PC + 8) * B + i],
+         WK[(R_PC + 9) * B + i], WK[(R_PC + 10) * B + i])
+    x, xd, th, thd = LANE_RK4(x, xd, th, thd, f, c, h)
+    r = LANE_STOP(x, xd, th, thd, WK[R_STOP * B + i], max_swing)
+    stopping = lv & (r != REASON_NONE)
+    # a finite stopping state belongs to the metrics: fed after the step loop (rarely
+    # needed, so not a second masked accumulator update in every step)
+    feed = stopping & (r != REASON_NONFINITE_STATE)
+    WK[R_FEED * B + i] = select(feed, 1.0, 0.0)
+    WK[R_X * B + i] = select(lv, x, WK[R_X * B + i])
+    WK[R_XD * B + i] = select(lv, xd, WK[R_XD * B + i])
+    WK[R_TH * B + i] = select(lv, th, WK[R_TH * B + i])
+    WK[R_THD * B + i] = select(lv, thd, WK[R_THD * B + i])
+    WK[R_ST * B + i] = select(stopping, float(STATUS_DIVERGED), WK[R_ST * B + i])
+    WK[R_RS * B + i] = select(stopping, float(r), WK[R_RS * B + i])
+    alive = lv & (not stopping)
+    WK[R_LIVE * B + i] = select(alive, 1.0, 0.0)
+    return select(alive, 1, 0) + select(feed, 1 << 20, 0)  # live lanes + 2^20 x fed ones
+
+
+@lane_kernel
 def run_lane_block(WK, T, substeps, n_periods, max_swing, KP, KR, nl):
     """The ideal sampled loop of this module's law for the ``nl`` (= :data:`BLOCK`) lanes
     of one block.
@@ -127,9 +190,9 @@ def run_lane_block(WK, T, substeps, n_periods, max_swing, KP, KR, nl):
     """
     B = BLOCK
     n_k = KP.shape[1]
-    nz = NZ_MAX
     h = T / substeps
     jk = np.zeros(nl, dtype=np.int64)
+    q = nl // INTERLEAVE
     for k in range(n_periods + 1):
         t0 = k * T
         last = k == n_periods
@@ -139,24 +202,15 @@ def run_lane_block(WK, T, substeps, n_periods, max_swing, KP, KR, nl):
                 while jk[i] < n_k and KP[i, jk[i]] <= k:
                     WK[R_THD * B + i] += KR[i, jk[i]]
                     jk[i] += 1
-        # the law at kT, in every lane
-        for i in range(nl):
-            F = LANE_LAW(t0, WK[R_X * B + i], WK[R_XD * B + i], WK[R_TH * B + i],
-                         WK[R_THD * B + i], WK, WK, WK, i)
-            lv = WK[R_LIVE * B + i] != 0.0
-            bad = lv & (not math.isfinite(F))
-            lv = lv & (not bad)
-            WK[R_ST * B + i] = select(bad, float(STATUS_DIVERGED), WK[R_ST * B + i])
-            WK[R_RS * B + i] = select(bad, float(REASON_NONFINITE_FORCE), WK[R_RS * B + i])
-            WK[R_LIVE * B + i] = select(lv, 1.0, 0.0)
-            WK[R_U * B + i] = select(lv, F, WK[R_U * B + i])
-            WK[R_ROWS * B + i] = select(lv, float(k + 1), WK[R_ROWS * B + i])
+        for i in range(q):  # the law at kT, in every lane
+            _law_lane(WK, i, t0, k)
+            _law_lane(WK, i + q, t0, k)
         if last:
             for i in range(nl):
                 LANE_METRICS(WK, t0, WK[R_X * B + i], WK[R_XD * B + i], WK[R_TH * B + i],
                              WK[R_U * B + i], i, WK[R_LIVE * B + i] != 0.0)
             break
-        for j in range(nz):
+        for j in range(NZ_MAX):  # forward Euler on the law's state, live lanes only
             for i in range(nl):
                 zn = WK[(R_Z + j) * B + i] + T * WK[(R_ZD + j) * B + i]
                 WK[(R_Z + j) * B + i] = select(WK[R_LIVE * B + i] != 0.0, zn,
@@ -165,35 +219,19 @@ def run_lane_block(WK, T, substeps, n_periods, max_swing, KP, KR, nl):
         for s in range(substeps):
             t = t0 if s == 0 else t0 + s * h
             t_next = t_end if s + 1 >= substeps else t0 + (s + 1) * h
-            n_live = 0  # an integer count: a float sum would be an ordered reduction
-            for i in range(nl):
-                lv = WK[R_LIVE * B + i] != 0.0
-                x = WK[R_X * B + i]
-                xd = WK[R_XD * B + i]
-                th = WK[R_TH * B + i]
-                thd = WK[R_THD * B + i]
-                f = WK[R_U * B + i]
-                LANE_METRICS(WK, t, x, xd, th, f, i, lv)
-                c = (WK[R_PC * B + i], WK[(R_PC + 1) * B + i], WK[(R_PC + 2) * B + i],
-                     WK[(R_PC + 3) * B + i], WK[(R_PC + 4) * B + i],
-                     WK[(R_PC + 5) * B + i], WK[(R_PC + 6) * B + i],
-                     WK[(R_PC + 7) * B + i], WK[(R_PC + 8) * B + i],
-                     WK[(R_PC + 9) * B + i], WK[(R_PC + 10) * B + i])
-                x, xd, th, thd = LANE_RK4(x, xd, th, thd, f, c, h)
-                r = LANE_STOP(x, xd, th, thd, WK[R_STOP * B + i], max_swing)
-                stopping = lv & (r != REASON_NONE)
-                # a finite stopping state belongs to the metrics
-                LANE_METRICS(WK, t_next, x, xd, th, f, i,
-                             stopping & (r != REASON_NONFINITE_STATE))
-                WK[R_X * B + i] = select(lv, x, WK[R_X * B + i])
-                WK[R_XD * B + i] = select(lv, xd, WK[R_XD * B + i])
-                WK[R_TH * B + i] = select(lv, th, WK[R_TH * B + i])
-                WK[R_THD * B + i] = select(lv, thd, WK[R_THD * B + i])
-                WK[R_ST * B + i] = select(stopping, float(STATUS_DIVERGED), WK[R_ST * B + i])
-                WK[R_RS * B + i] = select(stopping, float(r), WK[R_RS * B + i])
-                alive = lv & (not stopping)
-                WK[R_LIVE * B + i] = select(alive, 1.0, 0.0)
-                n_live += select(alive, 1, 0)
+            count = 0  # an integer sum: a float sum would be an ordered reduction
+            for i in range(q):
+                count += _step_lane(WK, i, t, t_next, h, max_swing)
+                count += _step_lane(WK, i + q, t, t_next, h, max_swing)
+            n_live = count & ((1 << 20) - 1)
+            if count >> 20:  # lanes stopped at a finite state: feed it (their last point)
+                for i in range(nl):
+                    LANE_METRICS(WK, t_next, WK[R_X * B + i], WK[R_XD * B + i],
+                                 WK[R_TH * B + i], WK[R_U * B + i], i,
+                                 WK[R_FEED * B + i] != 0.0)
+                    WK[R_FEED * B + i] = 0.0
+            if n_live == 0:
+                break
         if n_live == 0:
             break
 
