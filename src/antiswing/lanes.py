@@ -111,6 +111,9 @@ LANE_STOP = relink(stop_reason, _MEMO)
 #: chains side by side, since one lane's period is one long chain (four RK4 stages, each
 #: behind a division) and LLVM does not interleave the vector loop by itself.
 INTERLEAVE = 2
+#: The second lane's offset: a constant, so LLVM knows the two lanes' rows never overlap
+#: (an offset nl // 2 known only at run time needs more alias checks than it allows).
+HALF = BLOCK // INTERLEAVE
 
 
 @njit(inline="always", error_model="numpy", fastmath=CONTRACT)
@@ -131,7 +134,8 @@ def _law_lane(WK, i, t0, k):
 
 @njit(inline="always", error_model="numpy", fastmath=CONTRACT)
 def _step_lane(WK, i, t, t_next, h, max_swing):
-    """Feed (t, state, F), one RK4 step, the stop test, in lane i; 1 if it runs on."""
+    """Feed (t, state, F), one RK4 step, the stop test, in lane i; (1 if it runs on, 1 if
+    it stopped at a finite state still to be fed)."""
     B = BLOCK
     lv = WK[R_LIVE * B + i] != 0.0
     x = WK[R_X * B + i]
@@ -159,7 +163,7 @@ def _step_lane(WK, i, t, t_next, h, max_swing):
     WK[R_RS * B + i] = select(stopping, float(r), WK[R_RS * B + i])
     alive = lv & (not stopping)
     WK[R_LIVE * B + i] = select(alive, 1.0, 0.0)
-    return select(alive, 1, 0) + select(feed, 1 << 20, 0)  # live lanes + 2^20 x fed ones
+    return select(alive, 1, 0), select(feed, 1, 0)
 
 
 @lane_kernel
@@ -192,7 +196,7 @@ def run_lane_block(WK, T, substeps, n_periods, max_swing, KP, KR, nl):
     n_k = KP.shape[1]
     h = T / substeps
     jk = np.zeros(nl, dtype=np.int64)
-    q = nl // INTERLEAVE
+    q = nl // INTERLEAVE  # (= HALF; the trip count stays a run-time value, see above)
     for k in range(n_periods + 1):
         t0 = k * T
         last = k == n_periods
@@ -204,7 +208,7 @@ def run_lane_block(WK, T, substeps, n_periods, max_swing, KP, KR, nl):
                     jk[i] += 1
         for i in range(q):  # the law at kT, in every lane
             _law_lane(WK, i, t0, k)
-            _law_lane(WK, i + q, t0, k)
+            _law_lane(WK, i + HALF, t0, k)
         if last:
             for i in range(nl):
                 LANE_METRICS(WK, t0, WK[R_X * B + i], WK[R_XD * B + i], WK[R_TH * B + i],
@@ -219,12 +223,14 @@ def run_lane_block(WK, T, substeps, n_periods, max_swing, KP, KR, nl):
         for s in range(substeps):
             t = t0 if s == 0 else t0 + s * h
             t_next = t_end if s + 1 >= substeps else t0 + (s + 1) * h
-            count = 0  # an integer sum: a float sum would be an ordered reduction
+            n_live = 0  # integer sums: a float sum would be an ordered reduction
+            n_feed = 0
             for i in range(q):
-                count += _step_lane(WK, i, t, t_next, h, max_swing)
-                count += _step_lane(WK, i + q, t, t_next, h, max_swing)
-            n_live = count & ((1 << 20) - 1)
-            if count >> 20:  # lanes stopped at a finite state: feed it (their last point)
+                a0, f0 = _step_lane(WK, i, t, t_next, h, max_swing)
+                a1, f1 = _step_lane(WK, i + HALF, t, t_next, h, max_swing)
+                n_live += a0 + a1
+                n_feed += f0 + f1
+            if n_feed > 0:  # lanes stopped at a finite state: feed it (their last point)
                 for i in range(nl):
                     LANE_METRICS(WK, t_next, WK[R_X * B + i], WK[R_XD * B + i],
                                  WK[R_TH * B + i], WK[R_U * B + i], i,
