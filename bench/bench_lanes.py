@@ -62,10 +62,12 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=3, help="round-robin repeats (default 3)")
     ap.add_argument("--json", type=Path, help="write the numbers here")
     args = ap.parse_args(argv)
-    if args.n < 1 or args.repeats < 1 or not args.t_final > 0:
-        print("bench_lanes: --n and --repeats must be >= 1 and --t-final > 0",
-              file=sys.stderr)
-        return 2
+    for flag, value, ok, allowed in (("--n", args.n, args.n >= 1, ">= 1"),
+                                     ("--repeats", args.repeats, args.repeats >= 1, ">= 1"),
+                                     ("--t-final", args.t_final, args.t_final > 0, "> 0")):
+        if not ok:
+            print(f"bench_lanes: {flag} = {value!r}: must be {allowed}", file=sys.stderr)
+            return 2
 
     import numba
     import numpy as np

@@ -193,6 +193,8 @@ def run_lane_block(WK, T, substeps, n_periods, max_swing, KP, KR, nl):
     only the law and the final point.  A stopped lane computes on, unwritten (masked).
     """
     B = BLOCK
+    if nl != BLOCK or WK.shape[0] != N_ROWS * BLOCK:
+        raise ValueError("run_lane_block: nl must be BLOCK and WK of N_ROWS * BLOCK")
     n_k = KP.shape[1]
     h = T / substeps
     jk = np.zeros(nl, dtype=np.int64)
