@@ -649,6 +649,12 @@ def python_run(run: PythonRun):
             (STATUS_NAMES.index(r.status), r.info["reason"], r.info["instants"]))
 
 
+#: Run the ideal compiled runs of campaigns in the lane kernel (:func:`antiswing.lanes.
+#: run_packed_lanes`): faster, and its rows agree with the scalar kernel's to the bound of
+#: tests/test_lanes.py instead of bit for bit.  Off unless ``ANTISWING_LANES=1``.
+LANE_KERNEL = os.environ.get("ANTISWING_LANES") == "1"
+
+
 def run_mixed(runs: list, pool=None) -> tuple[np.ndarray, np.ndarray]:
     """:func:`antiswing.engine.run_packed` over the compiled runs of ``runs``,
     :func:`antiswing.hoist_run.run_hoist_packed` over its hoisting runs and
@@ -658,6 +664,8 @@ def run_mixed(runs: list, pool=None) -> tuple[np.ndarray, np.ndarray]:
     from .hoist_run import HoistPacked, run_hoist_packed
     from .metrics import N_METRICS
 
+    if LANE_KERNEL:
+        from .lanes import run_packed_lanes as run_packed
     hoisting = [i for i, r in enumerate(runs) if isinstance(r, HoistPacked)]
     compiled = [i for i, r in enumerate(runs)
                 if not isinstance(r, (PythonRun, HoistPacked))]
