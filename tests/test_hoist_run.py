@@ -163,9 +163,11 @@ def test_hoist_refusals_are_one_line():
     # plant.rope_length is l(0) when initial_length is absent, and must fit the range
     with pytest.raises(InputError, match=r"hoist.initial_length \(default plant.rope_length\)"):
         load_scenario("exp1", {"hoist.present": True, "hoist.max_length": 0.5})
-    scn = load_scenario("transport-lower")
-    with pytest.raises(InputError, match="is a Python controller"):
+    # a Python controller runs sampled (tests/test_hoist_python.py), not in continuous mode
+    scn = load_scenario("transport-lower", {"simulation.mode": "continuous"})
+    with pytest.raises(InputError, match="is a Python controller: on the hoisting crane"):
         scn.simulate("mpc")
+    scn = load_scenario("transport-lower")
     with pytest.raises(InputError, match="packed batch kernel"):
         scn.packed()
 

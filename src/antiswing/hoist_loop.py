@@ -118,6 +118,50 @@ N_HOIST_DIGITAL = N_DIGITAL_CHANNELS + 2
 #: Hoist encoder work array: [started, previous reading [m], velocity estimate [m/s], -].
 N_ROPE_WORK = 4
 
+# --- the external mode's work array of run_hoist_digital (as antiswing.loop's EW_*) ---
+HEW_PHASE = 0  # 0: not started; 1: waiting at a sampling instant; 2: finished
+HEW_K = 1  # sampling index k of the instant waited at
+HEW_T = 2  # integration time t [s] (the end time once finished)
+HEW_J = 3  # substep-grid index j
+HEW_ON_GRID = 4
+HEW_S_K = 5  # the sampling instant s_k [s]
+HEW_JIT = 6  # its jitter [s]
+HEW_X = 7  # true state (x, xdot, theta, thetadot, l, ldot): 7..12
+HEW_U = 13  # trolley command in effect [N]
+HEW_F_DRIVE = 14  # trolley drive output [N]
+HEW_U_L = 15  # hoist command in effect [N]
+HEW_FL_DRIVE = 16  # hoist drive output [N]
+HEW_FL_CMD = 17  # last hoist command [N] (NaN locked)
+HEW_J_KICK = 18  # next disturbance
+HEW_Q_HEAD = 19  # the trolley's command queue
+HEW_Q_LEN = 20
+HEW_QH_HEAD = 21  # the hoist's command queue
+HEW_QH_LEN = 22
+HEW_XM = 23  # the measurement (x, xdot, theta, thetadot): 23..26
+HEW_XD_SEEN = 27  # true xdot when it was taken (the guard's check)
+HEW_LM = 28  # the hoist encoder's reading l_m [m]
+HEW_LDM = 29  # and its rate [m/s]
+HEW_ROWS = 30
+HEW_STATUS = 31
+HEW_REASON = 32
+HEW_HAVE_GRAD = 33  # the last tension check: have_grad, T_r, dT_r/dF, dT_r/dF_l, F, F_l
+HEW_T_R = 34
+HEW_G_F = 35
+HEW_G_L = 36
+HEW_F_PREV = 37
+HEW_FL_PREV = 38
+N_HEW = 39  # then the arrays: q_t, q_f (n_q each), qh_t, qh_f (n_qh each), hist
+# (4 n_h), the sensor, guard and rope work arrays
+
+
+def hoist_external_work_size(T, dg, dgh):
+    """Length of :func:`run_hoist_digital`'s external-mode work array for control period
+    ``T``, the trolley's ``dg`` and the hoist's ``dgh``."""
+    n_q = int(dg[DG_DELAY] / T) + 3
+    n_qh = int(dgh[DG_DELAY] / T) + 3
+    n_h = int(dg[DG_SENS_DELAY]) + 1
+    return N_HEW + 2 * n_q + 2 * n_qh + 4 * n_h + N_SENSOR_WORK + N_GUARD_WORK + N_ROPE_WORK
+
 # --- the law's kernels: this block is replaced in each generated copy ---
 # LAW-BINDING-BEGIN
 LAW = LAW_TELEMETRY = LAW_CERTIFICATE = None
@@ -443,7 +487,7 @@ def run_hoist_sampled(p, ph, hc, hp, cp, z, s0, T, substeps, n_periods, stop, ma
 @kernel
 def run_hoist_digital(p, ph, hc, hp, cp, z, s0, T, substeps, n_periods, stop, max_swing,
                       kick_period, kick_rate, dg, dgh, rng, gp, record, t_out, s_out, f_out,
-                      h_out, tel_out, dig_out, acc, rope_slot):
+                      h_out, tel_out, dig_out, acc, rope_slot, ew=None):
     """The digital loop of the hoisting crane for one run of this module's law.
 
     The loop of :func:`antiswing.loop.run_sampled` (its ``ew=None`` path) with the
@@ -479,6 +523,17 @@ def run_hoist_digital(p, ph, hc, hp, cp, z, s0, T, substeps, n_periods, stop, ma
         :data:`antiswing.digital.DIGITAL_CHANNELS` then :data:`HOIST_DIGITAL_CHANNELS`.
     acc, rope_slot
         As in :func:`run_hoist_sampled`.
+    ew : float64[hoist_external_work_size(T, dg, dgh)], optional
+        The external mode (a Python controller, :func:`antiswing.hoist_run.simulate_hoist`),
+        as :func:`antiswing.loop.run_sampled`'s: at each sampling instant, right after the
+        trolley's sensors and the hoist encoder have been read, the loop saves its whole
+        state in ``ew`` (slots ``HEW_*``, then its queues and work arrays) and returns;
+        ``ew[HEW_XM:HEW_XM + 4]`` is the measurement and ``ew[HEW_LM]`` the encoder's
+        reading.  The next call resumes from exactly there, with this module's law (the
+        external law returns ``cp[0]``, the command the caller wrote) as the instant's
+        command.  ``ew`` starts zeroed (``HEW_PHASE`` 0); ``HEW_PHASE`` is 1 at each stop
+        and 2 once the run has ended.  ``ew=None`` (the default) is the normal run: numba
+        prunes every ``ew is not None`` branch at compile time.
 
     Returns
     -------
@@ -520,14 +575,33 @@ def run_hoist_digital(p, ph, hc, hp, cp, z, s0, T, substeps, n_periods, stop, ma
     jitter = dg[DG_JITTER]
     immediate = dg[DG_DELAY] == 0.0 and jitter == 0.0
     immediate_h = dgh[DG_DELAY] == 0.0 and jitter == 0.0
-    q_t = np.empty(int(dg[DG_DELAY] / T) + 3)
-    q_f = np.empty(q_t.shape[0])
-    qh_t = np.empty(int(dgh[DG_DELAY] / T) + 3)
-    qh_f = np.empty(qh_t.shape[0])
-    hist = np.zeros((int(dg[DG_SENS_DELAY]) + 1, 4))
-    sw = np.zeros(N_SENSOR_WORK)
-    gw = np.zeros(N_GUARD_WORK)
-    hw = np.zeros(N_ROPE_WORK)
+    n_q = int(dg[DG_DELAY] / T) + 3
+    n_qh = int(dgh[DG_DELAY] / T) + 3
+    n_h = int(dg[DG_SENS_DELAY]) + 1
+    if ew is not None:  # external mode: the loop's arrays live in ew between calls
+        o = N_HEW
+        q_t = ew[o:o + n_q]
+        q_f = ew[o + n_q:o + 2 * n_q]
+        o += 2 * n_q
+        qh_t = ew[o:o + n_qh]
+        qh_f = ew[o + n_qh:o + 2 * n_qh]
+        o += 2 * n_qh
+        hist = ew[o:o + 4 * n_h].reshape((n_h, 4))
+        o += 4 * n_h
+        sw = ew[o:o + N_SENSOR_WORK]
+        o += N_SENSOR_WORK
+        gw = ew[o:o + N_GUARD_WORK]
+        o += N_GUARD_WORK
+        hw = ew[o:o + N_ROPE_WORK]
+    else:
+        q_t = np.empty(n_q)
+        q_f = np.empty(n_q)
+        qh_t = np.empty(n_qh)
+        qh_f = np.empty(n_qh)
+        hist = np.zeros((n_h, 4))
+        sw = np.zeros(N_SENSOR_WORK)
+        gw = np.zeros(N_GUARD_WORK)
+        hw = np.zeros(N_ROPE_WORK)
     scratch = np.zeros(1)
     q_head = 0
     q_len = 0
@@ -544,30 +618,133 @@ def run_hoist_digital(p, ph, hc, hp, cp, z, s0, T, substeps, n_periods, stop, ma
     t_r = g_f = g_l = f_prev = fl_prev = 0.0
     done = False
     t = 0.0
+    # external mode, resuming at a sampling instant: the stored state (these stay at
+    # their defaults, and `resume` False, in a normal run)
+    k0 = 0
+    resume = False
+    r_s_k = r_jit = r_t = 0.0
+    r_j = 0
+    r_on_grid = True
+    r_xm = r_xdm = r_thm = r_thdm = r_xd_seen = r_lm = r_ldm = 0.0
+    if ew is not None:
+        if ew[HEW_PHASE] == 2.0:  # finished: nothing left to run
+            return int(ew[HEW_STATUS]), int(ew[HEW_REASON]), int(ew[HEW_ROWS])
+        if ew[HEW_PHASE] == 1.0:
+            resume = True
+            k0 = int(ew[HEW_K])
+            r_t = ew[HEW_T]
+            r_j = int(ew[HEW_J])
+            r_on_grid = ew[HEW_ON_GRID] != 0.0
+            r_s_k = ew[HEW_S_K]
+            r_jit = ew[HEW_JIT]
+            x = ew[HEW_X]
+            xd = ew[HEW_X + 1]
+            th = ew[HEW_X + 2]
+            thd = ew[HEW_X + 3]
+            l = ew[HEW_X + 4]
+            ld = ew[HEW_X + 5]
+            u = ew[HEW_U]
+            f_drive = ew[HEW_F_DRIVE]
+            u_l = ew[HEW_U_L]
+            fl_drive = ew[HEW_FL_DRIVE]
+            fl_cmd = ew[HEW_FL_CMD]
+            j_kick = int(ew[HEW_J_KICK])
+            q_head = int(ew[HEW_Q_HEAD])
+            q_len = int(ew[HEW_Q_LEN])
+            qh_head = int(ew[HEW_QH_HEAD])
+            qh_len = int(ew[HEW_QH_LEN])
+            r_xm = ew[HEW_XM]
+            r_xdm = ew[HEW_XM + 1]
+            r_thm = ew[HEW_XM + 2]
+            r_thdm = ew[HEW_XM + 3]
+            r_xd_seen = ew[HEW_XD_SEEN]
+            r_lm = ew[HEW_LM]
+            r_ldm = ew[HEW_LDM]
+            rows = int(ew[HEW_ROWS])
+            have_grad = ew[HEW_HAVE_GRAD] != 0.0
+            t_r = ew[HEW_T_R]
+            g_f = ew[HEW_G_F]
+            g_l = ew[HEW_G_L]
+            f_prev = ew[HEW_F_PREV]
+            fl_prev = ew[HEW_FL_PREV]
     if gp is not None:
-        if gp[GP_ON] != 0.0:
+        if gp[GP_ON] != 0.0 and not resume:
             guard_check_start(x, gp, acc)
             guard_check_swing(th, thd, gp, acc)
-    for k in range(n_periods + 1):
+    for k in range(k0, n_periods + 1):
         t0 = k * T
         last = k == n_periods
         t_end = (k + 1) * T
-        while j_kick < n_kicks and kick_period[j_kick] <= k:
-            thd += kick_rate[j_kick]
-            j_kick += 1
-            have_grad = False  # the state moved since the last tension check
-        s_k, jit = sample_instant(t0, jitter, last, rng)
-        t = t0
-        j = 0
-        on_grid = True
+        if resume:  # this period's start (kicks, jitter draw) happened before the stop
+            s_k = r_s_k
+            jit = r_jit
+            t = r_t
+            j = r_j
+            on_grid = r_on_grid
+        else:
+            while j_kick < n_kicks and kick_period[j_kick] <= k:
+                thd += kick_rate[j_kick]
+                j_kick += 1
+                have_grad = False  # the state moved since the last tension check
+            s_k, jit = sample_instant(t0, jitter, last, rng)
+            t = t0
+            j = 0
+            on_grid = True
         sampled = False
         row_pending = False
         while True:
             if not sampled and s_k <= t:
-                xm, xdm, thm, thdm, xd_seen = x, xd, th, thd, xd
-                if digital:
-                    xm, xdm, thm, thdm, xd_seen = measure(x, xd, th, thd, T, dg, rng, hist, sw)
-                lm, ldm = measure_rope(l, ld, T, dg, dgh, rng, hw)
+                if resume:
+                    xm, xdm, thm, thdm, xd_seen = r_xm, r_xdm, r_thm, r_thdm, r_xd_seen
+                    lm, ldm = r_lm, r_ldm
+                    resume = False
+                else:
+                    xm, xdm, thm, thdm, xd_seen = x, xd, th, thd, xd
+                    if digital:
+                        xm, xdm, thm, thdm, xd_seen = measure(x, xd, th, thd, T, dg, rng,
+                                                              hist, sw)
+                    lm, ldm = measure_rope(l, ld, T, dg, dgh, rng, hw)
+                    if ew is not None:  # external mode: stop here for the command
+                        ew[HEW_PHASE] = 1.0
+                        ew[HEW_K] = k
+                        ew[HEW_T] = t
+                        ew[HEW_J] = j
+                        ew[HEW_ON_GRID] = 1.0 if on_grid else 0.0
+                        ew[HEW_S_K] = s_k
+                        ew[HEW_JIT] = jit
+                        ew[HEW_X] = x
+                        ew[HEW_X + 1] = xd
+                        ew[HEW_X + 2] = th
+                        ew[HEW_X + 3] = thd
+                        ew[HEW_X + 4] = l
+                        ew[HEW_X + 5] = ld
+                        ew[HEW_U] = u
+                        ew[HEW_F_DRIVE] = f_drive
+                        ew[HEW_U_L] = u_l
+                        ew[HEW_FL_DRIVE] = fl_drive
+                        ew[HEW_FL_CMD] = fl_cmd
+                        ew[HEW_J_KICK] = j_kick
+                        ew[HEW_Q_HEAD] = q_head
+                        ew[HEW_Q_LEN] = q_len
+                        ew[HEW_QH_HEAD] = qh_head
+                        ew[HEW_QH_LEN] = qh_len
+                        ew[HEW_XM] = xm
+                        ew[HEW_XM + 1] = xdm
+                        ew[HEW_XM + 2] = thm
+                        ew[HEW_XM + 3] = thdm
+                        ew[HEW_XD_SEEN] = xd_seen
+                        ew[HEW_LM] = lm
+                        ew[HEW_LDM] = ldm
+                        ew[HEW_ROWS] = rows
+                        ew[HEW_STATUS] = status
+                        ew[HEW_REASON] = reason
+                        ew[HEW_HAVE_GRAD] = 1.0 if have_grad else 0.0
+                        ew[HEW_T_R] = t_r
+                        ew[HEW_G_F] = g_f
+                        ew[HEW_G_L] = g_l
+                        ew[HEW_F_PREV] = f_prev
+                        ew[HEW_FL_PREV] = fl_prev
+                        return status, reason, rows
                 if rope_slot >= 0:
                     cp[rope_slot] = lm  # the hoist encoder's reading, for the law
                 F_cmd = LAW(s_k, xm, xdm, thm, thdm, cp, z, zdot)
@@ -706,6 +883,18 @@ def run_hoist_digital(p, ph, hc, hp, cp, z, s0, T, substeps, n_periods, stop, ma
                 break
         if done or last:
             break
+    if ew is not None:
+        ew[HEW_PHASE] = 2.0
+        ew[HEW_T] = t
+        ew[HEW_X] = x
+        ew[HEW_X + 1] = xd
+        ew[HEW_X + 2] = th
+        ew[HEW_X + 3] = thd
+        ew[HEW_X + 4] = l
+        ew[HEW_X + 5] = ld
+        ew[HEW_ROWS] = rows
+        ew[HEW_STATUS] = status
+        ew[HEW_REASON] = reason
     return status, reason, rows
 
 

@@ -38,9 +38,16 @@ extended to the moving rope (docs/GUARD.md, "A moving rope": the rope within
 ``guard.rope_length``, its acceleration within ``guard.hoist_acceleration``, both checked
 at every integration node, flags 1024 and 2048).
 
+A Python controller (the baselines ``mpc``, ``nmpc``, ``planner``, ``cbf:X``, a user's
+:class:`~antiswing.Controller`) runs in the digital loop's external mode
+(:func:`_python_hoist_loop`), the law called from Python at each sampling instant on the
+measured trolley state; one that wants the measured rope length defines
+``set_rope_length(l)``, called with the encoder's reading before each call of ``law``
+(the linear MPC does: :class:`antiswing.controllers.mpc.MPCController`).
+
 Not (yet) on the hoisting crane, each refused with a one-line error naming it: Python
-controllers (the baselines ``mpc``, ``nmpc``, ``planner`` and ``cbf:``),
-``Scenario.packed`` (the fixed rope's packing: the gym/stepping API), and an open-loop
+controllers in continuous mode and in the batch path (a campaign runs them one run at a
+time through :func:`simulate_hoist`), ``Scenario.packed`` (the fixed rope's packing: the gym/stepping API), and an open-loop
 hoist force in continuous mode.
 """
 
@@ -124,8 +131,15 @@ class HoistPacked:
                 pr.z0.shape[0], self.hp.shape[0], pr.T, pr.n_periods, pr.max_swing, self.slot)
 
 
-def pack_hoist_sample(scn, controller) -> HoistPacked:
-    """Pack one run of the hoisting scenario ``scn`` with the compiled ``controller``."""
+def pack_hoist_sample(scn, controller, external: bool = False) -> HoistPacked:
+    """Pack one run of the hoisting scenario ``scn`` with the compiled ``controller``.
+
+    With ``external`` the ``controller`` is a Python controller and the packing is that of
+    :func:`run_hoist_digital`'s external mode (:func:`_python_hoist_loop`): the law is
+    :class:`antiswing.stepping.ExternalLaw`, and the hoist's digital array is packed even
+    when every effect is neutral (a Python controller always runs in the digital loop,
+    which then equals the ideal loop bit for bit).  Such a packing is for
+    :func:`simulate_hoist` only, not for the batch path."""
     from .engine import pack_run, release_of
     from .hoist import pack_hoist_digital
     from .hoist_loop import (
@@ -141,17 +155,23 @@ def pack_hoist_sample(scn, controller) -> HoistPacked:
         N_HC,
     )
 
-    if not controller.is_compiled():
+    if not controller.is_compiled() and not external:
         raise InputError(f"controller '{controller.name}' ({type(controller).__name__}) is a "
-                         "Python controller: the hoisting plant runs compiled laws only (the "
-                         "built-ins, open-loop and antiswing.CompiledController subclasses)")
+                         "Python controller: the hoisting crane's batch path runs compiled "
+                         "laws only (simulate runs a Python controller, one run at a time)")
     hoist: HoistParams = scn.hoist
     settings = scn.simulation
     l0, lf = hoist.lengths(scn.plant.rope_length)
     plant = scn.plant.model_copy(update={"rope_length": l0})
     digital = scn.digital_effects or hoist.digital or scn.guard.enabled
-    pr = pack_run(controller, plant, scn.friction, scn.rail, scn.initial, settings,
-                  scn.disturbance, scn.drive, scn.sensors, scn.timing)
+    if external:
+        from .stepping import packed_external
+
+        pr = packed_external(plant, scn.friction, scn.rail, scn.initial, settings,
+                             scn.disturbance, scn.drive, scn.sensors, scn.timing)
+    else:
+        pr = pack_run(controller, plant, scn.friction, scn.rail, scn.initial, settings,
+                      scn.disturbance, scn.drive, scn.sensors, scn.timing)
     p = pack_plant(plant, scn.friction)
     ph = pack_hoist(hoist, locked=hoist.locked)
     substeps = pr.substeps
@@ -186,8 +206,10 @@ def pack_hoist_sample(scn, controller) -> HoistPacked:
                          *release_of(controller).values())
     return HoistPacked(pr=pr, ph=ph, hc=hc, hp=hp, s0=s0, substeps=int(substeps),
                        digital=bool(digital),
-                       dgh=pack_hoist_digital(hoist, pr.T) if digital else np.zeros(1),
-                       gp=_hoist_guard(scn, plant) if digital else None, slot=_rope_slot(controller, hoist), acc0=acc)
+                       dgh=(pack_hoist_digital(hoist, pr.T) if digital or external
+                            else np.zeros(1)),
+                       gp=_hoist_guard(scn, plant) if digital else None,
+                       slot=-1 if external else _rope_slot(controller, hoist), acc0=acc)
 
 
 def simulate_hoist(scn, controller, record: bool = True):
@@ -199,10 +221,24 @@ def simulate_hoist(scn, controller, record: bool = True):
         With the hoist channels in ``telemetry``; ``info["hoist"]`` holds the packed hoist
         and ``info["substeps"]`` the RK4 steps per period actually taken.
 
+    Notes
+    -----
+    A Python controller (:class:`~antiswing.Controller` with ``law`` in Python: the
+    baselines ``mpc``, ``nmpc``, ``planner``, ``cbf:X``, a user's) runs in
+    :func:`antiswing.hoist_loop.run_hoist_digital`'s external mode
+    (:func:`_python_hoist_loop`), with the law called from Python at each sampling
+    instant on the measured trolley state, exactly as on the fixed rope
+    (:func:`antiswing.engine.simulate`).  The rope-length hook: if the controller has a
+    method ``set_rope_length(l)``, it is called with the hoist encoder's reading l [m]
+    (the telemetry's ``rope_length_measured``) right before each call of ``law``; with the
+    hoist locked it is never called (the crane is then the fixed-rope one, and the run
+    equals the fixed-rope run).
+
     Raises
     ------
     InputError
-        A Python controller (one line naming it).
+        A Python controller in continuous mode, or a bad return of its ``law`` (one line
+        naming it).
     """
     from .engine import (
         SimulationResult,
@@ -222,7 +258,21 @@ def simulate_hoist(scn, controller, record: bool = True):
 
     settings = scn.simulation
     check_record_size(settings, record)
-    hk = pack_hoist_sample(scn, controller)
+    python = not controller.is_compiled()
+    if python and settings.mode == "continuous":
+        raise InputError(f"controller '{controller.name}' ({type(controller).__name__}) is a "
+                         "Python controller: on the hoisting crane it runs in "
+                         "simulation.mode = 'sampled' only")
+    if python:
+        # a Python controller that takes the run's rail and nominal model gets them (a
+        # bound copy), as on the fixed rope
+        from .engine import bind_controller
+
+        l0, _ = scn.hoist.lengths(scn.plant.rope_length)
+        controller, _ = bind_controller(
+            controller, scn.rail, scn.model_params,
+            scn.plant.model_copy(update={"rope_length": l0}), scn.friction)
+    hk = pack_hoist_sample(scn, controller, external=python)
     pr, ph, hc, hp, s0, acc = hk.pr, hk.ph, hk.hc, hk.hp, hk.s0, hk.acc0.copy()
     digital, substeps = hk.digital, hk.substeps
     T = pr.T
@@ -242,7 +292,20 @@ def simulate_hoist(scn, controller, record: bool = True):
     mod = _hoist_loops(pr.law)
     # a law that reads the measured rope length gets it in its own copy of cp
     slot = hk.slot
-    if digital:
+    if python:
+        from .digital import DIGITAL_CHANNELS
+        from .engine import _EXTRA_UNITS, _internal0
+        from .hoist_loop import HOIST_DIGITAL_CHANNELS, HOIST_DIGITAL_UNITS
+
+        status, reason, done, z, tel, dig = _python_hoist_loop(
+            controller, hk, _internal0(controller), record, acc, t_out, s_out, f_out, h_out,
+            tel)
+        channels = ()
+        if digital:
+            channels = (*DIGITAL_CHANNELS, *HOIST_DIGITAL_CHANNELS)
+            units.update({nm: _EXTRA_UNITS[nm] for nm in DIGITAL_CHANNELS})
+            units.update(zip(HOIST_DIGITAL_CHANNELS, HOIST_DIGITAL_UNITS, strict=True))
+    elif digital:
         # the digital loop: the fixed-rope loop's drive, sensor, timing (and guard) kernels
         # with the hoist encoder and the hoist drive beside them
         from .digital import DIGITAL_CHANNELS
@@ -286,6 +349,87 @@ def simulate_hoist(scn, controller, record: bool = True):
         info={"internal_final": z[: len(controller.initial_internal())], "accumulator": acc,
               "periods": int(n), "reason": int(reason), "instants": int(done),
               "telemetry_units": units, "hoist": ph, "substeps": int(substeps)})
+
+
+def _python_hoist_loop(controller, hk: HoistPacked, z0, record, acc, t_out, s_out, f_out,
+                       h_out, tel):
+    """The hoisting crane's loop for a Python controller:
+    :func:`antiswing.hoist_loop.run_hoist_digital` itself, in its external mode, stopping
+    at each sampling instant for the law, called from Python on what the sensors gave (as
+    :func:`antiswing.engine._python_stepped_loop` drives the fixed-rope loop: the same
+    :func:`antiswing.engine.call_law` checks, forward Euler on the internal state after
+    each call but the last, a non-finite rate ending the run at that instant as
+    ``diverged``).  Before each call, ``controller.set_rope_length(l_m)`` if it has one
+    (l_m the hoist encoder's reading [m]; not with the hoist locked).
+
+    Fills the record arrays in place; returns
+    ``(status, reason, rows, z_final, telemetry, digital record)``.
+    """
+    from .engine import _telemetry_row, call_law
+    from .hoist_loop import (
+        HEW_K,
+        HEW_LM,
+        HEW_PHASE,
+        HEW_S_K,
+        HEW_X,
+        HEW_XM,
+        N_HOIST_DIGITAL,
+        hoist_external_work_size,
+    )
+    from .status import (
+        REASON_HARD_STOP,
+        REASON_NONFINITE_RATE,
+        REASON_ROPE_RANGE,
+        REASON_SLACK_ROPE,
+        REASON_SWING_LIMIT,
+        STATUS_DIVERGED,
+    )
+
+    pr = hk.pr
+    T, n = pr.T, pr.n_periods
+    run = _hoist_loops(pr.law).run_hoist_digital
+    names = controller.telemetry_names
+    dig = np.zeros((t_out.shape[0], N_HOIST_DIGITAL))
+    ew = np.zeros(hoist_external_work_size(T, pr.dg, hk.dgh))
+    cp = np.zeros(1)  # the external law's command slot
+    args = [pr.p, hk.ph, hk.hc, hk.hp, cp, np.zeros(1), hk.s0, T, hk.substeps, n, pr.stop,
+            pr.max_swing, pr.kick_period, pr.kick_rate, pr.dg, hk.dgh, pr.rng.copy(), hk.gp,
+            record, t_out, s_out, f_out, h_out, None, dig, acc, -1, ew]
+    hook = None if hk.ph[H_LOCKED] != 0.0 else getattr(controller, "set_rope_length", None)
+    z = z0.copy()
+    result = run(*args)
+    rate_stop = False
+    while ew[HEW_PHASE] == 1.0:
+        k = int(ew[HEW_K])
+        s_k = float(ew[HEW_S_K])
+        if hook is not None:
+            hook(float(ew[HEW_LM]))
+        F, rate = call_law(controller, s_k, ew[HEW_XM:HEW_XM + 4].copy(), z)
+        if record and names and math.isfinite(F):
+            tel[k] = _telemetry_row(controller, s_k, ew[HEW_X:HEW_X + 4].copy(), z, pr.p)
+        cp[0] = F
+        if k < n and z.size and math.isfinite(F):
+            with np.errstate(all="ignore"):
+                z_next = z + T * rate
+            if not np.all(np.isfinite(z_next)):
+                # the estimate would leave the reals: the run ends at this instant (as a
+                # run whose last instant it were)
+                args[9] = k
+                result = run(*args)
+                rate_stop = True
+                break
+            z = z_next
+        result = run(*args)
+    status, reason, rows = result
+    if rate_stop:
+        status, reason = STATUS_DIVERGED, REASON_NONFINITE_RATE
+    if (record and names and rows >= 1 and np.isnan(dig[rows - 1, 0])
+            and reason in (REASON_HARD_STOP, REASON_SWING_LIMIT, REASON_SLACK_ROPE,
+                           REASON_ROPE_RANGE)):
+        # a stop row between two samples: telemetry there, with the estimate as it then was
+        tel[rows - 1] = _telemetry_row(controller, float(t_out[rows - 1]), s_out[rows - 1],
+                                       z, pr.p)
+    return status, reason, rows, z, tel, dig
 
 
 def run_hoist_packed(runs: list[HoistPacked]) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,190 @@
+"""Python controllers on the hoisting crane: the digital loop's external mode
+(:func:`antiswing.hoist_loop.run_hoist_digital` with ``ew``), driven from Python by
+:func:`antiswing.hoist_run._python_hoist_loop`.
+
+The strongest pin that the external mode is the same loop: a Python controller that only
+calls a compiled law's ``law`` gives that compiled law's run bit for bit (states, forces,
+hoist channels, digital channels, metrics), in the ideal loop and with every digital effect
+and the guard; and the rope-length hook (``set_rope_length``) receives exactly the
+encoder's reading the telemetry records."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from antiswing import Controller, simulate
+from antiswing.errors import InputError
+from antiswing.scenario import load_scenario
+
+#: Every trolley effect, the hoist's encoder (1 mm counts) and drive lag, and the guard.
+EFFECTS = {
+    "drive.force_limit": 40.0, "drive.lag": 0.004, "drive.slew_rate": 3000.0,
+    "drive.delay": 0.0025, "sensors.encoder_resolution": 1e-5,
+    "sensors.angle_noise_deg": 0.05, "sensors.velocity_filter": 0.005,
+    "sensors.delay": 0.002, "timing.jitter": 0.0004, "simulation.seed": 3,
+    "hoist.encoder_resolution": 1e-3, "hoist.drive_lag": 0.01, "guard.enabled": True,
+}
+
+
+class Wrap(Controller):
+    """A Python controller whose law is a compiled controller's ``law``; it records every
+    rope length the hoist hands it."""
+
+    name = "wrap"
+
+    def __init__(self, inner) -> None:
+        self.inner = inner
+        self.ropes: list[float] = []
+        super().__init__()
+
+    def initial_internal(self):
+        return self.inner.initial_internal()
+
+    def set_rope_length(self, l):
+        self.ropes.append(l)
+
+    def law(self, t, state, internal):
+        return self.inner.law(t, state, internal)
+
+
+@pytest.mark.parametrize("kind", ["pd", "adaptive"])
+@pytest.mark.parametrize("effects", [False, True], ids=["ideal", "digital+guard"])
+def test_python_wrapper_of_a_compiled_law_equals_the_compiled_run(kind, effects):
+    """transport-lower (rope 0.4 -> 0.9 m): the wrapper of the compiled law (an internal
+    state included: the adaptive law's) equals the compiled run bit for bit, every
+    telemetry channel of the compiled run included; the hook got the encoder's reading at
+    every instant (with 1 mm counts: not the true rope)."""
+    scn = load_scenario("transport-lower", {"simulation.t_final": 3.0,
+                                            **(EFFECTS if effects else {})})
+    a = scn.simulate(kind)
+    w = Wrap(scn.make_controller(kind))
+    b = scn.simulate(controller=w)
+    assert a.status == b.status == "ok"
+    assert np.array_equal(a.time, b.time)
+    assert np.array_equal(a.state, b.state) and np.array_equal(a.force, b.force)
+    assert a.metrics == b.metrics
+    assert np.array_equal(a.info["internal_final"], b.info["internal_final"])
+    hoist = ("rope_length", "rope_rate", "hoist_force", "rope_tension")
+    assert set(hoist) <= set(a.telemetry)
+    for name, col in a.telemetry.items():
+        if name in w.inner.telemetry_names:
+            continue  # the wrapper does not declare the inner law's telemetry
+        assert np.array_equal(b.telemetry[name], col, equal_nan=True), name
+    # the rope-length hook: one call per instant, the measured rope
+    ropes = np.array(w.ropes)
+    assert ropes.shape == a.time.shape
+    measured = b.telemetry.get("rope_length_measured", b.telemetry["rope_length"])
+    assert np.array_equal(ropes, measured)
+    assert ropes[-1] > 0.85  # the rope did move
+    if effects:
+        assert "rope_length_measured" in a.telemetry
+        err = np.abs(ropes - b.telemetry["rope_length"])
+        assert err.max() <= 0.5e-3 + 1e-12 and err.max() > 1e-5  # a 1 mm encoder
+
+
+def test_locked_hoist_python_controller_is_the_fixed_rope_run():
+    """With the hoist locked the crane is the fixed-rope one: a Python controller's run
+    equals its fixed-rope run bit for bit, and the hook is never called."""
+    over = {"simulation.t_final": 2.0, "hoist.locked": True}
+    scn = load_scenario("transport-lower", over)
+    w = Wrap(scn.make_controller("pd"))
+    a = scn.simulate(controller=w)
+    data = scn.to_dict()
+    del data["hoist"]
+    from antiswing.scenario import scenario_from_dict
+
+    b = scenario_from_dict(data).simulate(controller=Wrap(scn.make_controller("pd")))
+    assert a.status == b.status == "ok"
+    assert np.array_equal(a.state, b.state) and np.array_equal(a.force, b.force)
+    assert a.metrics == b.metrics
+    assert w.ropes == []
+
+
+@pytest.mark.parametrize("kind", ["mpc", "cbf:pd"])
+def test_python_baselines_run_on_the_hoisting_crane(kind):
+    """The linear MPC and the CBF filter on transport-lower: the run completes, the rail
+    holds (|x| < chi at every row and integration node), the rope is lowered and the
+    trolley moves towards the target.  (Neither arrives within the 15 s: with the default
+    weights the MPC's and the PD's forces barely exceed the 4.4 N Coulomb friction, as on
+    the fixed rope, where exp1's MPC ends 0.42 m short too.)"""
+    scn = load_scenario("transport-lower")
+    r = scn.simulate(kind)
+    assert r.status == "ok", r.message
+    chi = scn.rail.limit
+    assert np.max(np.abs(r.state[:, 0])) < chi
+    assert r.metrics["violated"] is False
+    assert r.telemetry["rope_length"][-1] > 0.85
+    assert r.state[-1, 0] - r.state[0, 0] > 0.1
+    assert r.metrics["max_abs_theta_deg"] < 5.0
+
+
+class _NoneLaw(Controller):
+    def law(self, t, state, internal):
+        return None
+
+
+class _StringForce(Controller):
+    def law(self, t, state, internal):
+        return "12", np.zeros(0)
+
+
+class _LongRate(Controller):
+    def initial_internal(self):
+        return np.zeros(2)
+
+    def law(self, t, state, internal):
+        return -10.0 * (state[0] - 0.3) - 20.0 * state[1], np.zeros(3)
+
+
+@pytest.mark.parametrize("ctrl", [_NoneLaw(), _StringForce(), _LongRate()],
+                         ids=["none", "string", "long-rate"])
+def test_bad_python_law_is_the_fixed_ropes_one_line_error(ctrl):
+    """A bad return of a Python law on the hoisting crane is the fixed rope's InputError,
+    word for word (one line)."""
+    with pytest.raises(InputError) as fixed:
+        simulate(ctrl, settings={"t_final": 0.5})
+    with pytest.raises(InputError) as hoist:
+        load_scenario("transport-lower", {"simulation.t_final": 0.5}).simulate(
+            controller=ctrl)
+    assert str(hoist.value) == str(fixed.value)
+    assert "\n" not in str(hoist.value) and "returned" in str(hoist.value)
+
+
+def test_python_controller_in_continuous_mode_is_refused_in_one_line():
+    scn = load_scenario("transport-lower", {"simulation.mode": "continuous"})
+    with pytest.raises(InputError) as exc:
+        scn.simulate(controller=Wrap(scn.make_controller("pd")))
+    msg = str(exc.value)
+    assert "\n" not in msg and "'wrap'" in msg and "simulation.mode = 'sampled'" in msg
+
+
+class _NaNRateLater(Controller):
+    def initial_internal(self):
+        return np.zeros(1)
+
+    def law(self, t, state, internal):
+        return (-10.0 * (state[0] - 0.3) - 20.0 * state[1],
+                np.array([math.nan if t >= 0.25 else 1.0]))
+
+
+class _NaNForceLater(Controller):
+    def law(self, t, state, internal):
+        return (math.nan if t >= 0.25 else -10.0 * (state[0] - 0.3)), np.zeros(0)
+
+
+def test_non_finite_rate_and_force_end_the_run_as_on_the_fixed_rope():
+    """A NaN internal rate at t = 0.25 s ends the run there (its row kept, the estimate the
+    last finite one: 250 T * 1); a NaN force ends it with no row for that instant."""
+    scn = load_scenario("transport-lower", {"simulation.t_final": 0.5})
+    r = scn.simulate(controller=_NaNRateLater())
+    assert r.status == "diverged" and "non-finite internal rate" in r.message
+    assert r.time[-1] == 0.25 and "t = 0.25 s" in r.message
+    assert r.info["internal_final"][0] == pytest.approx(0.25, abs=1e-12)
+    assert np.all(np.isfinite(r.state))
+    r = scn.simulate(controller=_NaNForceLater())
+    assert r.status == "diverged" and "force" in r.message
+    assert r.time[-1] == pytest.approx(0.249, abs=1e-12)
+    assert np.all(np.isfinite(r.force))
