@@ -188,3 +188,43 @@ def test_non_finite_rate_and_force_end_the_run_as_on_the_fixed_rope():
     assert r.status == "diverged" and "force" in r.message
     assert r.time[-1] == pytest.approx(0.249, abs=1e-12)
     assert np.all(np.isfinite(r.force))
+
+
+def test_mpc_rebuilds_its_model_at_the_measured_rope():
+    """transport-lower: the linear MPC re-linearises at the rope the hoist measures (the
+    model it ends with is exactly the one a fresh MPC builds at that length, and that
+    length is one the hoist reported), its runs restart from the nominal model (a second
+    run of the same instance is bit-identical), and with ``measured_rope = false`` it keeps
+    the nominal model and its forces differ."""
+    from antiswing.controllers.mpc import LinearMPCController
+
+    scn = load_scenario("transport-lower", {"simulation.t_final": 4.0})
+    ctrl = scn.make_controller("mpc")
+    a = scn.simulate(controller=ctrl)
+    tol = ctrl.gains.rope_tolerance
+    # 0.5 m lowered at 0.25 m/s, solves every 50 ms: a rebuild at nearly every solve
+    assert ctrl.rebuilds >= 0.5 / (0.25 * 0.05) * 0.8
+    assert ctrl._l_built in set(a.telemetry["rope_length"].tolist())
+    assert abs(ctrl._l_built - a.telemetry["rope_length"][-1]) <= tol + 1e-9
+    fresh = LinearMPCController(scn.model_params.model_copy(
+        update={"rope_length": ctrl._l_built}), scn.rail)
+    assert np.array_equal(fresh.A, ctrl.A) and np.array_equal(fresh.B, ctrl.B)
+    assert np.array_equal(fresh._F, ctrl._F)
+    b = scn.simulate(controller=ctrl)
+    assert np.array_equal(a.force, b.force) and a.metrics == b.metrics
+    nominal = scn.make_controller("mpc").__class__(
+        scn.model_params, scn.rail, measured_rope=False)
+    c = scn.simulate(controller=nominal)
+    assert c.status == "ok" and nominal.rebuilds == 0
+    assert np.array_equal(nominal.A, LinearMPCController(scn.model_params, scn.rail).A)
+    assert not np.array_equal(a.force, c.force)
+
+
+def test_mpc_on_the_fixed_rope_never_rebuilds():
+    """exp1 (no hoist): nothing calls the hook, the model stays the nominal one."""
+    scn = load_scenario("exp1", {"simulation.t_final": 1.0})
+    ctrl = scn.make_controller("mpc")
+    r = scn.simulate(controller=ctrl)
+    assert r.status == "ok"
+    assert ctrl.rope_measured is None and ctrl.rebuilds == 0
+    assert ctrl._l_built == scn.model_params.rope_length

@@ -346,7 +346,8 @@ def simulate_hoist(scn, controller, record: bool = True):
         time=t_out, state=s_out, force=f_out, telemetry=telemetry, metrics=summarize(acc),
         status=STATUS_NAMES[status], message=_status_message(status, reason, t_stop),
         mode="sampled", controller=controller.name, rail=scn.rail, scenario=scn,
-        info={"internal_final": z[: len(controller.initial_internal())], "accumulator": acc,
+        info={"internal_final": z if python else z[: len(controller.initial_internal())],
+              "accumulator": acc,
               "periods": int(n), "reason": int(reason), "instants": int(done),
               "telemetry_units": units, "hoist": ph, "substeps": int(substeps)})
 

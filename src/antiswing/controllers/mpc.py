@@ -21,6 +21,15 @@ When OSQP fails (infeasible, iteration or time limit ``time_limit``), the contro
 the last feasible plan's next input (or 0 N before any plan) and counts a fallback
 (telemetry ``mpc_fallback`` = 1 from then until the next successful solve).
 
+On the hoisting crane (:func:`antiswing.hoist_run.simulate_hoist`) the loop hands the
+controller the hoist encoder's reading before each call (:meth:`set_rope_length`); at a
+solve where it differs from the rope length the prediction model was built at by more than
+``rope_tolerance``, the model is re-linearised at the measured length (the same
+:func:`antiswing.interop.jacobians`, discretisation, Riccati terminal weight and condensing
+as at construction) and OSQP is set up again, warm-started from the last solution.  With
+``measured_rope = false``, or on the fixed rope (where nothing calls the hook), the
+prediction model stays the nominal one.
+
 State: this is a stateful sampled controller (the plan, the held input and the solve
 statistics are public attributes, restored by :meth:`reset`); the engine calls ``law`` once
 per control period in time order, which is all it needs.  Not for continuous mode.
@@ -52,6 +61,11 @@ class MPCGains(Frozen):
     max_swing_deg: float = Field(10.0, gt=0, lt=90, description="soft |theta| bound [deg]")
     swing_penalty: float = Field(100.0, gt=0, description="L1 weight of the swing slack [1/rad]")
     time_limit: float = Field(0.0, ge=0, description="OSQP time limit [s]; 0: none")
+    measured_rope: bool = Field(True, description="on the hoisting crane, predict with the "
+                                "measured rope length (else the nominal model's)")
+    rope_tolerance: float = Field(0.002, ge=0, le=1, description="rebuild the prediction "
+                                  "model when the measured rope differs from the one it was "
+                                  "built at by more than this [m]")
 
 
 def take_plan(ctrl, plan) -> None:
@@ -108,6 +122,10 @@ class LinearMPCController(Controller):
         Bounds [N, m, deg]; the swing bound is soft (exact L1 penalty ``swing_penalty``).
     time_limit : float
         OSQP time limit per solve [s] (0: none).
+    measured_rope : bool
+        Use the rope length the hoist measures (:meth:`set_rope_length`) for the prediction.
+    rope_tolerance : float
+        Rebuild the prediction model when the measured rope moved more than this [m].
     """
 
     name = "mpc"
@@ -118,25 +136,43 @@ class LinearMPCController(Controller):
                  sample_period: float = 0.05, horizon: int = 30,
                  q=(10.0, 20.0, 150.0, 0.0), r: float = 0.15, force_limit: float = 30.0,
                  rail_margin: float = 0.0005, max_swing_deg: float = 10.0,
-                 swing_penalty: float = 100.0, time_limit: float = 0.0) -> None:
+                 swing_penalty: float = 100.0, time_limit: float = 0.0,
+                 measured_rope: bool = True, rope_tolerance: float = 0.002) -> None:
         try:
             import osqp
         except ModuleNotFoundError:
             raise InputError("the MPC needs OSQP: pip install 'antiswing[plan]'") from None
-        import scipy.sparse as sp
-        from scipy.linalg import solve_discrete_are
-
-        from ..interop import jacobians
-        from .cbf import pack_nominal
 
         self.model = model if model is not None else ModelParams()
         self.rail = rail if rail is not None else RailParams()
         self.gains = g = build(MPCGains, dict(
             sample_period=sample_period, horizon=horizon, q=tuple(q), r=r,
             force_limit=force_limit, rail_margin=rail_margin, max_swing_deg=max_swing_deg,
-            swing_penalty=swing_penalty, time_limit=time_limit), "controller.mpc")
+            swing_penalty=swing_penalty, time_limit=time_limit, measured_rope=measured_rope,
+            rope_tolerance=rope_tolerance), "controller.mpc")
         self.name = f"mpc@{1.0 / g.sample_period:g}Hz"
-        Ac, Bc = jacobians(pack_nominal(self.model))
+        self._osqp = osqp
+        self._build(self.model)
+        # a fixed adaptive-rho interval: OSQP's default interval depends on the measured
+        # setup time, which would make the result depend on the machine's load
+        self._settings = dict(verbose=False, eps_abs=1e-6, eps_rel=1e-6, max_iter=20000,
+                              polishing=False, warm_starting=True, adaptive_rho_interval=25)
+        if g.time_limit > 0:
+            self._settings["time_limit"] = g.time_limit
+        super().__init__()
+
+    def _build(self, model: ModelParams) -> None:
+        """The condensed QP's matrices for the prediction model linearised on ``model``
+        (its rope length ``model.rope_length`` is the one the model is built at)."""
+        import scipy.sparse as sp
+        from scipy.linalg import solve_discrete_are
+
+        from ..interop import jacobians
+        from .cbf import pack_nominal
+
+        g = self.gains
+        self._l_built = float(model.rope_length)
+        Ac, Bc = jacobians(pack_nominal(model))
         A, B = discretize(Ac, Bc, g.sample_period)
         Q = np.diag(g.q)
         R = np.array([[g.r]])
@@ -185,15 +221,12 @@ class LinearMPCController(Controller):
         self._P = sp.csc_matrix(np.triu(np.block([[H, Z], [Z, 1e-6 * I]])))
         self._q_slack = np.full(N, g.swing_penalty)
         self._n_var = 2 * N
-        self._osqp = osqp
-        # a fixed adaptive-rho interval: OSQP's default interval depends on the measured
-        # setup time, which would make the result depend on the machine's load
-        self._settings = dict(verbose=False, eps_abs=1e-6, eps_rel=1e-6, max_iter=20000,
-                              polishing=False, warm_starting=True, adaptive_rho_interval=25)
-        if g.time_limit > 0:
-            self._settings["time_limit"] = g.time_limit
         self.A, self.B = A, B
-        super().__init__()
+
+    def set_rope_length(self, l: float) -> None:
+        """The hoist's measured rope length l [m] (the hoisting crane's loop calls this
+        before each call of :meth:`law`); used at the next solve when ``measured_rope``."""
+        self.rope_measured = float(l)
 
     @property
     def supports_continuous(self) -> bool:
@@ -206,9 +239,14 @@ class LinearMPCController(Controller):
         return np.zeros(0)
 
     def _reset_plan(self) -> None:
+        if self._l_built != self.model.rope_length:
+            self._build(self.model)  # the last run rebuilt it at a measured rope
         self.solver = self._osqp.OSQP()
         self.solver.setup(P=self._P, q=np.zeros(self._n_var), A=self._Acon, l=self._lo.copy(),
                           u=self._hi.copy(), **self._settings)
+        self.rope_measured = None  # the hoist's last reading [m] (None: no hoist)
+        self.rebuilds = 0  # prediction models rebuilt at a measured rope this run
+        self._last_x = None
         self.plan = None  # the last feasible input sequence [N]
         self.plan_age = 0
         self.held = 0.0
@@ -217,15 +255,36 @@ class LinearMPCController(Controller):
         self.solve_times: list[float] = []
         self.fallbacks = 0
 
+    def _follow_rope(self) -> None:
+        """Rebuild the prediction model (and set OSQP up again, warm-started from the last
+        solution) when the measured rope moved more than ``rope_tolerance``."""
+        l = self.rope_measured
+        if (l is None or not self.gains.measured_rope
+                or abs(l - self._l_built) <= self.gains.rope_tolerance):
+            return
+        self._build(self.model.model_copy(update={"rope_length": l}))
+        self.solver = self._osqp.OSQP()
+        self.solver.setup(P=self._P, q=np.zeros(self._n_var), A=self._Acon, l=self._lo.copy(),
+                          u=self._hi.copy(), **self._settings)
+        if self._last_x is not None:
+            self.solver.warm_start(x=self._last_x)
+        self.rebuilds += 1
+
     def _solve(self, e0: np.ndarray) -> None:
+        t_build = _time.perf_counter()
+        self._follow_rope()
+        t_build = _time.perf_counter() - t_build
         off = np.concatenate([self._SPhi @ e0, np.zeros(2 * self._N)])
         self.solver.update(q=np.concatenate([self._F.T @ e0, self._q_slack]),
                            l=self._lo - off, u=self._hi - off)
         t0 = _time.perf_counter()
         res = self.solver.solve(raise_error=False)
-        self.solve_times.append(_time.perf_counter() - t0)
+        # the solve time includes a rebuild of the prediction model at this solve
+        self.solve_times.append(_time.perf_counter() - t0 + t_build)
         ok = res.info.status in ("solved", "solved inaccurate") and res.x is not None \
             and np.all(np.isfinite(res.x))
+        if ok and self.rope_measured is not None:
+            self._last_x = np.array(res.x)
         take_plan(self, np.array(res.x[:self._N]) if ok else None)
 
     def law(self, t, state, internal):
