@@ -228,3 +228,16 @@ def test_mpc_on_the_fixed_rope_never_rebuilds():
     assert r.status == "ok"
     assert ctrl.rope_measured is None and ctrl.rebuilds == 0
     assert ctrl._l_built == scn.model_params.rope_length
+
+
+def test_cbf_hands_the_measured_rope_to_its_inner_controller():
+    """``cbf:X`` on the hoist: the filter passes the hook on to its inner controller, which
+    receives the encoder's reading at every instant."""
+    from antiswing.controllers.cbf import CBFSafetyFilter
+
+    scn = load_scenario("transport-lower", {"simulation.t_final": 1.0,
+                                            "hoist.encoder_resolution": 1e-3})
+    inner = Wrap(scn.make_controller("pd"))
+    r = scn.simulate(controller=CBFSafetyFilter(inner, scn.model_params, scn.rail))
+    assert r.status == "ok"
+    assert np.array_equal(np.array(inner.ropes), r.telemetry["rope_length_measured"])

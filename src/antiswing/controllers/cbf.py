@@ -183,6 +183,14 @@ class CBFSafetyFilter(Controller):
                           float(state[3]), self.rail.limit, self.gains.a1, self.gains.a2,
                           self._p, self._fmax)
 
+    def set_rope_length(self, l: float) -> None:
+        """The hoisting crane's measured rope length l [m] (its loop calls this before each
+        call of :meth:`law`), handed on to the inner controller if it takes it
+        (``set_rope_length``); the barrier's own nominal model keeps its rope."""
+        hook = getattr(self.inner, "set_rope_length", None)
+        if hook is not None:
+            hook(l)
+
     def law(self, t, state, internal):
         F_des, rate = self.inner.law(t, state, internal)
         F, _ = self.filter(F_des, state)
