@@ -25,7 +25,8 @@ EFFECTS = {
     "drive.delay": 0.0025, "sensors.encoder_resolution": 1e-5,
     "sensors.angle_noise_deg": 0.05, "sensors.velocity_filter": 0.005,
     "sensors.delay": 0.002, "timing.jitter": 0.0004, "simulation.seed": 3,
-    "hoist.encoder_resolution": 1e-3, "hoist.drive_lag": 0.01, "guard.enabled": True,
+    "hoist.encoder_resolution": 1e-3, "hoist.drive_lag": 0.01, "hoist.drive_delay": 0.0015,
+    "hoist.drive_slew_rate": 5000.0, "guard.enabled": True,
 }
 
 
@@ -241,3 +242,24 @@ def test_cbf_hands_the_measured_rope_to_its_inner_controller():
     r = scn.simulate(controller=CBFSafetyFilter(inner, scn.model_params, scn.rail))
     assert r.status == "ok"
     assert np.array_equal(np.array(inner.ropes), r.telemetry["rope_length_measured"])
+
+
+@pytest.mark.parametrize("over", [
+    {"drive.delay": 0.0015, "drive.lag": 0.01, "simulation.substeps": 3},
+    {"hoist.drive_delay": 0.0015, "hoist.drive_lag": 0.01},
+], ids=["trolley-drive", "hoist-drive"])
+def test_python_wrapper_stops_where_the_compiled_run_stops(over):
+    """A run driven into the hard stop (40 N open loop, the rope moving; drive delays put
+    events between grid points): the Python wrapper's run stops at the same point, with the
+    same stop row, message and metrics as the compiled open-loop run."""
+    scn = load_scenario("transport-lower", {
+        "controller.kind": "open-loop", "open_loop": [{"time": 0.0, "force": 40.0}],
+        "simulation.t_final": 3.0, **over})
+    a = scn.simulate()
+    b = scn.simulate(controller=Wrap(scn.make_controller("open-loop")))
+    assert a.status == b.status == "diverged" and a.message == b.message
+    assert "hard stop" in a.message
+    assert np.array_equal(a.time, b.time) and np.array_equal(a.state, b.state)
+    assert np.array_equal(a.force, b.force) and a.metrics == b.metrics
+    for name, col in a.telemetry.items():
+        assert np.array_equal(b.telemetry[name], col, equal_nan=True), name
