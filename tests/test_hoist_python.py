@@ -263,3 +263,8 @@ def test_python_wrapper_stops_where_the_compiled_run_stops(over):
     assert np.array_equal(a.force, b.force) and a.metrics == b.metrics
     for name, col in a.telemetry.items():
         assert np.array_equal(b.telemetry[name], col, equal_nan=True), name
+    # without a record (a campaign's run): the compiled run's metrics, codes and message
+    c = scn.simulate(controller=Wrap(scn.make_controller("open-loop")), record=False)
+    d = scn.simulate(record=False)
+    assert c.metrics == d.metrics == a.metrics and c.message == d.message == a.message
+    assert c.info["reason"] == d.info["reason"] and c.info["instants"] == d.info["instants"]
