@@ -268,3 +268,22 @@ def test_python_wrapper_stops_where_the_compiled_run_stops(over):
     d = scn.simulate(record=False)
     assert c.metrics == d.metrics == a.metrics and c.message == d.message == a.message
     assert c.info["reason"] == d.info["reason"] and c.info["instants"] == d.info["instants"]
+
+
+def test_hoisting_campaign_runs_a_python_controller_as_its_single_run(tmp_path):
+    """A hoisting campaign with the MPC (a Python controller: one run at a time, in a
+    worker) beside PD (the batch kernel): each MPC row equals its single run's metrics."""
+    from antiswing.campaign import build_spec, run_campaign
+
+    spec = build_spec("transport-lower", n=2, vary=["plant.payload_mass=0.5:3"],
+                      t_final=1.0, seed=2, controllers=("mpc", "pd"))
+    rows = run_campaign(spec, tmp_path / "c", progress=False, figures=False).table.to_pylist()
+    mpc_rows = [r for r in rows if r["controller"].startswith("mpc")]
+    assert len(rows) == 4 and len(mpc_rows) == 2
+    for row in mpc_rows:
+        single = load_scenario("transport-lower", {
+            "simulation.t_final": 1.0, "plant.payload_mass": row["plant.payload_mass"],
+            "simulation.seed": row["seed"]}).simulate("mpc", record=False)
+        assert single.status == "ok"
+        assert row["max_abs_theta_deg"] == single.metrics["max_abs_theta_deg"]
+        assert row["final_error"] == single.metrics["final_error"]
