@@ -190,9 +190,10 @@ class LinearMPCController(Controller):
             powers.append(Ak)  # A^k
             Ak = A @ Ak
             Phi[4 * k:4 * k + 4] = Ak  # A^(k+1)
+        AkB = [(Ak_ @ B)[:, 0] for Ak_ in powers]  # A^i B, each product once
         for k in range(N):
             for j in range(k + 1):
-                Gam[4 * k:4 * k + 4, j] = (powers[k - j] @ B)[:, 0]
+                Gam[4 * k:4 * k + 4, j] = AkB[k - j]
         Qb = np.kron(np.eye(N), Q)
         Qb[-4:, -4:] = P
         H = Gam.T @ Qb @ Gam + g.r * np.eye(N)
