@@ -41,19 +41,25 @@ CASES = [
 ]
 
 
-@pytest.mark.parametrize("kind", ["pd", "adaptive", "shaper"])
+# pd (stateless), smc (reads the measured rope) and shaper (reads it, a long packed
+# vector); the adaptive law's internal state in the batch path is pinned on the fixed
+# rope's batch (tests/test_open_engine.py) and through campaigns
+@pytest.mark.parametrize("kind", ["pd", "smc", "shaper"])
 def test_batch_rows_equal_single_runs_bit_for_bit(kind):
     base = {"simulation.t_final": 3.0}
-    scens = [load_scenario(name, {**base, **over}) for name, over in CASES]
+    # the guarded batch is the same template for every law: pinned once, with pd (each
+    # more compiled variant costs tens of seconds of numba on a cold cache)
+    cases = CASES if kind == "pd" else [c for c in CASES if "guard.enabled" not in c[1]]
+    scens = [load_scenario(name, {**base, **over}) for name, over in cases]
     runs = [pack_hoist_sample(s, s.make_controller(kind)) for s in scens]
     assert len({r.substeps for r in runs}) > 1  # the plants need different substeps
-    # one ideal, one digital and one guarded batch call
-    assert len({r.group_key for r in runs}) == 3
+    # one ideal, one digital (and, for pd, one guarded) batch call
+    assert len({r.group_key for r in runs}) == (3 if kind == "pd" else 2)
     acc, status = run_hoist_packed(runs)
     ended_early = 0
     for i, s in enumerate(scens):
         single = s.simulate(kind, record=False)
-        assert np.array_equal(acc[i], single.info["accumulator"], equal_nan=True), CASES[i]
+        assert np.array_equal(acc[i], single.info["accumulator"], equal_nan=True), cases[i]
         assert status[i, 1] == single.info["reason"]
         assert status[i, 2] == single.info["instants"]
         ended_early += single.status != "ok"

@@ -921,40 +921,56 @@ def _hoist_stop_row(r, t, x, xd, th, thd, l, ld, F, f_l, c, cp, z, p, t_out, s_o
 
 @parallel_kernel
 def run_hoist_batch(P, PH, HC, HP, CP, Z, S0, T, SUBSTEPS, n_periods, stop, max_swing,
-                    KICK_PERIOD, KICK_RATE, digital, DG, DGH, RNG, guarded, GP, ACC, rope_slot,
-                    STATUS):
-    """Many runs of the hoisting crane (metrics only), in parallel over samples.
+                    KICK_PERIOD, KICK_RATE, ACC, rope_slot, STATUS):
+    """Many ideal runs of the hoisting crane (metrics only), in parallel over samples.
 
-    Row i of every array is run i, exactly the arguments :func:`run_hoist_sampled` (or,
-    with ``digital``, :func:`run_hoist_digital`) takes for a single run; ``SUBSTEPS[i]``
-    its RK4 steps per period (raised per plant to resolve the hoist's stiffest rate);
-    with ``guarded`` the digital runs have the rail guard ``GP[i]``.  Each run is the
-    single-run kernel, so a row equals that run alone bit for bit.
-    ``CP`` and ``Z`` rows are each run's own copies (a law's rope slot is written into
-    them).  ``STATUS[i]`` = (status, reason, rows).
+    Row i of every array is run i, exactly the arguments :func:`run_hoist_sampled` takes
+    for a single run; ``SUBSTEPS[i]`` its RK4 steps per period (raised per plant to
+    resolve the hoist's stiffest rate).  Each run is the single-run kernel, so a row
+    equals that run alone bit for bit.  ``CP`` and ``Z`` rows are each run's own copies
+    (a law's rope slot is written into them).  ``STATUS[i]`` = (status, reason, rows).
+    The digital runs have their own batch kernel (:func:`run_hoist_batch_digital`), so
+    an ideal campaign never compiles the digital loop.
     """
+    n = P.shape[0]
+    dummy_t = np.zeros(1)
+    dummy_s = np.zeros((1, 4))
+    dummy_h = np.zeros((1, 4))
+    for i in prange(n):
+        st, rs, rows = run_hoist_sampled(
+            P[i], PH[i], HC[i], HP[i], CP[i], Z[i], S0[i], T, SUBSTEPS[i], n_periods,
+            stop[i], max_swing, KICK_PERIOD[i], KICK_RATE[i], False, dummy_t, dummy_s,
+            dummy_t, dummy_h, None, ACC[i], rope_slot)
+        STATUS[i, 0] = st
+        STATUS[i, 1] = rs
+        STATUS[i, 2] = rows
+
+
+@parallel_kernel
+def run_hoist_batch_digital(P, PH, HC, HP, CP, Z, S0, T, SUBSTEPS, n_periods, stop,
+                            max_swing, KICK_PERIOD, KICK_RATE, DG, DGH, RNG, GP, ACC,
+                            rope_slot, STATUS):
+    """Many runs of the hoisting crane's digital loop (:func:`run_hoist_digital`), as
+    :func:`run_hoist_batch`; ``GP`` the rows of the packed rail guard, or None (no guard:
+    numba compiles the guarded and the unguarded batch separately, each when first
+    used)."""
     n = P.shape[0]
     dummy_t = np.zeros(1)
     dummy_s = np.zeros((1, 4))
     dummy_h = np.zeros((1, 4))
     dummy_d = np.zeros((1, N_HOIST_DIGITAL))
     for i in prange(n):
-        if digital and guarded:
+        if GP is not None:
             st, rs, rows = run_hoist_digital(
                 P[i], PH[i], HC[i], HP[i], CP[i], Z[i], S0[i], T, SUBSTEPS[i], n_periods,
                 stop[i], max_swing, KICK_PERIOD[i], KICK_RATE[i], DG[i], DGH[i], RNG[i],
                 GP[i], False, dummy_t, dummy_s, dummy_t, dummy_h, None, dummy_d, ACC[i],
                 rope_slot)
-        elif digital:
+        else:
             st, rs, rows = run_hoist_digital(
                 P[i], PH[i], HC[i], HP[i], CP[i], Z[i], S0[i], T, SUBSTEPS[i], n_periods,
                 stop[i], max_swing, KICK_PERIOD[i], KICK_RATE[i], DG[i], DGH[i], RNG[i], None,
                 False, dummy_t, dummy_s, dummy_t, dummy_h, None, dummy_d, ACC[i], rope_slot)
-        else:
-            st, rs, rows = run_hoist_sampled(
-                P[i], PH[i], HC[i], HP[i], CP[i], Z[i], S0[i], T, SUBSTEPS[i], n_periods,
-                stop[i], max_swing, KICK_PERIOD[i], KICK_RATE[i], False, dummy_t, dummy_s,
-                dummy_t, dummy_h, None, ACC[i], rope_slot)
         STATUS[i, 0] = st
         STATUS[i, 1] = rs
         STATUS[i, 2] = rows

@@ -435,8 +435,8 @@ def _python_hoist_loop(controller, hk: HoistPacked, z0, record, acc, t_out, s_ou
 
 def run_hoist_packed(runs: list[HoistPacked]) -> tuple[np.ndarray, np.ndarray]:
     """Run many packed hoisting runs (metrics only), in parallel over samples: the
-    hoisting crane's batch path (:func:`antiswing.hoist_loop.run_hoist_batch`, prange over
-    the single-run kernels), as :func:`antiswing.engine.run_packed` is the fixed rope's,
+    hoisting crane's batch path (:func:`antiswing.hoist_loop.run_hoist_batch` and
+    ``run_hoist_batch_digital``, prange over the single-run kernels), as :func:`antiswing.engine.run_packed` is the fixed rope's,
     and returning the same ``(acc, status)`` arrays, row i for ``runs[i]`` (bit-identical
     to a single run of it).
     """
@@ -450,19 +450,21 @@ def run_hoist_packed(runs: list[HoistPacked]) -> tuple[np.ndarray, np.ndarray]:
         KP, KR = stack_kicks(prs)
         acc = np.stack([r.acc0 for r in rs])
         st = np.zeros((len(idx), 3), dtype=np.int64)
+        mod = _hoist_loops(r0.law)
+        common = (np.stack([q.p for q in prs]), np.stack([r.ph for r in rs]),
+                  np.stack([r.hc for r in rs]), np.stack([r.hp for r in rs]),
+                  np.stack([q.cp for q in prs]), np.stack([q.z0 for q in prs]),
+                  np.stack([r.s0 for r in rs]), r0.T,
+                  np.array([r.substeps for r in rs], dtype=np.int64), r0.n_periods,
+                  np.array([q.stop for q in prs]), r0.max_swing, KP, KR)
         with batch_threads(len(idx)):
-            _hoist_loops(r0.law).run_hoist_batch(
-                np.stack([q.p for q in prs]), np.stack([r.ph for r in rs]),
-                np.stack([r.hc for r in rs]), np.stack([r.hp for r in rs]),
-                np.stack([q.cp for q in prs]), np.stack([q.z0 for q in prs]),
-                np.stack([r.s0 for r in rs]), r0.T,
-                np.array([r.substeps for r in rs], dtype=np.int64), r0.n_periods,
-                np.array([q.stop for q in prs]), r0.max_swing, KP, KR,
-                runs[idx[0]].digital, np.stack([q.dg for q in prs]),
-                np.stack([r.dgh for r in rs]), np.stack([q.rng for q in prs]),
-                rs[0].gp is not None,
-                np.stack([r.gp for r in rs]) if rs[0].gp is not None else np.zeros((1, 1)),
-                acc, runs[idx[0]].slot, st)
+            if rs[0].digital:
+                gp = None if rs[0].gp is None else np.stack([r.gp for r in rs])
+                mod.run_hoist_batch_digital(
+                    *common, np.stack([q.dg for q in prs]), np.stack([r.dgh for r in rs]),
+                    np.stack([q.rng for q in prs]), gp, acc, rs[0].slot, st)
+            else:
+                mod.run_hoist_batch(*common, acc, rs[0].slot, st)
         ACC[idx] = acc
         STATUS[idx] = st
     return ACC, STATUS
