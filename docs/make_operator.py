@@ -27,7 +27,8 @@ def _f(v, fmt=".3g"):
 
 def shaper_table() -> list[str]:
     lines = ["| shaper | drive | true rope [m] | residual sway [mm] | sway in 5 mm band after "
-             "release [s] | peak swing [deg] | final error [mm] |", "|---|---|---|---|---|---|---|"]
+             "release [s] | peak swing [deg] | final error [mm] | load behind the stick, "
+             "max / RMS [mm] |", "|---|---|---|---|---|---|---|---|"]
     for shaper in ("none", "zv", "zvd"):
         for drive_name, drive in (("ideal", {}), ("typical", DRIVE)):
             for rope in (0.68, 0.8, 0.92):
@@ -38,7 +39,9 @@ def shaper_table() -> list[str]:
                 lines.append(f"| {shaper} | {drive_name} | {rope:g} | "
                              f"{_f(m['residual_sway_mm'])} | "
                              f"{_f(m['sway_settling_after_release'])} | "
-                             f"{m['max_abs_theta_deg']:.2f} | {1e3 * m['final_error']:.2f} |")
+                             f"{m['max_abs_theta_deg']:.2f} | {1e3 * m['final_error']:.2f} | "
+                             f"{m['load_tracking_max_mm']:.0f} / "
+                             f"{m['load_tracking_rms_mm']:.0f} |")
     return lines
 
 
@@ -64,8 +67,9 @@ def end_of_travel_table() -> list[str]:
                         {"time": 4.0, "trolley_velocity": 0.3},
                         {"time": 4.2, "trolley_velocity": 0.0}]
     lines = ["| a_stop [m/s^2] | guard | max x [mm] (chi = 302) | peak swing [deg] | "
-             "residual sway [mm] | violated | guard interventions |",
-             "|---|---|---|---|---|---|---|"]
+             "residual sway [mm] | violated | guard interventions | slow-down: cuts, "
+             "time [s], largest cut [m/s] |",
+             "|---|---|---|---|---|---|---|---|"]
     for a_stop in (0.1, 0.3, 1.0):
         for guard in (False, True):
             d = {**data, "rail": {**data["rail"], "target": 0.292},
@@ -82,7 +86,8 @@ def end_of_travel_table() -> list[str]:
             lines.append(f"| {a_stop:g} | {'on' if guard else 'off'} | "
                          f"{1e3 * m['max_x']:.1f} | {m['max_abs_theta_deg']:.2f} | "
                          f"{_f(m['residual_sway_mm'])} | {m['violated']} | "
-                         f"{'-' if gi is None else gi} |")
+                         f"{'-' if gi is None else gi} | {m['limit_cut_count']}, "
+                         f"{m['limit_cut_time']:.2f}, {m['limit_cut_max']:.3f} |")
     return lines
 
 

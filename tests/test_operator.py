@@ -319,3 +319,194 @@ def test_operator_hoist_demand_needs_a_hoist():
     del data["hoist"]
     with pytest.raises(InputError, match="operator.hoist_velocity needs the hoisting crane"):
         scenario_from_dict(data)
+
+
+# --------------------------------------------------------------------------- the monitor:
+# the load against the stick's reference, and the end-of-travel slow-down's cuts
+
+
+def test_demand_travel_is_the_integral_of_the_demand():
+    """demand_travel against scipy's quadrature of the same velocity (to quad's 1e-12),
+    before the first breakpoint, inside, on breakpoints and after the last (held)."""
+    from scipy.integrate import quad
+
+    from antiswing.controllers.operator import _demand, demand_travel
+
+    c = _ctrl("none", profile=([0.5, 1.0, 2.5, 3.0, 4.0], [0.1, 0.3, 0.3, -0.2, 0.05]))
+    cp = c.packed
+    knots = [0.5, 1.0, 2.5, 3.0, 4.0]
+    for t in (0.0, 0.4, 0.5, 0.75, 1.0, 2.0, 2.5, 2.9, 3.0, 3.7, 4.0, 6.0):
+        pts = [k for k in knots if k < t]
+        exact = quad(lambda s: _demand(s, cp)[0], 0.0, t, points=pts or None,
+                     epsabs=1e-13, epsrel=1e-13, limit=200)[0] if t > 0 else 0.0
+        assert demand_travel(t, cp) == pytest.approx(exact, rel=1e-11, abs=1e-13), t
+    # up to the last breakpoint, OperatorController.travel's (from -0.3 m: unclipped);
+    # then the last velocity, held
+    assert demand_travel(4.0, cp) == pytest.approx(c.travel(-0.3) + 0.3, rel=1e-14)
+    assert demand_travel(10.0, cp) == pytest.approx(0.5 + 0.05 * 6.0, rel=1e-14)
+
+
+def test_monitor_update_on_a_known_sequence():
+    """Left rectangles: what held at an instant holds until the next one."""
+    from antiswing.metrics import monitor_update
+
+    acc = np.zeros(N_METRICS)
+    metrics_init(acc, 1.0, 0.0, 0.5, math.nan, math.nan, 5e-3)
+    seq = [(0.0, 0.010, 0.0), (1.0, -0.030, 0.2), (1.5, 0.020, 0.5), (2.0, 0.0, 0.0),
+           (3.0, 0.004, 0.1), (3.5, 0.0, 0.0)]
+    for t, e, cut in seq:
+        monitor_update(acc, t, e, cut)
+    m = summarize(acc)
+    assert m["load_tracking_max_mm"] == pytest.approx(30.0, rel=1e-14)
+    e2 = 0.010 ** 2 * 1.0 + 0.030 ** 2 * 0.5 + 0.020 ** 2 * 0.5 + 0.0 + 0.004 ** 2 * 0.5
+    assert m["load_tracking_rms_mm"] == pytest.approx(1e3 * math.sqrt(e2 / 3.5), rel=1e-14)
+    assert m["limit_cut_time"] == pytest.approx(0.5 + 0.5 + 0.5, rel=1e-15)
+    assert m["limit_cut_count"] == 2 and m["limit_cut_max"] == 0.5
+    # without a monitor (every law but the operator's), the five are None
+    empty = np.zeros(N_METRICS)
+    metrics_init(empty, 1.0, 0.0, 0.5, math.nan, math.nan, 5e-3)
+    metrics_update(empty, 0.0, 0.0, 0.0, 0.0, 0.0)
+    for k in ("load_tracking_max_mm", "load_tracking_rms_mm", "limit_cut_time",
+              "limit_cut_count", "limit_cut_max"):
+        assert summarize(empty)[k] is None, k
+
+
+def _into_the_end(**over):
+    import tomllib
+    from importlib import resources
+
+    from antiswing.scenario import scenario_from_dict
+
+    data = tomllib.loads((resources.files("antiswing.scenarios") / "operator-stop.toml")
+                         .read_text(encoding="utf-8"))
+    data["rail"]["target"] = 0.292  # the slow-down's end point chi - margin
+    data["operator"] = [{"time": 0.0, "trolley_velocity": 0.0},
+                        {"time": 0.3, "trolley_velocity": 0.3},
+                        {"time": 4.0, "trolley_velocity": 0.3},
+                        {"time": 4.2, "trolley_velocity": 0.0}]
+    scen = scenario_from_dict(data)
+    return scen.with_overrides(over) if over else scen
+
+
+def _reference(res, cp):
+    """The stick's reference at the recorded instants, from the recorded start, by the
+    trapezoids of OperatorController.travel (numpy, not the kernel), clipped."""
+    ctrl = res.scenario.make_controller()
+    t = res.time
+    tk, vk = ctrl.time, ctrl.trolley_velocity
+    ref = np.empty_like(t)
+    for i, tq in enumerate(t):
+        ts = np.append(tk[tk < tq], tq)
+        vs = np.interp(ts, tk, vk)
+        ref[i] = float(np.sum(0.5 * (vs[1:] + vs[:-1]) * np.diff(ts))) if ts.size > 1 else 0.0
+    end, x0 = 0.302 - ctrl.gains.rail_margin, res.state[0, 0]
+    return np.clip(x0 + ref, min(-end, x0), max(end, x0))
+
+
+def test_the_monitor_is_what_the_record_shows():
+    """Sampled, ideal: the slow-down's time, count and largest cut, and the load's largest
+    and RMS distance to the stick's reference, recomputed from the recorded rows (the
+    telemetry's cut at the true state, which the ideal law saw): equal to rounding."""
+    res = _into_the_end().simulate()
+    m = res.metrics
+    T = res.scenario.simulation.control_period
+    cut = res.telemetry["slowdown_cut"]
+    on = cut > 0.0
+    assert m["limit_cut_count"] == int(on[0]) + int(np.sum(on[1:] & ~on[:-1]))
+    assert m["limit_cut_count"] >= 1
+    assert m["limit_cut_time"] == pytest.approx(T * np.sum(on[:-1]), rel=1e-12)
+    assert m["limit_cut_max"] == pytest.approx(np.max(cut), rel=1e-15)
+    # the slow-down acts from where sqrt(2 a (end - x)) < 0.3 m/s, ~0.15 m before the end,
+    # until the trolley rests at the end: more than a second of the 4 s stick
+    assert 1.0 < m["limit_cut_time"] < 4.0
+    load = res.state[:, 0] + 0.8 * np.sin(res.state[:, 2])
+    e = load - _reference(res, None)
+    assert m["load_tracking_max_mm"] == pytest.approx(1e3 * np.max(np.abs(e)), rel=1e-12)
+    rms = math.sqrt(float(np.sum(e[:-1] ** 2)) * T / (res.time[-1] - res.time[0]))
+    assert m["load_tracking_rms_mm"] == pytest.approx(1e3 * rms, rel=1e-10)
+
+
+def test_the_monitor_without_a_stick_and_in_other_laws():
+    """A stick at zero and a load at rest: the load is on its reference (0 mm) and nothing
+    cuts; with an initial swing theta0 the first instant alone is l sin(theta0) away.
+    Every other law reports None."""
+    still = _into_the_end(**{"operator": [{"time": 0.0, "trolley_velocity": 0.0}],
+                             "rail.target": -0.3}).simulate(record=False).metrics
+    assert still["load_tracking_max_mm"] == 0.0 and still["limit_cut_count"] == 0
+    assert still["limit_cut_time"] == 0.0 and still["limit_cut_max"] == 0.0
+    th0 = math.radians(3.0)
+    swing = _into_the_end(**{"operator": [{"time": 0.0, "trolley_velocity": 0.0}],
+                             "rail.target": -0.3, "initial.swing_deg": 3.0})
+    assert swing.simulate(record=False).metrics["load_tracking_max_mm"] >= \
+        1e3 * 0.8 * math.sin(th0) * (1 - 1e-12)
+    pd = asw.simulate_scenario("exp1", "pd", record=False).metrics
+    assert pd["load_tracking_max_mm"] is None and pd["limit_cut_count"] is None
+
+
+def test_the_monitor_agrees_across_modes_and_paths():
+    """Continuous mode (the compiled DOP853; the law continuous, the monitor at the fed
+    points) against the sampled loop at 1 ms: the cut time within a few periods and the
+    largest distance within 2 mm (the sampled hold is O(T)).  The batch path's
+    accumulators equal the single runs' bit for bit, the monitor's slots included."""
+    scen = _into_the_end(**{"simulation.control_period": 0.001})
+    s = scen.simulate(record=False).metrics
+    c = scen.with_overrides({"simulation.mode": "continuous"}).simulate(record=False).metrics
+    assert c["limit_cut_count"] >= 1
+    assert abs(c["limit_cut_time"] - s["limit_cut_time"]) < 0.02
+    assert abs(c["load_tracking_max_mm"] - s["load_tracking_max_mm"]) < 2.0
+    assert c["limit_cut_max"] == pytest.approx(s["limit_cut_max"], abs=0.01)
+    base = _into_the_end()
+    runs, singles = [], []
+    for m in (0.5, 1.0, 2.5):
+        sc = base.with_overrides({"plant.payload_mass": m})
+        runs.append(sc.packed("operator"))
+        singles.append(sc.simulate(record=False))
+    acc, _ = run_packed(runs)
+    for i, single in enumerate(singles):
+        np.testing.assert_array_equal(acc[i], single.info["accumulator"])
+        assert single.metrics["limit_cut_count"] >= 1
+
+
+def test_the_monitor_on_a_hoisting_crane_uses_the_rope_now():
+    """operator-stop lowering the load 0.8 -> 1.1 m: the monitor's load is x + l(t) sin
+    theta with the rope of that instant (recomputed from the record)."""
+    res = asw.simulate_scenario("operator-stop", overrides={
+        "hoist.present": True, "hoist.target_length": 1.1, "simulation.t_final": 8.0})
+    assert res.status == "ok"
+    rope = res.telemetry["rope_length"]
+    assert rope[-1] > 1.09
+    load = res.state[:, 0] + rope * np.sin(res.state[:, 2])
+    e = load - _reference(res, None)
+    assert res.metrics["load_tracking_max_mm"] == pytest.approx(1e3 * np.max(np.abs(e)),
+                                                                rel=1e-12)
+
+
+@pytest.mark.parametrize("shaper", ["zv", "zvd"])
+def test_the_load_lags_the_stick_by_the_shapers_mean_delay(shaper):
+    """A known answer: at a steady stick speed v the shaped command runs sum_i A_i t_i
+    (the shaper's mean delay) behind the raw demand, and a shaped cruise leaves the load
+    without sway, so the load's largest distance to the stick's reference is v sum A_i t_i
+    (frictionless crane, the velocity loop tracking).  Within 1 %: the loop's own lag and
+    the pendulum's nonlinearity (ZV's peak swing is larger) are the rest."""
+    import tomllib
+    from importlib import resources
+
+    from antiswing.scenario import scenario_from_dict
+
+    v = 0.1
+    d = tomllib.loads((resources.files("antiswing.scenarios") / "operator-stop.toml")
+                      .read_text(encoding="utf-8"))
+    d["operator"] = [{"time": 0.0, "trolley_velocity": 0.0},
+                     {"time": 0.3, "trolley_velocity": v},
+                     {"time": 5.0, "trolley_velocity": v},
+                     {"time": 5.2, "trolley_velocity": 0.0}]
+    d["friction"] = {"static": 0.0, "quadratic": 0.0}
+    d["controller"]["operator"]["shaper"] = shaper
+    d["rail"]["target"] = -0.3 + v * (0.15 + 4.7 + 0.1)
+    d["simulation"]["t_final"] = 10.0
+    scen = scenario_from_dict(d)
+    amp, tim = shaper_impulses(shaper, scen.make_controller().model)
+    m = scen.simulate(record=False).metrics
+    assert m["load_tracking_max_mm"] == pytest.approx(1e3 * v * float(np.dot(amp, tim)),
+                                                      rel=0.01)
+    assert m["limit_cut_count"] == 0 and m["limit_cut_time"] == 0.0

@@ -813,7 +813,8 @@ def _run_dask(client, tasks, on_result) -> None:
 #: Any other metric is float64, unless its values are bool or str (then the type comes
 #: from the values, see :func:`_unify`).
 METRIC_TYPE_HINTS = {"violated": "bool", "guard_interventions": "int64",
-                     "guard_assumptions_ok": "bool", "guard_violations": "string"}
+                     "limit_cut_count": "int64", "guard_assumptions_ok": "bool",
+                     "guard_violations": "string"}
 
 
 def metric_keys() -> tuple[str, ...]:

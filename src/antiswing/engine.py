@@ -893,6 +893,8 @@ def _simulate_continuous(controller, p, s0, plant, rail, settings, disturbances,
         nonlocal status, reason
         F = forces(ts, Y)
         n, r = feed_points(ts, Y, F, rail.stop, max_swing, acc)
+        if builtin and n:
+            loops.monitor_points(np.asarray(ts, dtype=float), Y, n, cp, acc)
         if record and n:
             t_l.append(ts[:n])
             y_l.append(Y[:n].copy())

@@ -164,7 +164,7 @@ def hoist_external_work_size(T, dg, dgh):
 
 # --- the law's kernels: this block is replaced in each generated copy ---
 # LAW-BINDING-BEGIN
-LAW = LAW_TELEMETRY = LAW_CERTIFICATE = None
+LAW = LAW_TELEMETRY = LAW_CERTIFICATE = LAW_MONITOR = None
 # LAW-BINDING-END
 
 
@@ -409,6 +409,8 @@ def run_hoist_sampled(p, ph, hc, hp, cp, z, s0, T, substeps, n_periods, stop, ma
             status = STATUS_DIVERGED
             reason = REASON_NONFINITE_FORCE
             break
+        acc[M_ROPE] = l  # the monitor's load uses the rope's current length
+        LAW_MONITOR(t, x, xd, th, thd, x, xd, th, thd, cp, acc)
         if locked:
             f_l = brake_force_c(x, xd, th, thd, l, F, c)
         else:
@@ -753,6 +755,8 @@ def run_hoist_digital(p, ph, hc, hp, cp, z, s0, T, substeps, n_periods, stop, ma
                     reason = REASON_NONFINITE_FORCE
                     done = True
                     break
+                acc[M_ROPE] = l  # the monitor's load uses the rope's current length
+                LAW_MONITOR(s_k, x, xd, th, thd, xm, xdm, thm, thdm, cp, acc)
                 F_ctrl = F_cmd
                 if gp is not None:
                     if gp[GP_ON] != 0.0:

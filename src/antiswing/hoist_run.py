@@ -567,6 +567,9 @@ def _continuous(scn, controller, pr, ph, hc, s0, acc, units, record):
             if r not in (REASON_NONFINITE_STATE, REASON_NONFINITE_FORCE):
                 acc[M_ROPE] = yy[4]  # the payload metrics use the rope's current length
                 metrics_update(acc, ts[i], yy[0], yy[1], yy[2], F[i])
+                if slot >= 0:
+                    cp[slot] = yy[4]  # the rope the law measured at this row
+                mod.LAW_MONITOR(float(ts[i]), *yy[:4], *yy[:4], cp, acc)
                 rows_t.append(ts[i])
                 rows_y.append(yy.copy())
             if r != REASON_NONE:

@@ -50,7 +50,7 @@ from antiswing.status import (
 
 # --- the law's kernels: this block is replaced in each generated copy ---
 # LAW-BINDING-BEGIN
-LAW = LAW_TELEMETRY = LAW_CERTIFICATE = None
+LAW = LAW_TELEMETRY = LAW_CERTIFICATE = LAW_MONITOR = None
 # LAW-BINDING-END
 
 def _vector_doubles() -> int:

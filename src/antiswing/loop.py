@@ -106,7 +106,7 @@ def external_work_size(T, dg):
 
 # --- the law's kernels: this block is replaced in each generated copy ---
 # LAW-BINDING-BEGIN
-LAW = LAW_TELEMETRY = LAW_CERTIFICATE = None
+LAW = LAW_TELEMETRY = LAW_CERTIFICATE = LAW_MONITOR = None
 # LAW-BINDING-END
 
 
@@ -323,6 +323,7 @@ def run_sampled(p, cp, z, s0, T, substeps, n_periods, stop, max_swing,
                     reason = REASON_NONFINITE_FORCE
                     done = True
                     break
+                LAW_MONITOR(s_k, x, xd, th, thd, xm, xdm, thm, thdm, cp, acc)
                 F_ctrl = F_cmd
                 if gp is not None:
                     if gp[GP_ON] != 0.0:
@@ -561,8 +562,19 @@ def _rhs_flagged(t, y, p, cp, nz, out, flags):
 
 
 @kernel
-def _feed_point(t, y, F, stop, max_swing, acc, record, n, out_t, out_y, out_f):
-    """Feed one point (the rules of engine.feed_points); returns (kept, reason)."""
+def monitor_points(ts, Y, n, cp, acc):
+    """Feed the first ``n`` points ``(ts[i], Y[i])`` of a continuous run to the law's
+    monitor (the Python continuous path's points, after the metrics took them)."""
+    for i in range(n):
+        y = Y[i]
+        LAW_MONITOR(ts[i], y[0], y[1], y[2], y[3], y[0], y[1], y[2], y[3], cp, acc)
+
+
+@kernel
+def _feed_point(t, y, F, stop, max_swing, acc, record, n, out_t, out_y, out_f, cp):
+    """Feed one point (the rules of engine.feed_points) to the accumulator and the law's
+    monitor (which sees the true state: no sensors in continuous mode); returns
+    (kept, reason)."""
     for j in range(y.shape[0]):
         if not math.isfinite(y[j]):
             return False, REASON_NONFINITE_STATE
@@ -570,6 +582,7 @@ def _feed_point(t, y, F, stop, max_swing, acc, record, n, out_t, out_y, out_f):
     if not math.isfinite(F):
         return False, REASON_NONFINITE_FORCE
     metrics_update(acc, t, y[0], y[1], y[2], F)
+    LAW_MONITOR(t, y[0], y[1], y[2], y[3], y[0], y[1], y[2], y[3], cp, acc)
     if record:
         out_t[n] = t
         out_y[n, :] = y
@@ -614,7 +627,7 @@ def run_continuous(p, cp, nz, y0, grid, kick_t, kick_rate, rtol, atol, stop, max
     t = 0.0
     # the start point
     F0 = _rhs_flagged(t, y, p, cp, nz, scratch, flags)
-    kept, r = _feed_point(t, y, F0, stop, max_swing, acc, record, n, out_t, out_y, out_f)
+    kept, r = _feed_point(t, y, F0, stop, max_swing, acc, record, n, out_t, out_y, out_f, cp)
     if kept:
         n += 1
     if not kept or r != REASON_NONE:
@@ -772,14 +785,14 @@ def run_continuous(p, cp, nz, y0, grid, kick_t, kick_rate, rtol, atol, stop, max
                             yd[j] = v + y_old[j]
                         Fg = _rhs_flagged(grid[g], yd, p, cp, nz, scratch, flags)
                         kept, r = _feed_point(grid[g], yd, Fg, stop, max_swing, acc, record,
-                                              n, out_t, out_y, out_f)
+                                              n, out_t, out_y, out_f, cp)
                         if kept:
                             n += 1
                         if not kept or r != REASON_NONE:
                             y[:] = y_new
                             return STATUS_DIVERGED, r, n, steps, grid[g], CF_NONE, t_new
                 kept, r = _feed_point(t_new, y_new, F_new, stop, max_swing, acc, record, n,
-                                      out_t, out_y, out_f)
+                                      out_t, out_y, out_f, cp)
                 if kept:
                     n += 1
                 if not kept or r != REASON_NONE:
@@ -799,7 +812,7 @@ def run_continuous(p, cp, nz, y0, grid, kick_t, kick_rate, rtol, atol, stop, max
             y[3] += kick_rate[seg]
             Fk = _rhs_flagged(t, y, p, cp, nz, scratch, flags)
             kept, r = _feed_point(t, y, Fk, stop, max_swing, acc, record, n, out_t, out_y,
-                                  out_f)
+                                  out_f, cp)
             if kept:
                 n += 1
             if not kept or r != REASON_NONE:

@@ -31,6 +31,15 @@ Definitions (chi the rail limit, x_f the target):
   (t >= t_r) during which ``|l sin(theta)|`` <= the sway band (default 5 mm) at every fed
   point [s], None if the run ends outside.
 * ``force_energy``: integral of F^2 dt (left rectangles; in sampled mode sum F_k^2 T).
+* a law with a monitor (``LAW_MONITOR``: the operator mode; None for every other law),
+  fed at the law's own instants (the sampling instants; the fed points in continuous
+  mode): ``load_tracking_max_mm`` and ``load_tracking_rms_mm``, the largest and the RMS
+  horizontal distance [mm] of the load ``x + l sin(theta)`` (true state, current rope
+  length) from the law's reference (the operator mode: where the stick would have put it,
+  the start plus the integral of the unshaped demand, clipped like the target);
+  ``limit_cut_time`` [s], ``limit_cut_count`` and ``limit_cut_max`` (the command's unit,
+  m/s for the operator mode): how long, how many times and how hard a limit of the law
+  (the end-of-travel slow-down) cut its command.  Times by left rectangles.
 """
 
 from __future__ import annotations
@@ -84,7 +93,21 @@ M_BAND = 31
 M_SWAY_MAX = 32
 M_SWAY_SETTLE = 33
 M_QUIET = 34
-N_METRICS = 36
+# a law's monitor (LAW_MONITOR of antiswing.loop; the operator mode's): how the load
+# followed the law's reference and how long and how hard a limit of the law cut its
+# command.  Untouched (M_MON = 0, summaries None) for a law without a monitor.
+M_MON = 35  # 1 once the monitor has run
+M_MON_T = 36  # the monitor's previous instant [s]
+M_REF_X0 = 37  # where the reference starts [m] (the true x at the first instant)
+M_TRACK_MAX = 38  # largest |load - reference| [m]
+M_TRACK_E2 = 39  # integral of (load - reference)^2 dt [m^2 s] (left rectangles)
+M_TRACK_PREV = 40  # (load - reference)^2 at the previous instant [m^2]
+M_LIM_TIME = 41  # time during which the limit cut the command [s] (left rectangles)
+M_LIM_COUNT = 42  # how many times the limit began to cut
+M_LIM_MAX = 43  # the largest cut [the command's unit: m/s for the operator mode]
+M_LIM_PREV = 44  # 1 if the limit cut at the previous instant
+M_MON_T0 = 45  # the monitor's first instant [s]
+N_METRICS = 46
 
 
 @kernel
@@ -112,6 +135,39 @@ def metrics_init(acc, chi, x_f, rope_length, release_time, quiet_time, sway_band
     acc[M_G_FAILSAFE] = np.nan
     acc[M_POS_TOL] = ARRIVAL_TOLERANCE
     acc[M_TH_TOL] = math.radians(SWING_TOLERANCE_DEG)
+    acc[M_REF_X0] = np.nan
+
+
+@kernel
+def monitor_update(acc, t, load_error, cut):
+    """Add one instant of a law's monitor (called by the law's ``LAW_MONITOR``, at the
+    sampling instants of a sampled run, at the fed points of a continuous one).
+
+    ``load_error`` [m] is the load's horizontal distance to the law's reference at ``t``
+    [s]; ``cut`` >= 0 how much a limit of the law took off its command (0: it did not
+    act).  Times are integrated by left rectangles: what held at the previous instant held
+    until this one (the command of a sampling instant holds for the period).
+    """
+    started = acc[M_MON] != 0.0
+    dt = t - acc[M_MON_T] if started else 0.0
+    e2 = load_error * load_error
+    acc[M_TRACK_E2] += acc[M_TRACK_PREV] * dt
+    acc[M_TRACK_PREV] = e2
+    ae = abs(load_error)
+    if ae > acc[M_TRACK_MAX]:
+        acc[M_TRACK_MAX] = ae
+    was = acc[M_LIM_PREV] != 0.0
+    acc[M_LIM_TIME] += dt if was else 0.0
+    now = cut > 0.0
+    if now and not was:
+        acc[M_LIM_COUNT] += 1.0
+    acc[M_LIM_PREV] = 1.0 if now else 0.0
+    if cut > acc[M_LIM_MAX]:
+        acc[M_LIM_MAX] = cut
+    acc[M_MON_T] = t
+    if not started:
+        acc[M_MON_T0] = t
+    acc[M_MON] = 1.0
 
 
 @kernel
@@ -207,7 +263,8 @@ METRIC_KEYS = (
     "max_abs_theta_deg", "arrival_time", "residual_swing_deg", "final_error",
     "settling_time", "payload_settling_time", "max_abs_force", "force_energy",
     "release_time", "residual_sway_mm", "sway_settling_after_release",
-    "guard_interventions", "guard_first_intervention", "guard_failsafe_time",
+    "load_tracking_max_mm", "load_tracking_rms_mm", "limit_cut_time", "limit_cut_count",
+    "limit_cut_max", "guard_interventions", "guard_first_intervention", "guard_failsafe_time",
     "guard_assumptions_ok", "guard_violations",
 )
 
@@ -246,6 +303,7 @@ def summarize(acc: np.ndarray) -> dict:
     if acc[M_COUNT] == 0:
         out = {k: (False if k == "violated" else None) for k in METRIC_KEYS}
         out["release_time"] = _opt(acc[M_RELEASE])
+        out.update(_monitor_summary(acc))
         out.update(_guard_summary(acc))
         return out
     chi = float(acc[M_CHI])
@@ -271,8 +329,22 @@ def summarize(acc: np.ndarray) -> dict:
         "max_abs_force": _opt(acc[M_MAX_ABS_F]),
         "force_energy": _opt(acc[M_F2]),
         **_release_summary(acc),
+        **_monitor_summary(acc),
         **_guard_summary(acc),
     }
+
+
+def _monitor_summary(acc: np.ndarray) -> dict:
+    if acc[M_MON] == 0.0:
+        return {"load_tracking_max_mm": None, "load_tracking_rms_mm": None,
+                "limit_cut_time": None, "limit_cut_count": None, "limit_cut_max": None}
+    span = float(acc[M_MON_T] - acc[M_MON_T0])
+    rms = math.sqrt(acc[M_TRACK_E2] / span) if span > 0.0 else math.sqrt(acc[M_TRACK_PREV])
+    return {"load_tracking_max_mm": _opt(1e3 * acc[M_TRACK_MAX]),
+            "load_tracking_rms_mm": _opt(1e3 * rms),
+            "limit_cut_time": _opt(acc[M_LIM_TIME]),
+            "limit_cut_count": int(acc[M_LIM_COUNT]),
+            "limit_cut_max": _opt(acc[M_LIM_MAX])}
 
 
 def _release_summary(acc: np.ndarray) -> dict:

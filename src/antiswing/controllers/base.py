@@ -44,17 +44,24 @@ def no_certificate(x, xdot, theta, thetadot, cp, p):
     return 0.0
 
 
+@kernel
+def no_monitor(t, x, xdot, theta, thetadot, xm, xdm, thm, thdm, cp, acc):
+    """Monitor kernel of a law without a monitor: leaves the accumulator's monitor slots
+    (:func:`antiswing.metrics.monitor_update`) untouched, so their summaries are None."""
+
+
 class LawModule:
     """What a compiled law provides to the generated loop (:mod:`antiswing.loop`).
 
-    ``law_kernel`` is None for a law written in Python; otherwise the three kernels are
-    numba dispatchers in the loop's convention (held as ``staticmethod`` so that an
-    instance does not bind them).
+    ``law_kernel`` is None for a law written in Python; otherwise the kernels are numba
+    dispatchers in the loop's convention (held as ``staticmethod`` so that an instance
+    does not bind them).
     """
 
     law_kernel: ClassVar = None
     telemetry_kernel: ClassVar = staticmethod(no_telemetry)
     certificate_kernel: ClassVar = staticmethod(no_certificate)
+    monitor_kernel: ClassVar = staticmethod(no_monitor)
 
     @classmethod
     def is_compiled(cls) -> bool:
@@ -64,7 +71,8 @@ class LawModule:
     @classmethod
     def law_functions(cls) -> tuple:
         """The kernels a generated loop calls (their code is part of its cache key)."""
-        return (cls.law_kernel, cls.telemetry_kernel, cls.certificate_kernel)
+        return (cls.law_kernel, cls.telemetry_kernel, cls.certificate_kernel,
+                cls.monitor_kernel)
 
     @classmethod
     def loop_binding(cls, key: str) -> str:
@@ -74,7 +82,8 @@ class LawModule:
                 f"_C = _lookup({key!r})\n"
                 "LAW = _C.law_kernel\n"
                 "LAW_TELEMETRY = _C.telemetry_kernel\n"
-                "LAW_CERTIFICATE = _C.certificate_kernel\n")
+                "LAW_CERTIFICATE = _C.certificate_kernel\n"
+                "LAW_MONITOR = _C.monitor_kernel\n")
 
     @classmethod
     def loops(cls):

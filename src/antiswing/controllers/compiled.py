@@ -210,6 +210,7 @@ class CompiledController(BuiltinController):
         lines = [
             "from antiswing._jit import kernel as _kernel",
             "from antiswing.controllers.base import no_certificate as LAW_CERTIFICATE",
+            "from antiswing.controllers.base import no_monitor as LAW_MONITOR",
             "from antiswing.laws import lookup as _lookup",
             f"_C = _lookup({key!r})",
             "_USER_LAW = _C._user_kernel",

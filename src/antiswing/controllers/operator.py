@@ -61,6 +61,7 @@ from pydantic import Field
 
 from .._jit import kernel
 from ..errors import InputError
+from ..metrics import M_MON, M_REF_X0, M_ROPE, monitor_update
 from ..params import Frozen, ModelParams, P_l, RailParams
 from .base import BuiltinController
 from .open_loop import breakpoints
@@ -108,6 +109,32 @@ def _demand(t, cp):
     v1 = cp[vs + lo + 1]
     a = (v1 - v0) / (t1 - t0)
     return v0 + a * (t - t0), a
+
+
+@kernel
+def demand_travel(t, cp):
+    """The integral of the operator's demand from 0 to ``t`` [m]: where the stick alone
+    would have moved the trolley (exact for the piecewise linear profile of
+    :func:`_demand`: trapezoids between breakpoints, the last velocity held)."""
+    n = int(cp[O_NPTS])
+    ts = O_PROFILE
+    vs = O_PROFILE + n
+    s = 0.0
+    if n == 0 or t <= cp[ts]:
+        return s
+    for i in range(n - 1):
+        t0 = cp[ts + i]
+        t1 = cp[ts + i + 1]
+        if t <= t0:
+            break
+        v0 = cp[vs + i]
+        te = t1 if t > t1 else t
+        ve = cp[vs + i + 1] if t > t1 else v0 + (cp[vs + i + 1] - v0) * (te - t0) / (t1 - t0)
+        s += 0.5 * (v0 + ve) * (te - t0)
+    last = cp[ts + n - 1]
+    if t > last:
+        s += cp[vs + n - 1] * (t - last)
+    return s
 
 
 @kernel
@@ -169,6 +196,25 @@ def operator_law(t, x, xdot, theta, thetadot, cp, z, zdot):
     else:
         zdot[0] = cp[O_KI] * e
     return cp[O_MT] * a + cp[O_KV] * e + zi
+
+
+@kernel
+def operator_monitor(t, x, xdot, theta, thetadot, xm, xdm, thm, thdm, cp, acc):
+    """The operator mode's monitor (:func:`antiswing.metrics.monitor_update`): the load
+    ``x + l sin(theta)`` (true state, the accumulator's current rope length) against the
+    stick's reference, the start plus :func:`demand_travel` clipped to the slow-down's
+    end points or the start (the rule of :meth:`OperatorController.travel`), and the cut of the
+    end-of-travel slow-down at the measured position the law saw."""
+    if acc[M_MON] == 0.0:
+        acc[M_REF_X0] = x  # the reference starts where the trolley starts
+    x0 = acc[M_REF_X0]
+    hi = max(cp[O_END], x0)
+    lo = min(-cp[O_END], x0)
+    ref = x0 + demand_travel(t, cp)
+    ref = hi if ref > hi else (lo if ref < lo else ref)
+    load = x + acc[M_ROPE] * math.sin(theta)
+    _, _, cut = operator_command(t, xm, cp)
+    monitor_update(acc, t, load - ref, cut)
 
 
 @kernel
@@ -240,6 +286,7 @@ class OperatorController(BuiltinController):
     measured_rope_slot = O_ROPE
     law_kernel = staticmethod(operator_law)
     telemetry_kernel = staticmethod(operator_telemetry)
+    monitor_kernel = staticmethod(operator_monitor)
     gains_model = OperatorGains
     internal_names = ("integral_force",)
     telemetry_names = ("v_demand", "v_command", "slowdown_cut", "load_sway")
@@ -316,11 +363,13 @@ class OperatorController(BuiltinController):
     def travel(self, start: float) -> float:
         """Where the stick puts the trolley from ``start`` [m]: the start plus the integral
         of the demand (trapezoids: exact for a linear profile), clipped to the slow-down's
-        end points ``+-(chi - margin)``."""
+        end points ``+-(chi - margin)`` (or to the start, if it is beyond them: the
+        slow-down stops travel towards an end, it does not pull a trolley in)."""
         t, v = self.time, self.trolley_velocity
         d = float(np.sum(0.5 * (v[1:] + v[:-1]) * np.diff(t))) if t.size > 1 else 0.0
         end = self.rail.limit - self.gains.rail_margin
-        return float(np.clip(start + d, -end, end))
+        # a start beyond an end point is where the trolley stays if the stick leaves it
+        return float(np.clip(start + d, min(-end, start), max(end, start)))
 
     def __repr__(self) -> str:
         return (f"OperatorController({self.time.size} breakpoints, |v| <= "
