@@ -8,7 +8,10 @@ final error, model rebuilds and the median / p99 / max MPC solve time (a rebuild
 included in its solve's time), with ``controller.mpc.measured_rope`` on and off.  Solve
 times are wall-clock and machine-dependent; the other columns are deterministic.
 
-    python bench/hoist_mpc_rope.py [--speed 0.25] [--t-final 15]
+    python bench/hoist_mpc_rope.py [--speed 0.25] [--t-final 15] [--kind mpc|nmpc]
+
+``--kind nmpc``: the nonlinear MPC, whose rope length is a parameter of its NLP (nothing
+is rebuilt; the "rebuilds" column is then "-").
 """
 
 from __future__ import annotations
@@ -26,19 +29,22 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--speed", type=float, default=0.25)
     ap.add_argument("--t-final", type=float, default=15.0)
+    ap.add_argument("--kind", choices=("mpc", "nmpc"), default="mpc")
     args = ap.parse_args()
+    kind = args.kind
+    weights = WEIGHTS
     print("| scenario | weights | rope in the MPC | status | peak swing [deg] | residual "
           "swing [deg] | final error [mm] | rebuilds | solve median / p99 / max [ms] |")
     print("|---|---|---|---|---|---|---|---|---|")
     for name in ("transport-lower", "transport-lift"):
-        for wname, q in WEIGHTS.items():
+        for wname, q in weights.items():
             for measured in (True, False):
                 over = {"hoist.speed": args.speed, "simulation.t_final": args.t_final,
-                        "controller.mpc.measured_rope": measured}
+                        f"controller.{kind}.measured_rope": measured}
                 if q is not None:
-                    over["controller.mpc.q"] = q
+                    over[f"controller.{kind}.q"] = q
                 scn = load_scenario(name, over)
-                ctrl = scn.make_controller("mpc")
+                ctrl = scn.make_controller(kind)
                 r = scn.simulate(controller=ctrl)
                 m = r.metrics  # (the MPC has no bind: ctrl is the run's own instance)
                 st = ctrl.solve_time_stats()
@@ -47,7 +53,7 @@ def main() -> None:
                 l0 = scn.hoist.initial_length
                 print(f"| {name} | {wname} | {'measured' if measured else f'nominal ({l0:g} m)'}"
                       f" | {r.status} | {m['max_abs_theta_deg']:.3f} | {res:.4f} "
-                      f"| {1e3 * m['final_error']:.1f} | {ctrl.rebuilds} "
+                      f"| {1e3 * m['final_error']:.1f} | {getattr(ctrl, 'rebuilds', '-')} "
                       f"| {st['median'] * 1e3:.2f} / {st['p99'] * 1e3:.2f} / "
                       f"{st['max'] * 1e3:.2f} |", flush=True)
 

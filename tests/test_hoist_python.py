@@ -231,6 +231,59 @@ def test_mpc_on_the_fixed_rope_never_rebuilds():
     assert ctrl._l_built == scn.model_params.rope_length
 
 
+def test_nmpc_predicts_with_the_measured_rope():
+    """transport-lower: the nonlinear MPC's rope length is a parameter of its NLP; after a
+    run it holds the hoist's last reading, a second run of the same instance is
+    bit-identical (the run restarts at the nominal rope), with ``measured_rope = false``
+    it keeps the nominal rope and its forces differ, and on the fixed rope it keeps the
+    model's rope."""
+    pytest.importorskip("casadi")
+    scn = load_scenario("transport-lower", {"simulation.t_final": 2.0})
+    ctrl = scn.make_controller("nmpc")
+    a = scn.simulate(controller=ctrl)
+    assert a.status == "ok"
+    rope = a.telemetry["rope_length"]
+    assert rope[-1] - rope[0] > 0.2  # the rope really moved
+    assert ctrl.rope_length in set(rope.tolist())
+    b = scn.simulate(controller=ctrl)
+    assert np.array_equal(a.force, b.force) and a.metrics == b.metrics
+    frozen = load_scenario("transport-lower", {"simulation.t_final": 2.0,
+                                               "controller.nmpc.measured_rope": False})
+    fctrl = frozen.make_controller("nmpc")
+    c = frozen.simulate(controller=fctrl)
+    assert c.status == "ok" and fctrl.rope_length == scn.model_params.rope_length
+    assert not np.array_equal(a.force, c.force)
+    fixed = load_scenario("exp1", {"simulation.t_final": 0.5})
+    xctrl = fixed.make_controller("nmpc")
+    fixed.simulate(controller=xctrl)
+    assert xctrl.rope_length == fixed.model_params.rope_length
+
+
+def test_nmpc_parametric_model_is_the_kernel_at_every_rope():
+    """The NLP's rope parameter: acc(y, F, l) equals dynamics.accelerations of the nominal
+    plant with rope l, to rounding, for ropes 0.2-3 m."""
+    pytest.importorskip("casadi")
+    import casadi as ca
+
+    import antiswing as asw
+    from antiswing.controllers.cbf import pack_nominal
+    from antiswing.controllers.nmpc import symbolic_accelerations
+    from antiswing.dynamics import accelerations
+
+    rng = np.random.default_rng(7)
+    model = asw.ModelParams(trolley_mass=7.0, payload_mass=1.5, rope_length=0.8,
+                            gravity=9.8, pivot_damping=0.1)
+    acc = symbolic_accelerations(model, ca.SX.sym("l"))
+    for _ in range(300):
+        rope = rng.uniform(0.2, 3.0)
+        y = rng.uniform([-1, -3, -1.4, -5], [1, 3, 1.4, 5])
+        F = rng.uniform(-100, 100)
+        got = np.array(acc(y, F, rope), dtype=float).ravel()
+        p = pack_nominal(model.model_copy(update={"rope_length": rope}))
+        want = np.array(accelerations(*y, F, p))
+        assert np.all(np.abs(got - want) <= 1e-12 * (1.0 + np.abs(want))), (rope, y, F)
+
+
 def test_cbf_hands_the_measured_rope_to_its_inner_controller():
     """``cbf:X`` on the hoist: the filter passes the hook on to its inner controller, which
     receives the encoder's reading at every instant."""

@@ -742,7 +742,11 @@ def plot_leaderboard(summary: dict, folder: Path) -> None:
         ax.set_xlabel("move time (arrival within 4 mm) [s]")
         ax.set_ylabel("peak |θ| [°]")
         ax.grid(alpha=0.3)
-    axes[0][-1].legend(fontsize=6, ncol=2)
+    if axes[0][-1].get_legend_handles_labels()[0]:
+        axes[0][-1].legend(fontsize=6, ncol=2)
+    else:  # no cell of the last level arrived: say so instead of an empty legend
+        axes[0][-1].text(0.5, 0.5, "no run arrived", ha="center", va="center",
+                         transform=axes[0][-1].transAxes)
     fig.suptitle("median and interquartile range over the runs that arrive "
                  "(o none, □ guard, △ cbf)", fontsize=9)
     fig.tight_layout()

@@ -85,23 +85,35 @@ class NMPCGains(Frozen):
     swing_penalty: float = Field(100.0, gt=0, description="L1 weight of the swing slack [1/rad]")
     max_iter: int = Field(100, ge=1, le=10000, description="IPOPT iteration cap per solve")
     time_limit: float = Field(0.0, ge=0, description="IPOPT wall-time limit [s]; 0: none")
+    measured_rope: bool = Field(True, description="on the hoisting crane, predict with the "
+                                "measured rope length (a parameter of the NLP)")
 
 
-def symbolic_accelerations(model: ModelParams):
+def symbolic_accelerations(model: ModelParams, rope_symbol=None):
     """CasADi function ``acc(y[4], F) -> [xddot, thetaddot]`` of the nominal crane (no
     friction), from the kernel's arithmetic (:func:`~antiswing.dynamics.equations_of_motion`
     ``.py_func`` and :func:`~antiswing.dynamics.plant_constants` on
-    :func:`~antiswing.controllers.cbf.pack_nominal`)."""
+    :func:`~antiswing.controllers.cbf.pack_nominal`).
+
+    With ``rope_symbol`` (a CasADi SX scalar) the rope length is that symbol instead of
+    the model's, and the function is ``acc(y[4], F, l)``: one NLP serves every rope length
+    (the hoisting crane's measured one)."""
     ca = _casadi()
     from ..dynamics import equations_of_motion, plant_constants
+    from ..params import P_l
     from .cbf import pack_nominal
 
-    c = plant_constants.py_func(pack_nominal(model))
+    p = list(pack_nominal(model))
+    if rope_symbol is not None:
+        p[P_l] = rope_symbol
+    c = plant_constants.py_func(p)
     y = ca.SX.sym("y", 4)
     F = ca.SX.sym("F")
     # f_r = 0: the nominal model has no friction (f_r0 = k_r = 0 make (3) vanish exactly)
     xdd, thdd = equations_of_motion.py_func(F, ca.sin(y[2]), ca.cos(y[2]), y[3], 0.0, c)
-    return ca.Function("acc", [y, F], [ca.vertcat(xdd, thdd)])
+    if rope_symbol is None:
+        return ca.Function("acc", [y, F], [ca.vertcat(xdd, thdd)])
+    return ca.Function("acc", [y, F, rope_symbol], [ca.vertcat(xdd, thdd)])
 
 
 class NonlinearMPCController(Controller):
@@ -135,6 +147,10 @@ class NonlinearMPCController(Controller):
         IPOPT iteration cap per solve (reaching it is a failure: fallback).
     time_limit : float
         IPOPT wall-time limit per solve [s] (0: none).
+    measured_rope : bool
+        On the hoisting crane, predict with the rope length the hoist measures
+        (:meth:`set_rope_length`; the rope length is a parameter of the NLP, so nothing is
+        rebuilt).  On the fixed rope nothing calls the hook: the model's rope.
     """
 
     name = "nmpc"
@@ -146,7 +162,7 @@ class NonlinearMPCController(Controller):
                  q=(10.0, 20.0, 150.0, 0.0), r: float = 0.15, force_limit: float = 30.0,
                  rail_margin: float = 0.0005, max_swing_deg: float = 10.0,
                  swing_penalty: float = 100.0, max_iter: int = 100,
-                 time_limit: float = 0.0) -> None:
+                 time_limit: float = 0.0, measured_rope: bool = True) -> None:
         ca = _casadi()
         from scipy.linalg import solve_discrete_are
 
@@ -160,7 +176,7 @@ class NonlinearMPCController(Controller):
             sample_period=sample_period, horizon=horizon, rk4_steps=rk4_steps, q=tuple(q),
             r=r, force_limit=force_limit, rail_margin=rail_margin,
             max_swing_deg=max_swing_deg, swing_penalty=swing_penalty, max_iter=max_iter,
-            time_limit=time_limit), "controller.nmpc")
+            time_limit=time_limit, measured_rope=measured_rope), "controller.nmpc")
         self.name = f"nmpc@{1.0 / g.sample_period:g}Hz"
         lim = self.rail.limit - g.rail_margin
         if not abs(self.rail.target) < lim:
@@ -174,13 +190,16 @@ class NonlinearMPCController(Controller):
         P = solve_discrete_are(A, B, Q, np.array([[g.r]]))
         N, S = g.horizon, g.rk4_steps
         self._N = N
-        acc = symbolic_accelerations(self.model)
+        # the rope length is a parameter of the NLP: the model's, or on the hoisting crane
+        # the measured one (set_rope_length), with no rebuild
+        rope = ca.SX.sym("l")
+        acc = symbolic_accelerations(self.model, rope)
 
         # one shooting interval: S RK4 steps with the force held (the engine's integrator)
         ys, us = ca.SX.sym("y", 4), ca.SX.sym("u")
 
         def rhs(y):
-            a = acc(y, us)
+            a = acc(y, us, rope)
             return ca.vertcat(y[1], a[0], y[3], a[1])
 
         def rk4(y, duration, steps):
@@ -193,12 +212,12 @@ class NonlinearMPCController(Controller):
                 y = y + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
             return y
 
-        step = ca.Function("step", [ys, us], [rk4(ys, g.sample_period, S)])
+        step = ca.Function("step", [ys, us, rope], [rk4(ys, g.sample_period, S)])
         # x at the middle of the interval: with the rail bound there as well as at the
         # nodes, x between two of these points (h/2 apart) exceeds both by at most
         # |xddot|_max (Ts/2)^2 / 8 (0.36 mm at 4.6 m/s^2, 20 Hz): inside the margin
-        mid = ca.Function("mid", [ys, us], [rk4(ys, 0.5 * g.sample_period,
-                                                 max(1, (S + 1) // 2))[0]])
+        mid = ca.Function("mid", [ys, us, rope], [rk4(ys, 0.5 * g.sample_period,
+                                                       max(1, (S + 1) // 2))[0]])
 
         # variables w = [y_0 .. y_N (4 each), u_0 .. u_{N-1}, s_1 .. s_N]
         Y = ca.SX.sym("Y", 4, N + 1)
@@ -210,8 +229,8 @@ class NonlinearMPCController(Controller):
         gaps = []
         x_mid = []
         for k in range(N):
-            gaps.append(Y[:, k + 1] - step(Y[:, k], U[k]))
-            x_mid.append(mid(Y[:, k], U[k]))
+            gaps.append(Y[:, k + 1] - step(Y[:, k], U[k], rope))
+            x_mid.append(mid(Y[:, k], U[k], rope))
             e = Y[:, k + 1] - ca.DM([xf, 0.0, 0.0, 0.0])
             W = Pd if k == N - 1 else Qd
             cost = cost + ca.mtimes([e.T, W, e])
@@ -240,7 +259,7 @@ class NonlinearMPCController(Controller):
                 "warm_start_mult_bound_push": 1e-6, "mu_init": 1e-3}
         if g.time_limit > 0:
             opts["max_wall_time"] = float(g.time_limit)
-        self.solver = ca.nlpsol("nmpc", "ipopt", {"x": w, "f": cost, "g": gcon},
+        self.solver = ca.nlpsol("nmpc", "ipopt", {"x": w, "f": cost, "g": gcon, "p": rope},
                                 {"ipopt": opts, "print_time": False, "error_on_fail": False})
         self.A, self.B, self.P = A, B, P
         super().__init__()
@@ -265,6 +284,7 @@ class NonlinearMPCController(Controller):
         self.iterations: list[int] = []
         self.statuses: list[str] = []
         self.fallbacks = 0
+        self.rope_length = self.model.rope_length  # the prediction's rope [m]
         self._w = None  # the last feasible solution (primal, multipliers) it was found at
         self._lam_x = None
         self._lam_g = None
@@ -306,7 +326,7 @@ class NonlinearMPCController(Controller):
         lbx[:4] = ubx[:4] = y0
         t0 = _time.perf_counter()
         sol = self.solver(x0=w0, lbx=lbx, ubx=ubx, lbg=self._lbg, ubg=self._ubg,
-                          lam_x0=lam_x0, lam_g0=lam_g0)
+                          lam_x0=lam_x0, lam_g0=lam_g0, p=self.rope_length)
         self.solve_times.append(_time.perf_counter() - t0)
         st = self.solver.stats()
         status = str(st.get("return_status", "unknown"))
@@ -319,6 +339,14 @@ class NonlinearMPCController(Controller):
             self._lam_x = np.array(sol["lam_x"], dtype=float).ravel()
             self._lam_g = np.array(sol["lam_g"], dtype=float).ravel()
         take_plan(self, w[self._n_y:self._n_y + self._N].copy() if ok else None)
+
+    def set_rope_length(self, l: float) -> None:
+        """The hoist encoder's rope length [m] (the hoisting loop calls this before each
+        call of :meth:`law`): the next solve predicts with it (``measured_rope``).  The
+        terminal weight stays the nominal rope's Riccati solution: it only shapes the cost
+        beyond the horizon, and the rail bound is on the predicted states."""
+        if self.gains.measured_rope:
+            self.rope_length = float(l)
 
     def law(self, t, state, internal):
         if t >= self.next_solve - 1e-9 * self.gains.sample_period:
