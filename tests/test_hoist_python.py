@@ -154,14 +154,6 @@ def test_bad_python_law_is_the_fixed_ropes_one_line_error(ctrl):
     assert "\n" not in str(hoist.value) and "returned" in str(hoist.value)
 
 
-def test_python_controller_in_continuous_mode_is_refused_in_one_line():
-    scn = load_scenario("transport-lower", {"simulation.mode": "continuous"})
-    with pytest.raises(InputError) as exc:
-        scn.simulate(controller=Wrap(scn.make_controller("pd")))
-    msg = str(exc.value)
-    assert "\n" not in msg and "'wrap'" in msg and "simulation.mode = 'sampled'" in msg
-
-
 class _NaNRateLater(Controller):
     def initial_internal(self):
         return np.zeros(1)
@@ -174,6 +166,44 @@ class _NaNRateLater(Controller):
 class _NaNForceLater(Controller):
     def law(self, t, state, internal):
         return (math.nan if t >= 0.25 else -10.0 * (state[0] - 0.3)), np.zeros(0)
+
+
+@pytest.mark.parametrize("kind", ["pd", "adaptive"])
+def test_python_controller_in_continuous_mode_is_the_compiled_run(kind):
+    """Continuous mode on the moving rope: the law called from Python inside the ODE, the
+    plant's part the compiled kernel (hoist_plant_rhs).  The wrapper of a compiled law
+    computes the same derivative bit for bit, so the solver takes the same steps: the run
+    equals the compiled one bit for bit (state, force, hoist channels, metrics, the
+    adaptive law's internal state); the hook got the solver's rope lengths, inside the
+    range the rope covered."""
+    scn = load_scenario("transport-lower", {"simulation.mode": "continuous",
+                                            "simulation.t_final": 3.0})
+    a = scn.simulate(kind)
+    w = Wrap(scn.make_controller(kind))
+    b = scn.simulate(controller=w)
+    assert a.status == b.status == "ok" and b.mode == "continuous"
+    assert np.array_equal(a.time, b.time) and np.array_equal(a.state, b.state)
+    assert np.array_equal(a.force, b.force) and a.metrics == b.metrics
+    assert np.array_equal(a.info["internal_final"], b.info["internal_final"])
+    for name in ("rope_length", "rope_rate", "hoist_force", "rope_tension"):
+        assert np.array_equal(a.telemetry[name], b.telemetry[name]), name
+    rope = a.telemetry["rope_length"]
+    assert rope[-1] - rope[0] > 0.3  # the rope moved
+    assert len(w.ropes) > len(rope) and min(w.ropes) >= rope.min() - 1e-9
+    assert max(w.ropes) <= rope.max() + 0.01  # solver stages may look a step ahead
+
+
+@pytest.mark.parametrize("law, word", [(_NaNForceLater, "force"), (_NaNRateLater, "rate")])
+def test_python_controller_in_continuous_mode_diverges_on_a_nan(law, word):
+    """A law whose force (internal rate) turns NaN at 0.25 s: the continuous hoisting run
+    ends ``diverged`` at that time (not ``solver_failed``, as the fixed-rope continuous
+    mode), its rows finite and before it, the status one line naming what went NaN."""
+    scn = load_scenario("transport-lower", {"simulation.mode": "continuous",
+                                            "simulation.t_final": 1.0})
+    r = scn.simulate(controller=law())
+    assert r.status == "diverged", r.message
+    assert word in r.message and "0.25" in r.message and "\n" not in r.message
+    assert r.time[-1] < 0.25 and np.all(np.isfinite(r.force))
 
 
 def test_non_finite_rate_and_force_end_the_run_as_on_the_fixed_rope():

@@ -990,6 +990,16 @@ def hoist_closed_loop_rhs(t, y, p, ph, hc, c, cp, nz, out, rope_slot):
     if rope_slot >= 0:
         cp[rope_slot] = y[4]  # the measured rope length, for a law that reads it
     F = LAW(t, y[0], y[1], y[2], y[3], cp, z, zdot)
+    hoist_plant_rhs(t, y, F, ph, hc, c, out)
+    return F
+
+
+@kernel
+def hoist_plant_rhs(t, y, F, ph, hc, c, out):
+    """The plant's part of the continuous right side: with the trolley force ``F`` [N]
+    and the hoist's position loop inside the ODE, dy/dt of ``y[:6]`` into ``out[:6]``
+    (the law's part, the internal rates, is the caller's: :func:`hoist_closed_loop_rhs`
+    for a compiled law, :mod:`antiswing.hoist_run` for a Python one)."""
     if ph[H_LOCKED] != 0.0:
         f_l = 0.0
     else:
@@ -1002,7 +1012,21 @@ def hoist_closed_loop_rhs(t, y, p, ph, hc, c, cp, nz, out, rope_slot):
     out[3] = thdd
     out[4] = y[5]
     out[5] = ldd
-    return F
+
+
+@kernel
+def hoist_row_channels(t, y, F, ph, hc, c, h):
+    """The hoist channels (:data:`HOIST_CHANNELS`: l, ldot, hoist force, tension) of a
+    continuous row ``y`` with the trolley force ``F`` [N], into ``h``."""
+    scratch = np.zeros(1)
+    if ph[H_LOCKED] != 0.0:
+        f_l = brake_force_c(y[0], y[1], y[2], y[3], y[4], F, c)
+    else:
+        f_l = hoist_command(t, y[4], y[5], hc, scratch, ph, scratch)
+    h[0] = y[4]
+    h[1] = y[5]
+    h[2] = f_l
+    h[3] = hoist_tension_c(y[0], y[1], y[2], y[3], y[4], y[5], F, f_l, c)
 
 
 @kernel
@@ -1015,14 +1039,7 @@ def hoist_closed_loop_rows(ts, Y, p, ph, hc, c, cp, nz, F, H, tel, rope_slot):
     for i in range(Y.shape[0]):
         y = Y[i]
         F[i] = hoist_closed_loop_rhs(ts[i], y, p, ph, hc, c, cp, nz, out, rope_slot)
-        if ph[H_LOCKED] != 0.0:
-            f_l = brake_force_c(y[0], y[1], y[2], y[3], y[4], F[i], c)
-        else:
-            f_l = hoist_command(ts[i], y[4], y[5], hc, scratch, ph, scratch)
-        H[i, 0] = y[4]
-        H[i, 1] = y[5]
-        H[i, 2] = f_l
-        H[i, 3] = hoist_tension_c(y[0], y[1], y[2], y[3], y[4], y[5], F[i], f_l, c)
+        hoist_row_channels(ts[i], y, F[i], ph, hc, c, H[i])
         if tel.shape[1] > 0:
             z = y[6:6 + nz] if nz > 0 else scratch
             LAW_TELEMETRY(ts[i], y[0], y[1], y[2], y[3], cp, z, p, tel[i])

@@ -45,10 +45,14 @@ measured trolley state; one that wants the measured rope length defines
 ``set_rope_length(l)``, called with the encoder's reading before each call of ``law``
 (the linear MPC does: :class:`antiswing.controllers.mpc.MPCController`).
 
+In continuous mode a Python controller's law is called from Python inside the ODE (after
+the rope-length hook, with the solver's l), the plant's part of the right side the
+compiled loop's own kernel (:func:`antiswing.hoist_loop.hoist_plant_rhs`).
+
 Not (yet) on the hoisting crane, each refused with a one-line error naming it: Python
-controllers in continuous mode and in the batch path (a campaign runs them one run at a
-time through :func:`simulate_hoist`), ``Scenario.packed`` (the fixed rope's packing: the gym/stepping API), and an open-loop
-hoist force in continuous mode.
+controllers in the batch path (a campaign runs them one run at a time through
+:func:`simulate_hoist`), ``Scenario.packed`` (the fixed rope's packing: the gym/stepping
+API), and an open-loop hoist force in continuous mode.
 """
 
 from __future__ import annotations
@@ -259,10 +263,6 @@ def simulate_hoist(scn, controller, record: bool = True):
     settings = scn.simulation
     check_record_size(settings, record)
     python = not controller.is_compiled()
-    if python and settings.mode == "continuous":
-        raise InputError(f"controller '{controller.name}' ({type(controller).__name__}) is a "
-                         "Python controller: on the hoisting crane it runs in "
-                         "simulation.mode = 'sampled' only")
     if python:
         # a Python controller that takes the run's rail and nominal model gets them (a
         # bound copy), as on the fixed rope
@@ -505,6 +505,7 @@ def _continuous(scn, controller, pr, ph, hc, s0, acc, units, record):
     from .status import (
         REASON_NONE,
         REASON_NONFINITE_FORCE,
+        REASON_NONFINITE_RATE,
         REASON_NONFINITE_STATE,
         REASON_ROPE_RANGE,
         REASON_SLACK_ROPE,
@@ -518,25 +519,67 @@ def _continuous(scn, controller, pr, ph, hc, s0, acc, units, record):
     if not controller.supports_continuous:
         raise InputError(f"controller '{controller.name}' is not smooth enough for an ODE "
                          "solver and cannot run in continuous mode; use mode = 'sampled'")
+    from .engine import _telemetry_row, call_law
+
     settings = scn.simulation
+    python = not controller.is_compiled()
     mod = _hoist_loops(pr.law)
     p, cp = pr.p, pr.cp.copy()  # the law's own copy: a measured rope length goes in it
     slot = _rope_slot(controller, scn.hoist)
     c = hoist_constants(p, ph)
-    nz = len(controller.initial_internal())
+    z0 = np.asarray(controller.initial_internal(), dtype=float).ravel()
+    nz = z0.size
     T = pr.T
     grid = np.arange(pr.n_periods + 1) * T
     t_final = grid[-1]
     kicks = [(int(k) * T, float(r)) for k, r in zip(pr.kick_period, pr.kick_rate,
                                                     strict=True) if 0 < int(k) * T < t_final]
-    y = np.concatenate([s0, pr.z0[:nz]])
+    y = np.concatenate([s0, z0 if python else pr.z0[:nz]])
     if ph[H_LOCKED] != 0.0:
         y[5] = 0.0
+    # a Python law: called from Python inside the ODE (the engine's checks), after the
+    # rope-length hook (not with the hoist locked: the fixed-rope crane); the plant's part
+    # of the right side is the compiled loop's own kernel
+    hook = (getattr(controller, "set_rope_length", None)
+            if python and ph[H_LOCKED] == 0.0 else None)
+
+    def py_law(t, yy):
+        if hook is not None:
+            hook(float(yy[4]))
+        return call_law(controller, float(t), yy[:4].copy(), yy[6:6 + nz].copy())
+
+    bad_force, bad_rate = [], []  # when the law went non-finite at a finite state
 
     def fun(t, yy):
         out = np.empty_like(yy)
-        mod.hoist_closed_loop_rhs(t, yy, p, ph, hc, c, cp, nz, out, slot)
+        if python:
+            with np.errstate(all="ignore"):
+                F, rate = py_law(t, yy)
+                mod.hoist_plant_rhs(t, yy, F, ph, hc, c, out)
+            out[6:6 + nz] = rate
+            if not np.all(np.isfinite(rate)) and np.all(np.isfinite(yy)):
+                bad_rate.append(float(t))
+        else:
+            F = mod.hoist_closed_loop_rhs(t, yy, p, ph, hc, c, cp, nz, out, slot)
+        if not math.isfinite(F) and np.all(np.isfinite(yy)):
+            bad_force.append(float(t))
         return out
+
+    def rows_at(ts, Y, tel):
+        """Force, hoist channels and (``tel`` with columns) telemetry at the rows ``Y``."""
+        F = np.empty(len(ts))
+        H = np.empty((len(ts), len(HOIST_CHANNELS)))
+        if not python:
+            mod.hoist_closed_loop_rows(ts, Y, p, ph, hc, c, cp, nz, F, H, tel, slot)
+            return F, H
+        for i in range(len(ts)):
+            with np.errstate(all="ignore"):
+                F[i] = py_law(ts[i], Y[i])[0]
+            mod.hoist_row_channels(float(ts[i]), Y[i], F[i], ph, hc, c, H[i])
+            if tel.shape[1] > 0 and math.isfinite(F[i]):
+                tel[i] = _telemetry_row(controller, float(ts[i]), Y[i, :4].copy(),
+                                        Y[i, 6:6 + nz].copy(), p)
+        return F, H
 
     names = controller.telemetry_names
     rows_t, rows_y = [], []
@@ -546,10 +589,7 @@ def _continuous(scn, controller, pr, ph, hc, s0, acc, units, record):
     def check(ts, Y):
         """Feed grid rows in order; False at the first that fails a stop test."""
         nonlocal status, reason, t_stop
-        F = np.empty(len(ts))
-        H = np.empty((len(ts), len(HOIST_CHANNELS)))
-        mod.hoist_closed_loop_rows(ts, Y, p, ph, hc, c, cp, nz, F, H, np.zeros((len(ts), 0)),
-                                   slot)
+        F, H = rows_at(ts, Y, np.zeros((len(ts), 0)))
         for i in range(len(ts)):
             yy = Y[i]
             if not np.all(np.isfinite(yy)):
@@ -594,6 +634,14 @@ def _continuous(scn, controller, pr, ph, hc, s0, acc, units, record):
                 with np.errstate(all="ignore"):
                     msg = solver.step()
                 n_steps += 1
+                if solver.status == "failed" and (bad_force or bad_rate):
+                    # the law's force (rate) went non-finite inside the solver's stages:
+                    # a divergence of the closed loop (the fixed-rope continuous rule)
+                    status = STATUS_DIVERGED
+                    reason = REASON_NONFINITE_FORCE if bad_force else REASON_NONFINITE_RATE
+                    t_stop = float(min(bad_force or bad_rate))
+                    alive = False
+                    break
                 if solver.status == "failed" or n_steps >= max_steps:
                     status = STATUS_SOLVER_FAILED
                     message = (f"solver_failed at t = {solver.t:.6g} s: "
@@ -615,10 +663,8 @@ def _continuous(scn, controller, pr, ph, hc, s0, acc, units, record):
     if record and rows_t:
         time = np.array(rows_t)
         Y = np.array(rows_y)
-        F = np.empty(len(time))
-        H = np.empty((len(time), len(HOIST_CHANNELS)))
         tel = np.zeros((len(time), len(names)))
-        mod.hoist_closed_loop_rows(time, Y, p, ph, hc, c, cp, nz, F, H, tel, slot)
+        F, H = rows_at(time, Y, tel)
         telemetry = {nm: tel[:, i].copy() for i, nm in enumerate(names)}
         for i, nm in enumerate(HOIST_CHANNELS):
             telemetry[nm] = H[:, i].copy()
