@@ -510,3 +510,28 @@ def test_the_load_lags_the_stick_by_the_shapers_mean_delay(shaper):
     assert m["load_tracking_max_mm"] == pytest.approx(1e3 * v * float(np.dot(amp, tim)),
                                                       rel=0.01)
     assert m["limit_cut_count"] == 0 and m["limit_cut_time"] == 0.0
+
+
+def test_a_campaign_of_an_operator_scenario_runs_the_operator_by_default(tmp_path):
+    """Without --controllers a campaign runs the paper's three laws, except on a scenario
+    whose controller is the operator (a stick those laws ignore): the operator mode, whose
+    rows carry the monitor's columns (the same numbers as the single run)."""
+    import pyarrow.parquet as pq
+
+    from antiswing.campaign import build_spec
+
+    assert build_spec("exp1", n=2).controllers == ("adaptive", "active", "smc")
+    assert build_spec("operator-stop", n=2).controllers == ("operator",)
+    assert build_spec("operator-stop", n=2, controllers="smc").controllers == ("smc",)
+    camp = asw.run_campaign("operator-stop", n=2, out=tmp_path / "c",
+                            vary={"plant.rope_length": (0.7, 0.9)})
+    table = pq.read_table(tmp_path / "c" / "results.parquet").to_pylist()
+    assert [r["controller"] for r in table] == ["operator", "operator"]
+    assert camp is not None
+    for r in table:
+        single = asw.simulate_scenario("operator-stop", record=False, overrides={
+            "plant.rope_length": r["plant.rope_length"],
+            "model.rope_length": 0.8}).metrics  # a campaign freezes the nominal model
+        for k in ("load_tracking_max_mm", "load_tracking_rms_mm", "limit_cut_count",
+                  "limit_cut_time", "limit_cut_max"):
+            assert r[k] == single[k], k

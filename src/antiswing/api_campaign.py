@@ -123,7 +123,7 @@ def _vary_items(vary) -> list[str]:
                      "list of 'section.key=LO:HI'")
 
 
-def run_campaign(scenario, n: int, out, *, controllers="adaptive,active,smc", vary=None,
+def run_campaign(scenario, n: int, out, *, controllers=None, vary=None,
              sampler: str = "lhs", seed: int | None = None, overrides=None,
              t_final: float | None = None, resume: bool = False, dask: str | None = None,
              keep_worst: int = 0, chunk: int | None = None, progress: bool = False,
@@ -142,8 +142,9 @@ def run_campaign(scenario, n: int, out, *, controllers="adaptive,active,smc", va
         Number of samples, >= 1.
     out : path-like
         Output folder.
-    controllers : str or sequence of str
-        Controller kinds, each run on every sample.
+    controllers : str or sequence of str, optional
+        Controller kinds, each run on every sample; default the paper's three laws
+        (``adaptive,active,smc``), or the operator mode for an operator scenario.
     vary : dict or sequence of str, optional
         ``{"plant.payload_mass": (0.5, 3.0)}`` or ``["plant.payload_mass=0.5:3"]``: the
         varied scenario keys and their ranges (any numeric key, e.g.

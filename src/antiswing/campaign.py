@@ -272,7 +272,21 @@ def _parse_vary(items, base) -> tuple[VarySpec, ...]:
     return tuple(out)
 
 
-def build_spec(scenario, n: int, controllers="adaptive,active,smc", vary=(),
+#: The controllers of a campaign that names none: the paper's three laws.
+PAPER_CONTROLLERS = "adaptive,active,smc"
+
+
+def default_controllers(scenario, overrides=None) -> str:
+    """The controllers a campaign runs when none are named: the paper's three laws, or,
+    for a scenario whose ``controller.kind`` is ``operator`` (a stick to follow, which the
+    paper's laws ignore), the operator mode."""
+    from .scenario import load_scenario
+
+    kind = load_scenario(scenario, dict(overrides or {})).controller.kind
+    return "operator" if kind == "operator" else PAPER_CONTROLLERS
+
+
+def build_spec(scenario, n: int, controllers=None, vary=(),
                sampler: str = "lhs", seed: int | None = None, overrides=None,
                t_final: float | None = None, mode: str | None = None) -> CampaignSpec:
     """Validate a campaign's arguments into a :class:`CampaignSpec`.
@@ -283,8 +297,10 @@ def build_spec(scenario, n: int, controllers="adaptive,active,smc", vary=(),
         Bundled scenario name or TOML file.
     n : int
         Number of samples, >= 1.
-    controllers : str or sequence of str
-        Controller kinds (comma-separated or a sequence), each run on every sample.
+    controllers : str or sequence of str, optional
+        Controller kinds (comma-separated or a sequence), each run on every sample;
+        default :func:`default_controllers` (the paper's three laws, or the operator mode
+        for an operator scenario).
     vary : sequence of str or VarySpec
         ``"section.key=LO:HI"`` items.
     sampler : {"lhs", "sobol"}
@@ -309,6 +325,8 @@ def build_spec(scenario, n: int, controllers="adaptive,active,smc", vary=(),
 
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
         raise InputError(f"--n = {n!r}: must be an integer >= 1")
+    if controllers is None:
+        controllers = default_controllers(scenario, overrides)
     names = [c.strip() for c in controllers.split(",")] if isinstance(controllers, str) \
         else [str(c).strip() for c in controllers]
     if not names or any(not c for c in names):

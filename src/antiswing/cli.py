@@ -472,10 +472,12 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--n", type=int, required=True, metavar="N",
                    help="number of samples (plants), each run under every controller "
                    "(samples x controllers at most 1,000,000); required")
-    c.add_argument("--controllers", default="adaptive,active,smc", metavar="LIST",
-                   help="comma-separated controllers (adaptive, active, smc, pd, or your own "
-                   "compiled law FILE.py:Class / module:Class / an installed name); "
-                   "default: %(default)s")
+    c.add_argument("--controllers", default=None, metavar="LIST",
+                   help="comma-separated controllers (adaptive, active, smc, pd, "
+                   "lqr_scheduled, shaper, operator, mpc, nmpc, planner, cbf:X, or your own "
+                   "law FILE.py:Class / module:Class / an installed name); default: "
+                   "adaptive,active,smc (operator for a scenario whose controller.kind is "
+                   "operator)")
     c.add_argument("--vary", nargs="+", action="extend", default=[],
                    metavar="SECTION.KEY=LO:HI",
                    help="varied scenario keys and their ranges, in the key's unit (e.g. "
