@@ -189,10 +189,11 @@ def test_driving_into_the_end_slows_down_without_leaving_the_rail():
     assert np.max(res.telemetry["slowdown_cut"]) > 0.1  # it did act
 
 
-def test_the_batch_path_gives_the_single_runs_accumulator():
-    scen = asw.load_scenario("operator-stop", {"simulation.t_final": 4.0})
+def _batch_equals_singles(scen, masses=(0.5, 1.0, 2.5)):
+    """The batch path's accumulators against the single runs' (bit for bit), for the
+    payloads ``masses``; returns the single runs."""
     runs, singles = [], []
-    for m in (0.5, 1.0, 2.5):
+    for m in masses:
         s = scen.with_overrides({"plant.payload_mass": m})
         runs.append(s.packed("operator"))
         singles.append(s.simulate(record=False))
@@ -200,6 +201,12 @@ def test_the_batch_path_gives_the_single_runs_accumulator():
     for i, single in enumerate(singles):
         np.testing.assert_array_equal(acc[i], single.info["accumulator"])
         assert status[i, 0] == 0
+    return singles
+
+
+def test_the_batch_path_gives_the_single_runs_accumulator():
+    scen = asw.load_scenario("operator-stop", {"simulation.t_final": 4.0})
+    for single in _batch_equals_singles(scen):
         assert single.metrics["release_time"] == 1.8
 
 
@@ -455,15 +462,7 @@ def test_the_monitor_agrees_across_modes_and_paths():
     assert abs(c["limit_cut_time"] - s["limit_cut_time"]) < 0.02
     assert abs(c["load_tracking_max_mm"] - s["load_tracking_max_mm"]) < 2.0
     assert c["limit_cut_max"] == pytest.approx(s["limit_cut_max"], abs=0.01)
-    base = _into_the_end()
-    runs, singles = [], []
-    for m in (0.5, 1.0, 2.5):
-        sc = base.with_overrides({"plant.payload_mass": m})
-        runs.append(sc.packed("operator"))
-        singles.append(sc.simulate(record=False))
-    acc, _ = run_packed(runs)
-    for i, single in enumerate(singles):
-        np.testing.assert_array_equal(acc[i], single.info["accumulator"])
+    for single in _batch_equals_singles(_into_the_end()):
         assert single.metrics["limit_cut_count"] >= 1
 
 
