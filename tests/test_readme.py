@@ -32,6 +32,23 @@ def test_every_json_key_of_simulate_is_documented():
         assert f"`{key}`" in readme, key
 
 
+def test_every_metric_has_a_unit():
+    """units.METRIC_UNITS covers every metric (the CLI's table and the campaign summary's
+    headings take their units from it) and nothing else."""
+    from antiswing.metrics import METRIC_KEYS
+    from antiswing.units import METRIC_UNITS
+
+    assert set(METRIC_UNITS) == set(METRIC_KEYS)
+    for key in METRIC_KEYS:
+        if key.endswith("_mm"):
+            assert METRIC_UNITS[key] == "mm", key
+        if key.endswith("_deg"):
+            assert METRIC_UNITS[key] == "deg", key
+        if key.endswith("_time") or key in ("guard_first_intervention",
+                                             "sway_settling_after_release"):
+            assert METRIC_UNITS[key] == "s", key
+
+
 def test_constraints_pin_every_core_dependency():
     pins = {ln.split("==")[0].lower() for ln in (ROOT / "constraints.txt").read_text().splitlines()
             if "==" in ln}
