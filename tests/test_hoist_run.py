@@ -163,10 +163,13 @@ def test_hoist_refusals_are_one_line():
     # plant.rope_length is l(0) when initial_length is absent, and must fit the range
     with pytest.raises(InputError, match=r"hoist.initial_length \(default plant.rope_length\)"):
         load_scenario("exp1", {"hoist.present": True, "hoist.max_length": 0.5})
-    # a Python controller runs sampled (tests/test_hoist_python.py), not in continuous mode
+    # a sampled-only Python controller (the MPC holds its input between solves) is refused
+    # in continuous mode, as on the fixed rope (a smooth one runs: test_hoist_python.py)
     scn = load_scenario("transport-lower", {"simulation.mode": "continuous"})
-    with pytest.raises(InputError, match="is a Python controller: on the hoisting crane"):
+    with pytest.raises(InputError) as exc:
         scn.simulate("mpc")
+    assert str(exc.value) == ("controller 'mpc@20Hz' is not smooth enough for an ODE solver "
+                              "and cannot run in continuous mode; use mode = 'sampled'")
     scn = load_scenario("transport-lower")
     with pytest.raises(InputError, match="packed batch kernel"):
         scn.packed()

@@ -42,6 +42,7 @@ from antiswing.digital import (
     DG_ON,
     DG_SENS_DELAY,
     DG_VEL_TAU,
+    N_DIGITAL,
     N_DIGITAL_CHANNELS,
     N_SENSOR_WORK,
     command_time,
@@ -319,174 +320,6 @@ def measure_rope(l, ldot, T, dg, dgh, rng, hw):
 
 
 @kernel
-def run_hoist_sampled(p, ph, hc, hp, cp, z, s0, T, substeps, n_periods, stop, max_swing,
-                      kick_period, kick_rate, record, t_out, s_out, f_out, h_out, tel_out,
-                      acc, rope_slot):
-    """The compiled sampled loop of the hoisting crane for one run of this module's law.
-
-    Parameters
-    ----------
-    p : float64[8]
-        Packed plant (:func:`antiswing.params.pack_plant`; ``p[P_l]`` is l(0)).
-    ph : float64[N_HOIST]
-        Packed hoist (:func:`antiswing.hoist.pack_hoist`); ``hc`` the position loop
-        (slots ``HC_*``); ``hp`` the open-loop hoist force profile (used when
-        ``hc[HC_OPEN]`` is set; see :func:`hoist_command`).
-    cp, z : float64[:]
-        The law's packed parameters and internal state (updated in place).
-    s0 : float64[6]
-        ``(x, xdot, theta, thetadot, l, ldot)`` at t = 0.
-    T, substeps, n_periods, stop, max_swing, kick_period, kick_rate
-        As in :func:`antiswing.loop.run_sampled`.
-    record : bool
-        Write one row per sampling instant: ``t_out``, ``s_out`` (x, xdot, theta,
-        thetadot), ``f_out`` (trolley force), ``h_out`` (:data:`HOIST_CHANNELS`: the
-        hoist force applied over the period, and the tension (H7) at the row's state under
-        the period's inputs) and ``tel_out`` (the law's telemetry, at the packed ``p``).
-    acc : float64[N_METRICS]
-        Metric accumulator, fed at every integration node with the trolley force.
-    rope_slot : int
-        Where the law reads the measured rope length in ``cp`` (its
-        ``measured_rope_slot``; -1: it does not): written before every call of the law, so
-        ``cp`` must be the run's own copy.
-
-    Returns
-    -------
-    status, reason, rows : int
-
-    Notes
-    -----
-    After every RK4 step the run checks, in this order: the fixed plant's stop test
-    (:func:`antiswing.status.stop_reason`), the rope length range and the taut rope
-    (tension (H7) > 0 at the new state under the held inputs); the first that fails ends
-    the run as ``diverged`` with its reason, and the state where it failed is the last row.
-    The taut rope is checked again at each sampling instant under the new inputs (a new
-    hoist force changes the tension at once); a slack rope there ends the run at that
-    instant, whose row is the last.
-    """
-    x = s0[0]
-    xd = s0[1]
-    th = s0[2]
-    thd = s0[3]
-    l = s0[4]
-    ld = s0[5]
-    locked = ph[H_LOCKED] != 0.0
-    if locked:
-        ld = 0.0
-    nz = z.shape[0]
-    zdot = np.zeros(nz)
-    h = T / substeps
-    n_kicks = kick_period.shape[0]
-    j_kick = 0
-    status = STATUS_OK
-    reason = REASON_NONE
-    rows = 0
-    c = hoist_constants(p, ph)
-    pl = p.copy()
-    pl[P_l] = l
-    pc = plant_constants(pl)  # the locked rope's fixed plant
-    lmin = ph[H_LMIN]
-    lmax = ph[H_LMAX]
-    slack = False
-    scratch = np.zeros(1)
-    # the tension (H7) at the current state under the inputs of the last step, and its
-    # slopes in F and F_l (valid while have_grad)
-    have_grad = False
-    t_r = g_f = g_l = f_prev = fl_prev = 0.0
-    for k in range(n_periods + 1):
-        t0 = k * T
-        last = k == n_periods
-        t_end = (k + 1) * T
-        while j_kick < n_kicks and kick_period[j_kick] <= k:
-            thd += kick_rate[j_kick]
-            j_kick += 1
-            have_grad = False  # the state moved since the last tension check
-        t = t0
-        if rope_slot >= 0:
-            cp[rope_slot] = l  # the hoist's measurement of the rope, for the law
-        F = LAW(t, x, xd, th, thd, cp, z, zdot)
-        if not math.isfinite(F):
-            status = STATUS_DIVERGED
-            reason = REASON_NONFINITE_FORCE
-            break
-        acc[M_ROPE] = l  # the monitor's load uses the rope's current length
-        LAW_MONITOR(t, x, xd, th, thd, x, xd, th, thd, cp, acc)
-        if locked:
-            f_l = brake_force_c(x, xd, th, thd, l, F, c)
-        else:
-            f_l = hoist_command(t, l, ld, hc, hp, ph, scratch)
-            # the new inputs change the tension at once: check it before integrating
-            t_r = tension_now(have_grad, t_r, g_f, g_l, f_prev, fl_prev, x, xd, th, thd, l,
-                              ld, F, f_l, c)
-            slack = not t_r > 0.0
-        if record:
-            t_out[k] = t
-            s_out[k, 0] = x
-            s_out[k, 1] = xd
-            s_out[k, 2] = th
-            s_out[k, 3] = thd
-            f_out[k] = F
-            h_out[k, 0] = l
-            h_out[k, 1] = ld
-            h_out[k, 2] = f_l
-            h_out[k, 3] = hoist_tension_c(x, xd, th, thd, l, ld, F, f_l, c)
-            if tel_out is not None:
-                LAW_TELEMETRY(t, x, xd, th, thd, cp, z, p, tel_out[k])
-        rows = k + 1
-        if last or slack:
-            acc[M_ROPE] = l  # the payload metrics use the rope's current length
-            metrics_update(acc, t, x, xd, th, F)
-            if slack:
-                status = STATUS_DIVERGED
-                reason = REASON_SLACK_ROPE
-            break
-        for i in range(nz):
-            z[i] += T * zdot[i]
-        done = False
-        for j in range(substeps):
-            t_next = t_end if j + 1 >= substeps else t0 + (j + 1) * h
-            acc[M_ROPE] = l  # the payload metrics use the rope's current length
-            metrics_update(acc, t, x, xd, th, F)
-            if locked:
-                x, xd, th, thd = rk4_step_c(x, xd, th, thd, F, pc, h)
-            else:
-                x, xd, th, thd, l, ld = hoist_rk4_step_c(x, xd, th, thd, l, ld, F, f_l, c, h)
-            t = t_next
-            reason = stop_reason(x, xd, th, thd, stop, max_swing)
-            if reason == REASON_NONE and not locked:
-                # (when a check fails the run ends here: the slopes are not used again)
-                reason, t_r, g_f, g_l = rope_checks(x, xd, th, thd, l, ld, F, f_l, c, lmin,
-                                                    lmax)
-                have_grad = True
-                f_prev = F
-                fl_prev = f_l
-            if reason != REASON_NONE:
-                status = STATUS_DIVERGED
-                done = True
-                if reason != REASON_NONFINITE_STATE:
-                    acc[M_ROPE] = l  # the payload metrics use the rope's current length
-                    metrics_update(acc, t, x, xd, th, F)
-                    if record and k + 1 <= n_periods:
-                        t_out[k + 1] = t
-                        s_out[k + 1, 0] = x
-                        s_out[k + 1, 1] = xd
-                        s_out[k + 1, 2] = th
-                        s_out[k + 1, 3] = thd
-                        f_out[k + 1] = F
-                        h_out[k + 1, 0] = l
-                        h_out[k + 1, 1] = ld
-                        h_out[k + 1, 2] = f_l
-                        h_out[k + 1, 3] = hoist_tension_c(x, xd, th, thd, l, ld, F, f_l, c)
-                        if tel_out is not None:
-                            LAW_TELEMETRY(t, x, xd, th, thd, cp, z, p, tel_out[k + 1])
-                        rows = k + 2
-                break
-        if done:
-            break
-    return status, reason, rows
-
-
-@kernel
 def run_hoist_digital(p, ph, hc, hp, cp, z, s0, T, substeps, n_periods, stop, max_swing,
                       kick_period, kick_rate, dg, dgh, rng, gp, record, t_out, s_out, f_out,
                       h_out, tel_out, dig_out, acc, rope_slot, ew=None):
@@ -508,23 +341,46 @@ def run_hoist_digital(p, ph, hc, hp, cp, z, s0, T, substeps, n_periods, stop, ma
 
     Parameters
     ----------
-    p, ph, hc, hp, cp, z, s0, T, substeps, n_periods, stop, max_swing, kick_period, kick_rate
-        As in :func:`run_hoist_sampled`.
+    p : float64[8]
+        Packed plant (:func:`antiswing.params.pack_plant`; ``p[P_l]`` is l(0)).
+    ph : float64[N_HOIST]
+        Packed hoist (:func:`antiswing.hoist.pack_hoist`); ``hc`` the position loop
+        (slots ``HC_*``); ``hp`` the open-loop hoist force profile (used when
+        ``hc[HC_OPEN]`` is set; see :func:`hoist_command`).
+    cp, z : float64[:]
+        The law's packed parameters and internal state (updated in place).
+    s0 : float64[6]
+        ``(x, xdot, theta, thetadot, l, ldot)`` at t = 0.
+    T, substeps, n_periods, stop, max_swing, kick_period, kick_rate
+        As in :func:`antiswing.loop.run_sampled`.
     dg : float64[N_DIGITAL]
         The trolley's drive, sensors and timing (:func:`antiswing.digital.pack_digital`).
     dgh : float64[N_DIGITAL]
         The hoist drive and encoder (:func:`antiswing.hoist.pack_hoist_digital`).
-    rng : uint64[4]
-        The run's PRNG state (advanced in place).
+    rng : uint64[4] or None
+        The run's PRNG state (advanced in place).  ``None`` declares the ideal loop (every
+        effect off, ``dg[DG_ON] == 0``, no delays): numba prunes every ``rng is not None``
+        branch at compile time, so the sensors, the encoder, both drives' dynamics and the
+        jitter are neither compiled nor run, and the hoist drive applies its command
+        within its force limit (:func:`antiswing.hoist.hoist_force_applied`).  This is
+        the one sampled loop of the hoisting crane: ideal runs take it too, as the fixed
+        rope's ideal runs take :func:`antiswing.loop.run_sampled`.
     gp : float64[N_GUARD] or None
         The rail guard (None: none; numba prunes its branches at compile time).
-    record, t_out, s_out, f_out, h_out, tel_out
-        As in :func:`run_hoist_sampled` (``f_out`` and ``h_out[:, 2]`` the forces the drives
-        apply over the instant's first segment).
+    record : bool
+        Write one row per sampling instant: ``t_out``, ``s_out`` (x, xdot, theta,
+        thetadot), ``f_out`` (the trolley force the drive applies over the instant's first
+        segment), ``h_out`` (:data:`HOIST_CHANNELS`: l, ldot, the hoist force applied over
+        that segment, and the tension (H7) at the row's state under those inputs),
+        ``tel_out`` (the law's telemetry, at the packed ``p``; None: none) and ``dig_out``.
     dig_out : float64[rows, N_HOIST_DIGITAL]
         :data:`antiswing.digital.DIGITAL_CHANNELS` then :data:`HOIST_DIGITAL_CHANNELS`.
-    acc, rope_slot
-        As in :func:`run_hoist_sampled`.
+    acc : float64[N_METRICS]
+        Metric accumulator, fed at every integration node with the trolley force.
+    rope_slot : int
+        Where the law reads the measured rope length in ``cp`` (its
+        ``measured_rope_slot``; -1: it does not): written before every call of the law, so
+        ``cp`` must be the run's own copy.
     ew : float64[hoist_external_work_size(T, dg, dgh)], optional
         The external mode (a Python controller, :func:`antiswing.hoist_run.simulate_hoist`),
         as :func:`antiswing.loop.run_sampled`'s: at each sampling instant, right after the
@@ -543,7 +399,11 @@ def run_hoist_digital(p, ph, hc, hp, cp, z, s0, T, substeps, n_periods, stop, ma
 
     Notes
     -----
-    The free hoist's checks (:func:`rope_checks`) follow every RK4 step; the taut rope is
+    After every RK4 step the run checks, in this order: the fixed plant's stop test
+    (:func:`antiswing.status.stop_reason`), the rope length range and the taut rope
+    (tension (H7) > 0 at the new state under the held inputs): :func:`rope_checks`; the
+    first that fails ends the run as ``diverged`` with its reason, and the state where it
+    failed is the last row.  The taut rope is
     checked again at every segment start whose inputs differ from the last step's
     (:func:`tension_now`): a slack rope there ends the run at that instant (its row is
     the last).  Locked, the plant steps are the fixed plant's at the locked length and
@@ -688,7 +548,10 @@ def run_hoist_digital(p, ph, hc, hp, cp, z, s0, T, substeps, n_periods, stop, ma
                 thd += kick_rate[j_kick]
                 j_kick += 1
                 have_grad = False  # the state moved since the last tension check
-            s_k, jit = sample_instant(t0, jitter, last, rng)
+            s_k = t0
+            jit = 0.0
+            if rng is not None:  # (compile-time branch: see the docstring)
+                s_k, jit = sample_instant(t0, jitter, last, rng)
             t = t0
             j = 0
             on_grid = True
@@ -702,10 +565,12 @@ def run_hoist_digital(p, ph, hc, hp, cp, z, s0, T, substeps, n_periods, stop, ma
                     resume = False
                 else:
                     xm, xdm, thm, thdm, xd_seen = x, xd, th, thd, xd
-                    if digital:
-                        xm, xdm, thm, thdm, xd_seen = measure(x, xd, th, thd, T, dg, rng,
-                                                              hist, sw)
-                    lm, ldm = measure_rope(l, ld, T, dg, dgh, rng, hw)
+                    lm, ldm = l, ld
+                    if rng is not None:
+                        if digital:
+                            xm, xdm, thm, thdm, xd_seen = measure(x, xd, th, thd, T, dg,
+                                                                  rng, hist, sw)
+                        lm, ldm = measure_rope(l, ld, T, dg, dgh, rng, hw)
                     if ew is not None:  # external mode: stop here for the command
                         ew[HEW_PHASE] = 1.0
                         ew[HEW_K] = k
@@ -813,13 +678,16 @@ def run_hoist_digital(p, ph, hc, hp, cp, z, s0, T, substeps, n_periods, stop, ma
                     t, t0, t_end, j, substeps, h, on_grid, np.inf if sampled else s_k,
                     min(queue_next(q_t, q_head, q_len), queue_next(qh_t, qh_head, qh_len)))
             f_app = u
-            if digital:
-                f_app = drive_step(f_drive, u, dt, dg)
+            if rng is not None:
+                if digital:
+                    f_app = drive_step(f_drive, u, dt, dg)
             slack = False
             if locked:
                 fl_app = brake_force_c(x, xd, th, thd, l, f_app, c)
-            else:
+            elif rng is not None:
                 fl_app = drive_step(fl_drive, u_l, dt, dgh)
+            else:  # the ideal hoist drive: the command within the force limit
+                fl_app = hoist_force_applied(u_l, ph)
                 if not have_grad or f_app != f_prev or fl_app != fl_prev:
                     # new inputs change the tension at once: check it before integrating
                     slack = not tension_now(have_grad, t_r, g_f, g_l, f_prev, fl_prev, x, xd,
@@ -928,23 +796,26 @@ def run_hoist_batch(P, PH, HC, HP, CP, Z, S0, T, SUBSTEPS, n_periods, stop, max_
                     KICK_PERIOD, KICK_RATE, ACC, rope_slot, STATUS):
     """Many ideal runs of the hoisting crane (metrics only), in parallel over samples.
 
-    Row i of every array is run i, exactly the arguments :func:`run_hoist_sampled` takes
-    for a single run; ``SUBSTEPS[i]`` its RK4 steps per period (raised per plant to
-    resolve the hoist's stiffest rate).  Each run is the single-run kernel, so a row
-    equals that run alone bit for bit.  ``CP`` and ``Z`` rows are each run's own copies
-    (a law's rope slot is written into them).  ``STATUS[i]`` = (status, reason, rows).
-    The digital runs have their own batch kernel (:func:`run_hoist_batch_digital`), so
-    an ideal campaign never compiles the digital loop.
+    Row i of every array is run i, exactly the arguments :func:`run_hoist_digital` takes
+    for a single ideal run (``rng=None``, ``gp=None``); ``SUBSTEPS[i]`` its RK4 steps per
+    period (raised per plant to resolve the hoist's stiffest rate).  Each run is the
+    single-run kernel, so a row equals that run alone bit for bit.  ``CP`` and ``Z`` rows
+    are each run's own copies (a law's rope slot is written into them).  ``STATUS[i]`` =
+    (status, reason, rows).  The digital runs have their own batch kernel
+    (:func:`run_hoist_batch_digital`): an ideal campaign compiles none of the effects'
+    kernels.
     """
     n = P.shape[0]
     dummy_t = np.zeros(1)
     dummy_s = np.zeros((1, 4))
     dummy_h = np.zeros((1, 4))
+    dummy_d = np.zeros((1, N_HOIST_DIGITAL))
+    neutral = np.zeros(N_DIGITAL)  # no effect, no delay (the ideal loop reads no more)
     for i in prange(n):
-        st, rs, rows = run_hoist_sampled(
+        st, rs, rows = run_hoist_digital(
             P[i], PH[i], HC[i], HP[i], CP[i], Z[i], S0[i], T, SUBSTEPS[i], n_periods,
-            stop[i], max_swing, KICK_PERIOD[i], KICK_RATE[i], False, dummy_t, dummy_s,
-            dummy_t, dummy_h, None, ACC[i], rope_slot)
+            stop[i], max_swing, KICK_PERIOD[i], KICK_RATE[i], neutral, neutral, None, None,
+            False, dummy_t, dummy_s, dummy_t, dummy_h, None, dummy_d, ACC[i], rope_slot)
         STATUS[i, 0] = st
         STATUS[i, 1] = rs
         STATUS[i, 2] = rows

@@ -111,8 +111,8 @@ def hoist_stiffest_rate(p, ph, position_gain: float, velocity_gain: float) -> fl
 @dataclass(frozen=True)
 class HoistPacked:
     """Everything the compiled hoisting loop needs for one run, as flat arrays: what
-    :func:`simulate_hoist` passes to :func:`antiswing.hoist_loop.run_hoist_sampled` /
-    ``run_hoist_digital``, and what a campaign stacks, row by row, for
+    :func:`simulate_hoist` passes to :func:`antiswing.hoist_loop.run_hoist_digital` (ideal
+    or digital), and what a campaign stacks, row by row, for
     :func:`run_hoist_packed` (so both paths call the kernel with the same numbers)."""
 
     pr: Any  # the trolley's PackedRun (plant at l(0), law, rail, drive, sensors, timing)
@@ -321,10 +321,16 @@ def simulate_hoist(scn, controller, record: bool = True):
         units.update({nm: _EXTRA_UNITS[nm] for nm in DIGITAL_CHANNELS})
         units.update(zip(HOIST_DIGITAL_CHANNELS, HOIST_DIGITAL_UNITS, strict=True))
     else:
-        status, reason, done = mod.run_hoist_sampled(
+        # the same loop, ideal: rng=None and gp=None make numba prune every effect
+        from .digital import N_DIGITAL
+        from .hoist_loop import N_HOIST_DIGITAL
+
+        dig = np.zeros((rows, N_HOIST_DIGITAL))  # (filled, not shown: no effect acted)
+        neutral = np.zeros(N_DIGITAL)  # no effect, no delay (as the ideal batch passes)
+        status, reason, done = mod.run_hoist_digital(
             pr.p, ph, hc, hp, pr.cp.copy(), z, s0, T, substeps, n, pr.stop, pr.max_swing,
-            pr.kick_period, pr.kick_rate, record, t_out, s_out, f_out, h_out,
-            tel if record else None, acc, slot)
+            pr.kick_period, pr.kick_rate, neutral, neutral, None, None, record, t_out, s_out,
+            f_out, h_out, tel if record else None, dig, acc, slot)
         channels = ()
     if record:
         t_out, s_out, f_out = t_out[:done], s_out[:done], f_out[:done]

@@ -145,7 +145,7 @@ def loops_for(cls: type, source: str = "loop.py"):
     ``closed_loop_forces``, ``telemetry_rows``) specialised to the compiled law ``cls``.
 
     ``source`` names the template (:data:`LOOP_SOURCES`): ``"hoist_loop.py"`` gives the
-    hoisting crane's loop (``run_hoist_sampled``) for the same law."""
+    hoisting crane's loop (``run_hoist_digital``) for the same law."""
     if source not in LOOP_SOURCES:
         raise ValueError(f"loops_for(source={source!r}): one of {LOOP_SOURCES}")
     key = class_key(cls)
