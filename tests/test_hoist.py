@@ -21,6 +21,8 @@ from antiswing.hoist import (
     hoist_energy,
     hoist_force_applied,
     hoist_power_balance,
+    hoist_response_c,
+    hoist_rk4_from_c,
     hoist_rk4_step_c,
     hoist_tension_c,
     hoist_tension_grad_c,
@@ -178,6 +180,41 @@ def test_tension_is_affine_in_the_inputs_with_the_stated_slopes():
         direct = hoist_tension_c(*s, F2, Fl2, c)
         affine = t0 + g_f * (F2 - F) + g_l * (Fl2 - Fl)
         assert _close(affine, direct, p[1] * p[3] + abs(F2) + abs(Fl2)), (s, affine, direct)
+
+
+def test_accelerations_are_affine_in_the_inputs_with_the_stated_slopes(lagrange):
+    """hoist_response_c's slopes: at 200 random states, (H4)-(H6) under other inputs
+    (F', F_l') equal the accelerations plus the slopes times the change (the loop's first
+    RK4 stage after a taut-rope check, antiswing.hoist_loop.first_stage) to 1e-12
+    relative, floor g + (|F'| + |F_l'|)/m; the slopes themselves equal sympy's
+    derivatives of its own accelerations (an independent derivation); and with no change
+    the first stage is the direct evaluation bit for bit, so an RK4 step from it is
+    hoist_rk4_step_c's."""
+    from antiswing.hoist_loop import first_stage
+
+    rng = np.random.default_rng(33)
+    for s, F, Fl, p, ph in _random_cases(rng, 200):
+        c = hoist_constants(p, ph)
+        r = hoist_response_c(*s, F, Fl, c)
+        direct = hoist_accelerations_c(*s, F, Fl, c)
+        assert r[:3] == direct and r[3:6] == hoist_tension_grad_c(*s, F, Fl, c)
+        assert first_stage(r, 0.0, 0.0) == direct
+        h = 1e-3
+        assert hoist_rk4_from_c(*s, F, Fl, c, h, *first_stage(r, 0.0, 0.0)) == \
+            hoist_rk4_step_c(*s, F, Fl, c, h)
+        F2, Fl2 = rng.uniform(-50, 50), rng.uniform(-50, 50)
+        moved = hoist_accelerations_c(*s, F2, Fl2, c)
+        affine = first_stage(r, F2 - F, Fl2 - Fl)
+        scale = p[3] + (abs(F2) + abs(Fl2)) / p[1]
+        for a, b in zip(affine, moved, strict=True):
+            assert _close(a, b, scale), (s, affine, moved)
+        # against sympy: the slopes are d(accelerations)/d(inputs) of the Lagrangian's
+        base = np.array(lagrange["accel"](s, F, Fl, p, ph))
+        ref_f = np.array(lagrange["accel"](s, F + 1.0, Fl, p, ph)) - base
+        ref_l = np.array(lagrange["accel"](s, F, Fl + 1.0, p, ph)) - base
+        for got, want in zip((r[6], r[8], r[10], r[7], r[9], r[11]), (*ref_f, *ref_l),
+                             strict=True):
+            assert _close(got, want, 1.0 / p[1] + 1.0 / s[4]), (s, got, want)
 
 
 def test_energy_and_power_identity_match_sympy(lagrange):

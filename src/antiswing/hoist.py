@@ -337,23 +337,47 @@ def hoist_tension_c(x, xdot, theta, thetadot, l, ldot, force, f_l, c):
 
 
 @kernel
-def hoist_tension_grad_c(x, xdot, theta, thetadot, l, ldot, force, f_l, c):
-    """``(T_r, dT_r/dF, dT_r/dF_l)`` of (H7) for the free hoist [N, 1, 1].
+def hoist_response_c(x, xdot, theta, thetadot, l, ldot, force, f_l, c):
+    """(H4)-(H7) at this state and these inputs, with their slopes in the inputs.
 
-    At a given state the accelerations (H4)-(H5), and so T_r, are affine in the inputs:
-    ``dT_r/dF = -mu s / D`` and ``dT_r/dF_l = mu s k / D - m / (m + m_h)`` with
-    ``D = M + mu s^2``, ``k = m s / (m + m_h)``.  The sampled loop uses this to re-check
-    the taut rope under a new period's inputs without evaluating (H4)-(H7) again."""
+    At a given state the accelerations (H4)-(H6), and so the tension (H7), are affine in
+    the trolley force F and the hoist force F_l (the friction forces depend on the
+    velocities only).  With ``D = M + mu s^2``, ``k = m s / (m + m_h)``::
+
+        dxdd/dF = 1 / D                 dxdd/dF_l = -k / D
+        dthdd/dF = -cos / (l D)         dthdd/dF_l = k cos / (l D)
+        dldd/dF = -k / D                dldd/dF_l = (1 + m s k / D) / (m + m_h)
+        dT_r/dF = -mu s / D             dT_r/dF_l = mu s k / D - m / (m + m_h)
+
+    Returns ``(xdd, thdd, ldd, T_r, dT_r/dF, dT_r/dF_l, dxdd/dF, dxdd/dF_l, dthdd/dF,
+    dthdd/dF_l, dldd/dF, dldd/dF_l)``.  The sampled loop uses them after its taut-rope
+    check at a step's end: the next step's first RK4 stage, under that segment's inputs,
+    is the check's accelerations plus the slopes times the change of the inputs (exact
+    in real arithmetic: one evaluation of (H4)-(H6) per step fewer), and the taut rope is
+    re-checked under new inputs the same way."""
     xdd, thdd, ldd = hoist_accelerations_c(x, xdot, theta, thetadot, l, ldot, force, f_l, c)
     M = c[0]
     m = c[1]
     mu = c[11]
     inv_mmh = c[12]
     s = math.sin(theta)
-    T = m * (c[3] * math.cos(theta) + l * thetadot * thetadot - s * xdd - ldd)  # (H7)
+    co = math.cos(theta)
+    T = m * (c[3] * co + l * thetadot * thetadot - s * xdd - ldd)  # (H7)
     D = M + mu * s * s
     k = m * s * inv_mmh
-    return T, -mu * s / D, mu * s * k / D - m * inv_mmh
+    inv_d = 1.0 / D
+    c_ld = co / (l * D)
+    return (xdd, thdd, ldd, T, -mu * s / D, mu * s * k / D - m * inv_mmh,
+            inv_d, -k * inv_d, -c_ld, k * c_ld, -k * inv_d, (1.0 + m * s * k * inv_d) * inv_mmh)
+
+
+@kernel
+def hoist_tension_grad_c(x, xdot, theta, thetadot, l, ldot, force, f_l, c):
+    """``(T_r, dT_r/dF, dT_r/dF_l)`` of (H7) for the free hoist [N, 1, 1]: the tension part
+    of :func:`hoist_response_c` (the sampled loop re-checks the taut rope under a new
+    period's inputs with these slopes, without evaluating (H4)-(H7) again)."""
+    r = hoist_response_c(x, xdot, theta, thetadot, l, ldot, force, f_l, c)
+    return r[3], r[4], r[5]
 
 
 @kernel
@@ -372,6 +396,14 @@ def hoist_rk4_step_c(x, xdot, theta, thetadot, l, ldot, force, f_l, c, h):
     (ZOH); returns the new ``(x, xdot, theta, thetadot, l, ldot)``.  ``f_l`` is the applied
     hoist force (:func:`hoist_force_applied`); locked, ``ldot`` stays 0 and ``l`` fixed."""
     a1, b1, e1 = hoist_accelerations_c(x, xdot, theta, thetadot, l, ldot, force, f_l, c)
+    return hoist_rk4_from_c(x, xdot, theta, thetadot, l, ldot, force, f_l, c, h, a1, b1, e1)
+
+
+@kernel
+def hoist_rk4_from_c(x, xdot, theta, thetadot, l, ldot, force, f_l, c, h, a1, b1, e1):
+    """:func:`hoist_rk4_step_c` given its first stage, the accelerations ``(a1, b1, e1)``
+    at the step's start under its inputs (the loop has them from the previous step's
+    taut-rope check: :func:`hoist_response_c`)."""
     hh = 0.5 * h
     x2 = x + hh * xdot
     v2 = xdot + hh * a1

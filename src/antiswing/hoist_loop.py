@@ -75,9 +75,10 @@ from antiswing.hoist import (
     hoist_accelerations_c,
     hoist_constants,
     hoist_force_applied,
+    hoist_response_c,
+    hoist_rk4_from_c,
     hoist_rk4_step_c,
     hoist_tension_c,
-    hoist_tension_grad_c,
 )
 from antiswing.metrics import M_ROPE, metrics_update
 from antiswing.params import P_l
@@ -151,7 +152,8 @@ HEW_G_F = 35
 HEW_G_L = 36
 HEW_F_PREV = 37
 HEW_FL_PREV = 38
-N_HEW = 39  # then the arrays: q_t, q_f (n_q each), qh_t, qh_f (n_qh each), hist
+HEW_RESP = 39  # that check's response (hoist_response_c, 12 values): 39..50
+N_HEW = 51  # then the arrays: q_t, q_f (n_q each), qh_t, qh_f (n_qh each), hist
 # (4 n_h), the sensor, guard and rope work arrays
 
 
@@ -266,20 +268,33 @@ def hoist_demand(t, l, ldot, hc, hp, ph, scratch):
     return f
 
 
+_NO_RESPONSE = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
 @kernel
 def rope_checks(x, xd, th, thd, l, ld, F, f_l, c, lmin, lmax):
     """The free hoist's checks after an RK4 step (under the held inputs ``F``, ``f_l``):
-    ``(reason, T_r, dT_r/dF, dT_r/dF_l)``: a non-finite l or ldot, the rope range, then the
-    taut rope by (H7) (:func:`antiswing.hoist.hoist_tension_grad_c`; the slopes are 0 when
-    it was not reached)."""
+    ``(reason, response)``: a non-finite l or ldot, the rope range, then the taut rope by
+    (H7); ``response`` is :func:`antiswing.hoist.hoist_response_c` at the step's end (the
+    accelerations, the tension and their slopes in the inputs; zeros when the tension was
+    not reached)."""
     if not (math.isfinite(l) and math.isfinite(ld)):
-        return REASON_NONFINITE_STATE, 0.0, 0.0, 0.0
+        return REASON_NONFINITE_STATE, _NO_RESPONSE
     if l < lmin or l > lmax:
-        return REASON_ROPE_RANGE, 0.0, 0.0, 0.0
-    t_r, g_f, g_l = hoist_tension_grad_c(x, xd, th, thd, l, ld, F, f_l, c)
-    if not t_r > 0.0:
-        return REASON_SLACK_ROPE, t_r, g_f, g_l
-    return REASON_NONE, t_r, g_f, g_l
+        return REASON_ROPE_RANGE, _NO_RESPONSE
+    r = hoist_response_c(x, xd, th, thd, l, ld, F, f_l, c)
+    if not r[3] > 0.0:
+        return REASON_SLACK_ROPE, r
+    return REASON_NONE, r
+
+
+@kernel
+def first_stage(r, dF, dFl):
+    """The first RK4 stage ``(xdd, thdd, ldd)`` at the state where ``r``
+    (:func:`antiswing.hoist.hoist_response_c`) was taken, under inputs changed by ``dF``,
+    ``dFl`` [N] (affine: exact in real arithmetic; with no change, ``r``'s own values)."""
+    return (r[0] + r[6] * dF + r[7] * dFl, r[1] + r[8] * dF + r[9] * dFl,
+            r[2] + r[10] * dF + r[11] * dFl)
 
 
 @kernel
@@ -478,6 +493,7 @@ def run_hoist_digital(p, ph, hc, hp, cp, z, s0, T, substeps, n_periods, stop, ma
     fl_app = u_l
     have_grad = False
     t_r = g_f = g_l = f_prev = fl_prev = 0.0
+    resp = _NO_RESPONSE  # the last taut-rope check's accelerations and slopes
     done = False
     t = 0.0
     # external mode, resuming at a sampling instant: the stored state (these stay at
@@ -529,6 +545,9 @@ def run_hoist_digital(p, ph, hc, hp, cp, z, s0, T, substeps, n_periods, stop, ma
             g_l = ew[HEW_G_L]
             f_prev = ew[HEW_F_PREV]
             fl_prev = ew[HEW_FL_PREV]
+            o = HEW_RESP
+            resp = (ew[o], ew[o + 1], ew[o + 2], ew[o + 3], ew[o + 4], ew[o + 5], ew[o + 6],
+                    ew[o + 7], ew[o + 8], ew[o + 9], ew[o + 10], ew[o + 11])
     if gp is not None:
         if gp[GP_ON] != 0.0 and not resume:
             guard_check_start(x, gp, acc)
@@ -611,6 +630,8 @@ def run_hoist_digital(p, ph, hc, hp, cp, z, s0, T, substeps, n_periods, stop, ma
                         ew[HEW_G_L] = g_l
                         ew[HEW_F_PREV] = f_prev
                         ew[HEW_FL_PREV] = fl_prev
+                        for i in range(12):
+                            ew[HEW_RESP + i] = resp[i]
                         return status, reason, rows
                 if rope_slot >= 0:
                     cp[rope_slot] = lm  # the hoist encoder's reading, for the law
@@ -720,6 +741,12 @@ def run_hoist_digital(p, ph, hc, hp, cp, z, s0, T, substeps, n_periods, stop, ma
             f_drive = f_app
             if locked:
                 x, xd, th, thd = rk4_step_c(x, xd, th, thd, f_app, pc, dt)
+            elif have_grad:
+                # the first stage from the last taut-rope check at this very state: its
+                # accelerations, moved by the slopes to this segment's inputs (affine)
+                a1, b1, e1 = first_stage(resp, f_app - f_prev, fl_app - fl_prev)
+                x, xd, th, thd, l, ld = hoist_rk4_from_c(x, xd, th, thd, l, ld, f_app, fl_app,
+                                                          c, dt, a1, b1, e1)
             else:
                 x, xd, th, thd, l, ld = hoist_rk4_step_c(x, xd, th, thd, l, ld, f_app, fl_app,
                                                           c, dt)
@@ -736,8 +763,11 @@ def run_hoist_digital(p, ph, hc, hp, cp, z, s0, T, substeps, n_periods, stop, ma
             reason = stop_reason(x, xd, th, thd, stop, max_swing)
             if reason == REASON_NONE and not locked:
                 # (when a check fails the run ends here: the slopes are not used again)
-                reason, t_r, g_f, g_l = rope_checks(x, xd, th, thd, l, ld, f_app, fl_app, c,
-                                                    lmin, lmax)
+                reason, resp = rope_checks(x, xd, th, thd, l, ld, f_app, fl_app, c, lmin,
+                                           lmax)
+                t_r = resp[3]
+                g_f = resp[4]
+                g_l = resp[5]
                 have_grad = True
                 f_prev = f_app
                 fl_prev = fl_app
