@@ -48,11 +48,12 @@ from ..params import Frozen, ModelParams, RailParams, build
 from .base import Controller
 
 
-class MPCGains(Frozen):
-    """Parameters of :class:`LinearMPCController`."""
+class MPCProblem(Frozen):
+    """What both MPCs share (:class:`MPCGains`, :class:`~.nmpc.NMPCGains`): the period,
+    the weights of the same cost, the bounds and the soft swing bound's penalty, so the
+    two differ only in their prediction models and solvers."""
 
     sample_period: float = Field(0.05, gt=0, le=1, description="MPC period Ts [s]")
-    horizon: int = Field(30, ge=2, le=2000, description="prediction steps N")
     q: tuple[float, float, float, float] = Field(
         (10.0, 20.0, 150.0, 0.0), description="diagonal of Q for [e_x, xdot, theta, thetadot]")
     r: float = Field(0.15, gt=0, description="R [1/N^2]")
@@ -60,9 +61,15 @@ class MPCGains(Frozen):
     rail_margin: float = Field(0.0005, ge=0, description="|x| <= chi - margin [m]")
     max_swing_deg: float = Field(10.0, gt=0, lt=90, description="soft |theta| bound [deg]")
     swing_penalty: float = Field(100.0, gt=0, description="L1 weight of the swing slack [1/rad]")
-    time_limit: float = Field(0.0, ge=0, description="OSQP time limit [s]; 0: none")
     measured_rope: bool = Field(True, description="on the hoisting crane, predict with the "
                                 "measured rope length (else the nominal model's)")
+
+
+class MPCGains(MPCProblem):
+    """Parameters of :class:`LinearMPCController`."""
+
+    horizon: int = Field(30, ge=2, le=2000, description="prediction steps N")
+    time_limit: float = Field(0.0, ge=0, description="OSQP time limit [s]; 0: none")
     rope_tolerance: float = Field(0.002, ge=0, le=1, description="rebuild the prediction "
                                   "model when the measured rope differs from the one it was "
                                   "built at by more than this [m]")

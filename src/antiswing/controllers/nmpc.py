@@ -53,9 +53,9 @@ import numpy as np
 from pydantic import Field
 
 from ..errors import InputError
-from ..params import Frozen, ModelParams, RailParams, build
+from ..params import ModelParams, RailParams, build
 from .base import Controller
-from .mpc import take_plan
+from .mpc import MPCProblem, take_plan
 
 #: IPOPT statuses after which the solution is a plan (CasADi's ``stats()['return_status']``).
 SOLVED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
@@ -70,23 +70,15 @@ def _casadi():
     return casadi
 
 
-class NMPCGains(Frozen):
-    """Parameters of :class:`NonlinearMPCController` (``[controller.nmpc]``)."""
+class NMPCGains(MPCProblem):
+    """Parameters of :class:`NonlinearMPCController` (``[controller.nmpc]``); the shared
+    ones are :class:`~.mpc.MPCProblem`'s (on the hoisting crane ``measured_rope`` sets the
+    NLP's rope parameter)."""
 
-    sample_period: float = Field(0.05, gt=0, le=1, description="MPC period Ts [s]")
     horizon: int = Field(30, ge=2, le=500, description="shooting intervals N")
     rk4_steps: int = Field(1, ge=1, le=20, description="RK4 steps per shooting interval")
-    q: tuple[float, float, float, float] = Field(
-        (10.0, 20.0, 150.0, 0.0), description="diagonal of Q for [e_x, xdot, theta, thetadot]")
-    r: float = Field(0.15, gt=0, description="R [1/N^2]")
-    force_limit: float = Field(30.0, gt=0, description="|u| <= F_max [N]")
-    rail_margin: float = Field(0.0005, ge=0, description="|x| <= chi - margin [m]")
-    max_swing_deg: float = Field(10.0, gt=0, lt=90, description="soft |theta| bound [deg]")
-    swing_penalty: float = Field(100.0, gt=0, description="L1 weight of the swing slack [1/rad]")
     max_iter: int = Field(100, ge=1, le=10000, description="IPOPT iteration cap per solve")
     time_limit: float = Field(0.0, ge=0, description="IPOPT wall-time limit [s]; 0: none")
-    measured_rope: bool = Field(True, description="on the hoisting crane, predict with the "
-                                "measured rope length (a parameter of the NLP)")
 
 
 def symbolic_accelerations(model: ModelParams, rope_symbol=None):
