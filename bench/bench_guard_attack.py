@@ -25,7 +25,7 @@ Run: ``nohup python bench/bench_guard_attack.py --json attack.json > attack.log 
 (about 200,000 runs with the defaults; ~15-30 min on 2 shared cores).
 
 ``--hoist``: the same families on the hoisting crane (bundled ``transport-lower``, the
-digital loop of :func:`antiswing.hoist_loop.run_hoist_digital`, one run at a time): each
+digital loop of :func:`antiswing.loop.run_crane`, one run at a time): each
 attack has ``N_HOIST_GENES`` more genes for a hoist move
 (:func:`antiswing.controllers.attack.hoist_attack_overrides`: lowering from the short end
 or lifting from the long end of the rope's travel, top speeds 0.1-1 m/s, accelerations

@@ -1,8 +1,8 @@
-"""The digital loop on the hoisting crane (antiswing.hoist_loop.run_hoist_digital): the
+"""The digital loop on the hoisting crane (antiswing.loop.run_crane, with effects): the
 fixed-rope loop's drive, sensor and timing kernels with the hoist encoder and the hoist
 drive beside them.
 
-The strongest pin that both loops call the same kernels: with the hoist locked and every
+The strongest pin that the one loop is one loop for both plants: with the hoist locked and every
 trolley effect on, a hoisting run equals the fixed-rope digital run bit for bit; with every
 effect neutral, the digital hoisting loop equals the ideal hoisting loop bit for bit."""
 

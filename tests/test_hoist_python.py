@@ -1,5 +1,5 @@
 """Python controllers on the hoisting crane: the digital loop's external mode
-(:func:`antiswing.hoist_loop.run_hoist_digital` with ``ew``), driven from Python by
+(:func:`antiswing.loop.run_crane` with ``ew``), driven from Python by
 :func:`antiswing.hoist_run._python_hoist_loop`.
 
 The strongest pin that the external mode is the same loop: a Python controller that only

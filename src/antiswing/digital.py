@@ -173,9 +173,9 @@ def filtered_difference(v, y, y_prev, a, T):
     return v + a * ((y - y_prev) / T - v)
 
 
-# --- the digital loop's timing and command pipeline: the kernels every sampled loop calls
-# (antiswing.loop.run_sampled, antiswing.hoist_loop.run_hoist_digital), so that the fixed-rope
-# and the hoisting crane's digital loops are one source
+# --- the digital loop's timing and command pipeline: the kernels the one sampled loop
+# (antiswing.loop.run_crane) calls for the trolley's drive and, on the hoisting crane, the
+# hoist's
 
 @kernel
 def sample_instant(t0, jitter, last, rng):

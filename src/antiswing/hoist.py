@@ -160,7 +160,7 @@ class HoistParams(Frozen):
         saturates at ``force_limit`` in every case.
 
     Any of the last five switches the hoisting crane's digital loop on
-    (:func:`antiswing.hoist_loop.run_hoist_digital`), as do ``[drive]``, ``[sensors]``,
+    (:func:`antiswing.loop.run_crane` with its effects' kernels), as do ``[drive]``, ``[sensors]``,
     ``[timing]`` and ``[guard]``.  With ``[sensors] velocity_filter`` set, the hoist loop's
     ldot is the same filtered backward difference of the rope reading (else the true ldot).
 

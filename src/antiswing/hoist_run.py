@@ -1,9 +1,9 @@
 """Runs on the hoisting crane: a scenario with ``[hoist] present = true``.
 
 :meth:`antiswing.scenario.Scenario.simulate` comes here when the scenario has a hoist.  The
-run is the compiled loop of :mod:`antiswing.hoist_loop`, generated per trolley law exactly
-as the fixed-rope loop is (:func:`antiswing.laws.loops_for` with
-``source="hoist_loop.py"``), so every compiled law (the built-ins, open loop, a user's
+run is the one compiled sampled loop of both plants, :func:`antiswing.loop.run_crane` with
+the packed hoist (generated per trolley law by :func:`antiswing.laws.loops_for`, the same
+module the fixed rope runs), so every compiled law (the built-ins, open loop, a user's
 :class:`~antiswing.CompiledController`) runs on it unchanged, at the measured trolley
 state, with its gains and nominal model unchanged.  A law that uses l and declares a
 ``measured_rope_slot`` (smc, lqr_scheduled, shaper, operator) reads the measured rope
@@ -26,7 +26,7 @@ hoisting samples through :func:`run_hoist_packed` (prange over the single-run ke
 
 With ``[drive]``, ``[sensors]``, ``[timing]`` or the hoist's encoder and drive keys
 (``hoist.encoder_resolution``, ``encoder_noise``, ``drive_lag``, ``drive_slew_rate``,
-``drive_delay``) the run is the digital loop :func:`antiswing.hoist_loop.run_hoist_digital`:
+``drive_delay``) the run is the digital loop :func:`antiswing.loop.run_crane`:
 the fixed-rope loop's kernels for the trolley's effects, the hoist encoder's reading for
 the hoist loop and a law that reads the rope, the hoist command through the same drive
 kernel (its delay, lag, slew rate and ``force_limit``).  The digital channels
@@ -111,7 +111,7 @@ def hoist_stiffest_rate(p, ph, position_gain: float, velocity_gain: float) -> fl
 @dataclass(frozen=True)
 class HoistPacked:
     """Everything the compiled hoisting loop needs for one run, as flat arrays: what
-    :func:`simulate_hoist` passes to :func:`antiswing.hoist_loop.run_hoist_digital` (ideal
+    :func:`simulate_hoist` passes to :func:`antiswing.loop.run_crane` (ideal
     or digital), and what a campaign stacks, row by row, for
     :func:`run_hoist_packed` (so both paths call the kernel with the same numbers)."""
 
@@ -139,7 +139,7 @@ def pack_hoist_sample(scn, controller, external: bool = False) -> HoistPacked:
     """Pack one run of the hoisting scenario ``scn`` with the compiled ``controller``.
 
     With ``external`` the ``controller`` is a Python controller and the packing is that of
-    :func:`run_hoist_digital`'s external mode (:func:`_python_hoist_loop`): the law is
+    :func:`antiswing.loop.run_crane`'s external mode (:func:`_python_hoist_loop`): the law is
     :class:`antiswing.stepping.ExternalLaw`, and the hoist's digital array is packed even
     when every effect is neutral (a Python controller always runs in the digital loop,
     which then equals the ideal loop bit for bit).  Such a packing is for
@@ -229,7 +229,7 @@ def simulate_hoist(scn, controller, record: bool = True):
     -----
     A Python controller (:class:`~antiswing.Controller` with ``law`` in Python: the
     baselines ``mpc``, ``nmpc``, ``planner``, ``cbf:X``, a user's) runs in
-    :func:`antiswing.hoist_loop.run_hoist_digital`'s external mode
+    :func:`antiswing.loop.run_crane`'s external mode
     (:func:`_python_hoist_loop`), with the law called from Python at each sampling
     instant on the measured trolley state, exactly as on the fixed rope
     (:func:`antiswing.engine.simulate`).  The rope-length hook: if the controller has a
@@ -313,7 +313,7 @@ def simulate_hoist(scn, controller, record: bool = True):
         from .hoist_loop import HOIST_DIGITAL_CHANNELS, HOIST_DIGITAL_UNITS, N_HOIST_DIGITAL
 
         dig = np.zeros((rows, N_HOIST_DIGITAL))
-        status, reason, done = mod.run_hoist_digital(
+        status, reason, done = mod.run_crane(
             pr.p, ph, hc, hp, pr.cp.copy(), z, s0, T, substeps, n, pr.stop, pr.max_swing,
             pr.kick_period, pr.kick_rate, pr.dg, hk.dgh, pr.rng.copy(), hk.gp, record,
             t_out, s_out, f_out, h_out, tel if record else None, dig, acc, slot)
@@ -327,7 +327,7 @@ def simulate_hoist(scn, controller, record: bool = True):
 
         dig = np.zeros((rows, N_HOIST_DIGITAL))  # (filled, not shown: no effect acted)
         neutral = np.zeros(N_DIGITAL)  # no effect, no delay (as the ideal batch passes)
-        status, reason, done = mod.run_hoist_digital(
+        status, reason, done = mod.run_crane(
             pr.p, ph, hc, hp, pr.cp.copy(), z, s0, T, substeps, n, pr.stop, pr.max_swing,
             pr.kick_period, pr.kick_rate, neutral, neutral, None, None, record, t_out, s_out,
             f_out, h_out, tel if record else None, dig, acc, slot)
@@ -361,7 +361,7 @@ def simulate_hoist(scn, controller, record: bool = True):
 def _python_hoist_loop(controller, hk: HoistPacked, z0, record, acc, t_out, s_out, f_out,
                        h_out, tel):
     """The hoisting crane's loop for a Python controller:
-    :func:`antiswing.hoist_loop.run_hoist_digital` itself, in its external mode, stopping
+    :func:`antiswing.loop.run_crane` itself, in its external mode, stopping
     at each sampling instant for the law, called from Python on what the sensors gave (as
     :func:`antiswing.engine._python_stepped_loop` drives the fixed-rope loop: the same
     :func:`antiswing.engine.call_law` checks, forward Euler on the internal state after
@@ -373,16 +373,8 @@ def _python_hoist_loop(controller, hk: HoistPacked, z0, record, acc, t_out, s_ou
     ``(status, reason, rows, z_final, telemetry, digital record)``.
     """
     from .engine import _telemetry_row, call_law
-    from .hoist_loop import (
-        HEW_K,
-        HEW_LM,
-        HEW_PHASE,
-        HEW_S_K,
-        HEW_X,
-        HEW_XM,
-        N_HOIST_DIGITAL,
-        hoist_external_work_size,
-    )
+    from .hoist_loop import N_HOIST_DIGITAL
+    from .loop import EW_K, EW_LM, EW_PHASE, EW_S_K, EW_X, EW_XM, external_work_size
     from .status import (
         REASON_HARD_STOP,
         REASON_NONFINITE_RATE,
@@ -394,10 +386,10 @@ def _python_hoist_loop(controller, hk: HoistPacked, z0, record, acc, t_out, s_ou
 
     pr = hk.pr
     T, n = pr.T, pr.n_periods
-    run = _hoist_loops(pr.law).run_hoist_digital
+    run = _hoist_loops(pr.law).run_crane
     names = controller.telemetry_names
     dig = np.zeros((t_out.shape[0], N_HOIST_DIGITAL))
-    ew = np.zeros(hoist_external_work_size(T, pr.dg, hk.dgh))
+    ew = np.zeros(external_work_size(T, pr.dg, hk.dgh))
     cp = np.zeros(1)  # the external law's command slot
     args = [pr.p, hk.ph, hk.hc, hk.hp, cp, np.zeros(1), hk.s0, T, hk.substeps, n, pr.stop,
             pr.max_swing, pr.kick_period, pr.kick_rate, pr.dg, hk.dgh, pr.rng.copy(), hk.gp,
@@ -406,14 +398,14 @@ def _python_hoist_loop(controller, hk: HoistPacked, z0, record, acc, t_out, s_ou
     z = z0.copy()
     result = run(*args)
     rate_stop = False
-    while ew[HEW_PHASE] == 1.0:
-        k = int(ew[HEW_K])
-        s_k = float(ew[HEW_S_K])
+    while ew[EW_PHASE] == 1.0:
+        k = int(ew[EW_K])
+        s_k = float(ew[EW_S_K])
         if hook is not None:
-            hook(float(ew[HEW_LM]))
-        F, rate = call_law(controller, s_k, ew[HEW_XM:HEW_XM + 4].copy(), z)
+            hook(float(ew[EW_LM]))
+        F, rate = call_law(controller, s_k, ew[EW_XM:EW_XM + 4].copy(), z)
         if record and names and math.isfinite(F):
-            tel[k] = _telemetry_row(controller, s_k, ew[HEW_X:HEW_X + 4].copy(), z, pr.p)
+            tel[k] = _telemetry_row(controller, s_k, ew[EW_X:EW_X + 4].copy(), z, pr.p)
         cp[0] = F
         if k < n and z.size and math.isfinite(F):
             with np.errstate(all="ignore"):
@@ -441,8 +433,9 @@ def _python_hoist_loop(controller, hk: HoistPacked, z0, record, acc, t_out, s_ou
 
 def run_hoist_packed(runs: list[HoistPacked]) -> tuple[np.ndarray, np.ndarray]:
     """Run many packed hoisting runs (metrics only), in parallel over samples: the
-    hoisting crane's batch path (:func:`antiswing.hoist_loop.run_hoist_batch` and
-    ``run_hoist_batch_digital``, prange over the single-run kernels), as :func:`antiswing.engine.run_packed` is the fixed rope's,
+    hoisting crane's batch path (:func:`antiswing.loop.run_hoist_batch` and
+    ``run_hoist_batch_digital``, prange over the single-run kernels), as
+    :func:`antiswing.engine.run_packed` is the fixed rope's,
     and returning the same ``(acc, status)`` arrays, row i for ``runs[i]`` (bit-identical
     to a single run of it).
     """
@@ -487,15 +480,16 @@ def _hoist_guard(scn, plant):
 
 
 def _hoist_loops(law: type):
-    """The hoisting loop module generated for ``law``."""
+    """The loop module generated for ``law`` (the one loop of both plants,
+    :func:`antiswing.loop.run_crane`)."""
     from .laws import loops_for
 
-    return loops_for(law, source="hoist_loop.py")
+    return loops_for(law)
 
 
 def _continuous(scn, controller, pr, ph, hc, s0, acc, units, record):
     """The continuous mode of the hoisting crane: the law and the hoist position loop
-    inside the ODE (:func:`antiswing.hoist_loop.hoist_closed_loop_rhs`), integrated by
+    inside the ODE (:func:`antiswing.loop.hoist_closed_loop_rhs`), integrated by
     ``simulation.method`` with ``rtol``/``atol``; kicks split the integration.
 
     Unlike the fixed-rope continuous mode, the result (and the metrics, and every stop

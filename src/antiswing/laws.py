@@ -131,9 +131,11 @@ def _write_once(path: Path, text: str) -> None:
             os.unlink(tmp)
 
 
-#: Loop templates :func:`loops_for` can specialise: the fixed-rope crane's, the hoisting
-#: crane's (:mod:`antiswing.hoist_loop`), the lane-parallel batch (:mod:`antiswing.lanes`).
-LOOP_SOURCES = ("loop.py", "hoist_loop.py", "lanes.py")
+#: Loop templates :func:`loops_for` can specialise: the one sampled loop of both plants
+#: (:mod:`antiswing.loop`: :func:`~antiswing.loop.run_crane`, the fixed rope's wrapper
+#: ``run_sampled``, the batches and the continuous right sides) and the lane-parallel batch
+#: (:mod:`antiswing.lanes`).
+LOOP_SOURCES = ("loop.py", "lanes.py")
 
 
 def _loop_source(source: str = "loop.py") -> str:
@@ -141,11 +143,13 @@ def _loop_source(source: str = "loop.py") -> str:
 
 
 def loops_for(cls: type, source: str = "loop.py"):
-    """The loop module (``run_sampled``, ``run_sampled_batch``, ``closed_loop_rhs``,
-    ``closed_loop_forces``, ``telemetry_rows``) specialised to the compiled law ``cls``.
+    """The loop module (``run_crane``, ``run_sampled``, the batches ``run_sampled_batch``,
+    ``run_hoist_batch``, ``run_hoist_batch_digital``, the continuous ``closed_loop_rhs``,
+    ``hoist_closed_loop_rhs`` and their row kernels) specialised to the compiled law
+    ``cls``.
 
-    ``source`` names the template (:data:`LOOP_SOURCES`): ``"hoist_loop.py"`` gives the
-    hoisting crane's loop (``run_hoist_digital``) for the same law."""
+    ``source`` names the template (:data:`LOOP_SOURCES`): ``"lanes.py"`` gives the
+    lane-parallel batch for the same law."""
     if source not in LOOP_SOURCES:
         raise ValueError(f"loops_for(source={source!r}): one of {LOOP_SOURCES}")
     key = class_key(cls)

@@ -43,6 +43,7 @@ from antiswing.digital import (
     DG_JITTER,
     DG_ON,
     DG_SENS_DELAY,
+    N_DIGITAL,
     N_DIGITAL_CHANNELS,
     N_SENSOR_WORK,
     command_time,
@@ -58,24 +59,55 @@ from antiswing.dynamics import accelerations, plant_constants, rk4_step_c
 from antiswing.guard import (
     GP_ON,
     N_GUARD_WORK,
+    guard_check_rope,
     guard_check_start,
     guard_check_swing,
     guard_check_truth,
     guard_filter,
 )
-from antiswing.metrics import metrics_update
+from antiswing.hoist import (
+    H_LMAX,
+    H_LMIN,
+    H_LOCKED,
+    brake_force_c,
+    hoist_accelerations_c,
+    hoist_constants,
+    hoist_force_applied,
+    hoist_rk4_from_c,
+    hoist_rk4_step_c,
+    hoist_tension_c,
+)
+from antiswing.hoist_loop import (
+    _NO_RESPONSE,
+    HC_WEIGHT,
+    N_HOIST_DIGITAL,
+    N_ROPE_WORK,
+    first_stage,
+    hoist_demand,
+    hoist_plant_rhs,
+    hoist_row_channels,
+    hoist_stop_row,
+    measure_rope,
+    rope_checks,
+    tension_now,
+)
+from antiswing.metrics import M_ROPE, metrics_update
+from antiswing.params import P_l
 from antiswing.status import (
     REASON_NONE,
     REASON_NONFINITE_FORCE,
     REASON_NONFINITE_RHS,
     REASON_NONFINITE_STATE,
+    REASON_SLACK_ROPE,
     STATUS_DIVERGED,
     STATUS_OK,
     STATUS_SOLVER_FAILED,
     stop_reason,
 )
 
-# --- the external mode's work array (see run_sampled and antiswing.stepping) ---
+# --- the external mode's work array (see run_crane and antiswing.stepping) ---
+# One layout for both plants: the fixed rope leaves the hoist's slots at their defaults
+# (l = p[P_l], ldot = 0, no hoist command) and has no hoist queue and no encoder work.
 EW_PHASE = 0  # 0: not started; 1: waiting at a sampling instant; 2: finished
 EW_K = 1  # sampling index k of the instant waited at
 EW_T = 2  # integration time t [s] (the end time once finished)
@@ -83,25 +115,42 @@ EW_J = 3  # substep-grid index j
 EW_ON_GRID = 4
 EW_S_K = 5  # the sampling instant s_k [s]
 EW_JIT = 6  # its jitter [s]
-EW_X = 7  # true state (x, xdot, theta, thetadot): 7..10
-EW_U = 11  # command in effect [N]
-EW_F_DRIVE = 12  # drive output [N]
-EW_J_KICK = 13  # next disturbance
-EW_Q_HEAD = 14  # command queue
-EW_Q_LEN = 15
-EW_XM = 16  # the measurement (x, xdot, theta, thetadot): 16..19
-EW_XD_SEEN = 20  # true xdot when it was taken (the guard's check)
-EW_ROWS = 21
-EW_STATUS = 22
-EW_REASON = 23
-N_EW = 24  # then the arrays: q_t, q_f (n_q each), hist (4 (n_h)), sw, gw
+EW_X = 7  # true state (x, xdot, theta, thetadot, l, ldot): 7..12
+EW_U = 13  # trolley command in effect [N]
+EW_F_DRIVE = 14  # trolley drive output [N]
+EW_U_L = 15  # hoist command in effect [N]
+EW_FL_DRIVE = 16  # hoist drive output [N]
+EW_FL_CMD = 17  # last hoist command [N] (NaN locked or fixed)
+EW_J_KICK = 18  # next disturbance
+EW_Q_HEAD = 19  # the trolley's command queue
+EW_Q_LEN = 20
+EW_QH_HEAD = 21  # the hoist's command queue
+EW_QH_LEN = 22
+EW_XM = 23  # the measurement (x, xdot, theta, thetadot): 23..26
+EW_XD_SEEN = 27  # true xdot when it was taken (the guard's check)
+EW_LM = 28  # the hoist encoder's reading l_m [m]
+EW_LDM = 29  # and its rate [m/s]
+EW_ROWS = 30
+EW_STATUS = 31
+EW_REASON = 32
+EW_HAVE_GRAD = 33  # the last taut-rope check: have_grad, then the inputs it was taken at
+EW_F_PREV = 34
+EW_FL_PREV = 35
+EW_RESP = 36  # that check's response (hoist_response_c, 12 values): 36..47
+N_EW = 48  # then the arrays: q_t, q_f (n_q each), hist (4 n_h), sw, gw; the hoist's
+#            qh_t, qh_f (n_qh each) and hw (N_ROPE_WORK)
 
 
-def external_work_size(T, dg):
-    """Length of the external mode's work array for control period ``T`` and ``dg``."""
+def external_work_size(T, dg, dgh=None):
+    """Length of the external mode's work array (:func:`run_crane`'s ``ew``) for control
+    period ``T``, the trolley's ``dg`` and, on the hoisting crane, the hoist's ``dgh``
+    (None: the fixed rope)."""
     n_q = int(dg[DG_DELAY] / T) + 3
     n_h = int(dg[DG_SENS_DELAY]) + 1
-    return N_EW + 2 * n_q + 4 * n_h + N_SENSOR_WORK + N_GUARD_WORK
+    size = N_EW + 2 * n_q + 4 * n_h + N_SENSOR_WORK + N_GUARD_WORK
+    if dgh is not None:
+        size += 2 * (int(dgh[DG_DELAY] / T) + 3) + N_ROPE_WORK
+    return size
 
 
 # --- the law's kernels: this block is replaced in each generated copy ---
@@ -114,17 +163,50 @@ LAW = LAW_TELEMETRY = LAW_CERTIFICATE = LAW_MONITOR = None
 def run_sampled(p, cp, z, s0, T, substeps, n_periods, stop, max_swing,
                 kick_period, kick_rate, dg, rng, gp, record, t_out, s_out, f_out, tel_out,
                 dig_out, acc, ew=None):
-    """The compiled sampled loop for one run of this module's law.
+    """The fixed-rope crane's sampled run: :func:`run_crane` with no hoist.
+
+    ``ph``, ``hc``, ``hp``, ``dgh`` and ``h_out`` are None, so numba compiles none of the
+    hoist (every ``ph is not None`` branch is pruned at compile time) and the loop is the
+    plant of :mod:`antiswing.dynamics` alone.  Arguments as :func:`run_crane`'s;
+    ``s0`` is ``(x, xdot, theta, thetadot)``, ``dig_out`` has
+    :data:`antiswing.digital.N_DIGITAL_CHANNELS` columns.
+    """
+    return run_crane(p, None, None, None, cp, z, s0, T, substeps, n_periods, stop,
+                     max_swing, kick_period, kick_rate, dg, None, rng, gp, record, t_out,
+                     s_out, f_out, None, tel_out, dig_out, acc, -1, ew)
+
+
+@kernel
+def run_crane(p, ph, hc, hp, cp, z, s0, T, substeps, n_periods, stop, max_swing,
+              kick_period, kick_rate, dg, dgh, rng, gp, record, t_out, s_out, f_out, h_out,
+              tel_out, dig_out, acc, rope_slot, ew=None):
+    """The compiled sampled loop, for one run of this module's law on either plant.
+
+    One loop for both cranes: the fixed rope (``ph`` None, the paper's plant,
+    :func:`antiswing.dynamics.rk4_step_c`) and the hoisting crane (``ph`` the packed hoist,
+    the plant of :mod:`antiswing.hoist`).  The plant is chosen at compile time: numba
+    prunes every ``ph is not None`` branch when ``ph`` is None, so the fixed rope's loop
+    compiles and runs nothing of the hoist (its speed and numbers are those of a loop
+    written for it alone).  With the hoist locked (``ph[H_LOCKED]``) the plant steps are
+    the fixed plant's at the locked length, in the same order, and nothing of the hoist
+    acts on the trolley: the run equals the fixed rope's bit for bit.
 
     Parameters
     ----------
     p : float64[8]
-        Packed true plant.
+        Packed plant (:func:`antiswing.params.pack_plant`; on the hoisting crane
+        ``p[P_l]`` is the nominal rope, l(0) is ``s0[4]``).
+    ph : float64[N_HOIST] or None
+        Packed hoist (:func:`antiswing.hoist.pack_hoist`), or None: the fixed rope.
+    hc, hp : float64[:] or None
+        The hoist position loop (slots ``HC_*`` of :mod:`antiswing.hoist_loop`) and the
+        open-loop or operator hoist profile (:func:`antiswing.hoist_loop.hoist_demand`);
+        None with ``ph``.
     cp : float64[:]
         The law's packed parameters; ``z`` its internal state (updated in place; length
         >= 1 even when the law has none).
-    s0 : float64[4]
-        Initial state.
+    s0 : float64[4] or float64[6]
+        Initial state ``(x, xdot, theta, thetadot)``, and ``(l, ldot)`` on the hoist.
     T : float
         Control period [s]; ``substeps`` RK4 steps of ``T/substeps`` per period.
     n_periods : int
@@ -134,34 +216,52 @@ def run_sampled(p, cp, z, s0, T, substeps, n_periods, stop, max_swing,
     kick_period, kick_rate : int64[k], float64[k]
         Disturbances: at the start of period ``kick_period[j]`` thetadot += ``kick_rate[j]``.
     dg : float64[N_DIGITAL]
-        Drive, sensor and timing effects (:mod:`antiswing.digital`); ``rng`` uint64[4] the
-        run's PRNG state (advanced in place); ``gp`` the rail guard's parameters.
-        ``rng=None`` declares an ideal loop (``dg[DG_ON] == 0``) and ``gp=None`` a loop
-        without the guard: numba prunes the branches on ``is not None`` at compile time,
-        so a plain run neither compiles nor loads the sensor, drive, jitter and guard
-        kernels (most of a first run's compile time).  The numbers are the same as with
-        the arrays, whose flags would switch those branches off at run time.
-        ``tel_out=None`` (allowed with ``record=False``) likewise leaves the telemetry
-        kernels out: a run that keeps only its metrics compiles and loads no telemetry.
+        The trolley's drive, sensor and timing effects (:mod:`antiswing.digital`).
+    dgh : float64[N_DIGITAL] or None
+        The hoist drive and encoder (:func:`antiswing.hoist.pack_hoist_digital`); None
+        with ``ph``.
+    rng : uint64[4] or None
+        The run's PRNG state (advanced in place).  ``rng=None`` declares an ideal loop
+        (``dg[DG_ON] == 0``, no delays): numba prunes the branches on ``is not None`` at
+        compile time, so a plain run neither compiles nor loads the sensor, drive, jitter
+        and encoder kernels (most of a first run's compile time), and an ideal hoist drive
+        applies its command within its force limit
+        (:func:`antiswing.hoist.hoist_force_applied`).  The numbers are the same as with
+        the arrays, whose flags would switch those effects off at run time.
+    gp : float64[N_GUARD] or None
+        The rail guard (None: none; numba prunes its branches at compile time).
     record : bool
-        Write one row per sampling instant into ``t_out``, ``s_out`` (true state),
-        ``f_out`` (applied force), ``tel_out`` (telemetry at the true state) and
-        ``dig_out`` (command and what the controller saw).
+        Write one row per sampling instant into ``t_out``, ``s_out`` (true x, xdot, theta,
+        thetadot), ``f_out`` (the trolley force the drive applies over the instant's first
+        segment), ``h_out`` (the hoist: :data:`antiswing.hoist_loop.HOIST_CHANNELS`, l,
+        ldot, the hoist force over that segment and the tension (H7) at the row's state
+        under those inputs; None with ``ph``), ``tel_out`` (the law's telemetry at the
+        true state, at the packed ``p``) and ``dig_out`` (the command and what the
+        controller saw: :data:`antiswing.digital.DIGITAL_CHANNELS`, then on the hoist
+        :data:`antiswing.hoist_loop.HOIST_DIGITAL_CHANNELS`).  ``tel_out=None``
+        (allowed with ``record=False``) leaves the telemetry kernels out.
     acc : float64[N_METRICS]
         Metric accumulator, initialised by the caller, fed at every integration node with
-        the applied force.
-    ew : float64[external_work_size(T, dg)], optional
-        External mode (the stepping API, :mod:`antiswing.stepping`): the loop stops at
-        every sampling instant right after the sensors have been read, stores its whole
-        state in ``ew`` (slots ``EW_*``, then the command queue, the sensor history and
-        the sensor and guard work arrays) and returns; ``ew[EW_XM:EW_XM + 4]`` is the
-        measurement.  The next call (same arguments) resumes at exactly that point and
-        calls the law, which in this mode is the external-command law returning ``cp[0]``:
-        the caller writes the command there.  Then guard, drive queue and integration go
-        on as in a normal run up to the next sampling instant.  ``ew`` starts zeroed
-        (``EW_PHASE`` 0: start the run); ``EW_PHASE`` becomes 1 at each stop and 2 when the
-        run has ended.  ``ew=None`` (the default) is the normal run: numba prunes every
-        ``ew is not None`` branch at compile time, so it compiles none of this.
+        the trolley force (on the hoist, with the rope's current length).
+    rope_slot : int
+        Where the law reads the measured rope length in ``cp`` (its
+        ``measured_rope_slot``; -1: it does not): written before every call of the law on
+        the hoist, so ``cp`` must be the run's own copy.
+    ew : float64[external_work_size(T, dg, dgh)], optional
+        External mode (the stepping API, :mod:`antiswing.stepping`, and a Python
+        controller, :func:`antiswing.engine.run_python` and
+        :func:`antiswing.hoist_run.simulate_hoist`): the loop stops at every sampling
+        instant right after the sensors (and the hoist encoder) have been read, stores
+        its whole state in ``ew`` (slots ``EW_*``, then the command queues, the sensor
+        history and the work arrays) and returns; ``ew[EW_XM:EW_XM + 4]`` is the
+        measurement and ``ew[EW_LM]`` the encoder's reading.  The next call (same
+        arguments) resumes at exactly that point and calls the law, which in this mode is
+        the external-command law returning ``cp[0]``: the caller writes the command
+        there.  Then guard, drive queues and integration go on as in a normal run up to
+        the next sampling instant.  ``ew`` starts zeroed (``EW_PHASE`` 0: start the run);
+        ``EW_PHASE`` becomes 1 at each stop and 2 when the run has ended.  ``ew=None``
+        (the default) is the normal run: numba prunes every ``ew is not None`` branch at
+        compile time, so it compiles none of this.
 
     Returns
     -------
@@ -172,8 +272,18 @@ def run_sampled(p, cp, z, s0, T, substeps, n_periods, stop, max_swing,
     -----
     Each period [kT, (k+1)T) is integrated by RK4 over segments that end at the substep
     grid, at the sampling instant s_k = kT + jitter_k and at the instants when a delayed
-    command takes effect; with every effect off, that is exactly ``substeps`` RK4 steps of
-    length T/substeps with the force F_k held, F_k computed from the state at kT.
+    command (of either drive) takes effect; with every effect off, that is exactly
+    ``substeps`` RK4 steps of length T/substeps with the force F_k held, F_k computed from
+    the state at kT.
+
+    After every RK4 step the run checks the fixed plant's stop test
+    (:func:`antiswing.status.stop_reason`), then on the free hoist the rope length range
+    and the taut rope (tension (H7) > 0 at the new state under the held inputs:
+    :func:`antiswing.hoist_loop.rope_checks`); the first that fails ends the run as
+    ``diverged`` with its reason, and the state where it failed is the last row.  The
+    taut rope is checked again, in the ideal loop, at every segment start whose inputs
+    differ from the last step's (:func:`antiswing.hoist_loop.tension_now`): a slack rope
+    there ends the run at that instant (its row is the last).
     """
     x = s0[0]
     xd = s0[1]
@@ -187,15 +297,50 @@ def run_sampled(p, cp, z, s0, T, substeps, n_periods, stop, max_swing,
     status = STATUS_OK
     reason = REASON_NONE
     rows = 0
-    pc = plant_constants(p)
     digital = dg[DG_ON] != 0.0
     jitter = dg[DG_JITTER]
-    delay = dg[DG_DELAY]
-    immediate = delay == 0.0 and jitter == 0.0
+    immediate = dg[DG_DELAY] == 0.0 and jitter == 0.0
     # queue of issued commands waiting for their effective time (FIFO: times increase
     # because jitter < T)
-    n_q = int(delay / T) + 3
+    n_q = int(dg[DG_DELAY] / T) + 3
     n_h = int(dg[DG_SENS_DELAY]) + 1
+    # the hoist's state and inputs; on the fixed rope they keep these values (l is the
+    # plant's rope, nothing is commanded) and only the external mode's slots see them
+    l = p[P_l]
+    ld = 0.0
+    locked = True
+    u_l = 0.0  # hoist command in effect
+    fl_drive = 0.0  # hoist drive output
+    fl_cmd = np.nan  # last hoist command (none: a fixed or a locked rope)
+    fl_app = 0.0
+    qh_head = 0
+    qh_len = 0
+    lm = ldm = 0.0
+    have_grad = False  # the last taut-rope check: its inputs and response
+    f_prev = fl_prev = 0.0
+    resp = _NO_RESPONSE
+    if ph is not None:
+        l = s0[4]
+        ld = s0[5]
+        locked = ph[H_LOCKED] != 0.0
+        if locked:
+            ld = 0.0
+        c = hoist_constants(p, ph)
+        pl = p.copy()
+        pl[P_l] = l
+        pc = plant_constants(pl)  # the locked rope's fixed plant
+        lmin = ph[H_LMIN]
+        lmax = ph[H_LMAX]
+        immediate_h = dgh[DG_DELAY] == 0.0 and jitter == 0.0
+        n_qh = int(dgh[DG_DELAY] / T) + 3
+        scratch = np.zeros(1)
+        u_l = hoist_force_applied(-hc[HC_WEIGHT], ph)  # the hoist holds the load
+        fl_drive = u_l
+        if not locked:
+            fl_cmd = u_l  # (the brake holds a locked rope: no command)
+        fl_app = u_l
+    else:
+        pc = plant_constants(p)
     if ew is not None:  # external mode: the loop's arrays live in ew between calls
         o = N_EW
         q_t = ew[o:o + n_q]
@@ -204,18 +349,31 @@ def run_sampled(p, cp, z, s0, T, substeps, n_periods, stop, max_swing,
         hist = ew[o:o + 4 * n_h].reshape((n_h, 4))
         o += 4 * n_h
         sw = ew[o:o + N_SENSOR_WORK]
-        gw = ew[o + N_SENSOR_WORK:o + N_SENSOR_WORK + N_GUARD_WORK]
+        o += N_SENSOR_WORK
+        gw = ew[o:o + N_GUARD_WORK]
+        o += N_GUARD_WORK
+        if ph is not None:
+            qh_t = ew[o:o + n_qh]
+            qh_f = ew[o + n_qh:o + 2 * n_qh]
+            o += 2 * n_qh
+            hw = ew[o:o + N_ROPE_WORK]
     else:
         q_t = np.empty(n_q)
         q_f = np.empty(n_q)
         hist = np.zeros((n_h, 4))
         sw = np.zeros(N_SENSOR_WORK)
         gw = np.zeros(N_GUARD_WORK)
+        if ph is not None:
+            qh_t = np.empty(n_qh)
+            qh_f = np.empty(n_qh)
+            hw = np.zeros(N_ROPE_WORK)
     q_head = 0
     q_len = 0
-    u = 0.0  # command in effect (nothing issued yet: zero)
-    f_drive = 0.0  # drive output
+    u = 0.0  # trolley command in effect (nothing issued yet: zero)
+    f_drive = 0.0  # trolley drive output
+    f_app = 0.0
     done = False
+    t = 0.0
     # external mode, resuming at a sampling instant: the stored state (these stay at
     # their defaults, and `resume` False, in a normal run)
     k0 = 0
@@ -223,7 +381,7 @@ def run_sampled(p, cp, z, s0, T, substeps, n_periods, stop, max_swing,
     r_s_k = r_jit = r_t = 0.0
     r_j = 0
     r_on_grid = True
-    r_xm = r_xdm = r_thm = r_thdm = r_xd_seen = 0.0
+    r_xm = r_xdm = r_thm = r_thdm = r_xd_seen = r_lm = r_ldm = 0.0
     if ew is not None:
         if ew[EW_PHASE] == 2.0:  # finished: nothing left to run
             return int(ew[EW_STATUS]), int(ew[EW_REASON]), int(ew[EW_ROWS])
@@ -239,17 +397,32 @@ def run_sampled(p, cp, z, s0, T, substeps, n_periods, stop, max_swing,
             xd = ew[EW_X + 1]
             th = ew[EW_X + 2]
             thd = ew[EW_X + 3]
+            l = ew[EW_X + 4]
+            ld = ew[EW_X + 5]
             u = ew[EW_U]
             f_drive = ew[EW_F_DRIVE]
+            u_l = ew[EW_U_L]
+            fl_drive = ew[EW_FL_DRIVE]
+            fl_cmd = ew[EW_FL_CMD]
             j_kick = int(ew[EW_J_KICK])
             q_head = int(ew[EW_Q_HEAD])
             q_len = int(ew[EW_Q_LEN])
+            qh_head = int(ew[EW_QH_HEAD])
+            qh_len = int(ew[EW_QH_LEN])
             r_xm = ew[EW_XM]
             r_xdm = ew[EW_XM + 1]
             r_thm = ew[EW_XM + 2]
             r_thdm = ew[EW_XM + 3]
             r_xd_seen = ew[EW_XD_SEEN]
+            r_lm = ew[EW_LM]
+            r_ldm = ew[EW_LDM]
             rows = int(ew[EW_ROWS])
+            have_grad = ew[EW_HAVE_GRAD] != 0.0
+            f_prev = ew[EW_F_PREV]
+            fl_prev = ew[EW_FL_PREV]
+            o = EW_RESP
+            resp = (ew[o], ew[o + 1], ew[o + 2], ew[o + 3], ew[o + 4], ew[o + 5], ew[o + 6],
+                    ew[o + 7], ew[o + 8], ew[o + 9], ew[o + 10], ew[o + 11])
     # gp is None for a run without the guard: numba prunes every `gp is not None` branch
     # at compile time (so the guard kernels are neither compiled nor loaded)
     if gp is not None:
@@ -270,6 +443,7 @@ def run_sampled(p, cp, z, s0, T, substeps, n_periods, stop, max_swing,
             while j_kick < n_kicks and kick_period[j_kick] <= k:
                 thd += kick_rate[j_kick]
                 j_kick += 1
+                have_grad = False  # the state moved since the last tension check
             s_k = t0
             jit = 0.0
             if rng is not None:  # (compile-time branch: see the docstring)
@@ -283,13 +457,18 @@ def run_sampled(p, cp, z, s0, T, substeps, n_periods, stop, max_swing,
             if not sampled and s_k <= t:
                 if resume:
                     xm, xdm, thm, thdm, xd_seen = r_xm, r_xdm, r_thm, r_thdm, r_xd_seen
+                    lm, ldm = r_lm, r_ldm
                     resume = False
                 else:
                     xm, xdm, thm, thdm, xd_seen = x, xd, th, thd, xd
+                    if ph is not None:
+                        lm, ldm = l, ld
                     if rng is not None:
                         if digital:
                             xm, xdm, thm, thdm, xd_seen = measure(x, xd, th, thd, T, dg,
                                                                   rng, hist, sw)
+                        if ph is not None:
+                            lm, ldm = measure_rope(l, ld, T, dg, dgh, rng, hw)
                     if ew is not None:  # external mode: stop here for the command
                         ew[EW_PHASE] = 1.0
                         ew[EW_K] = k
@@ -302,20 +481,37 @@ def run_sampled(p, cp, z, s0, T, substeps, n_periods, stop, max_swing,
                         ew[EW_X + 1] = xd
                         ew[EW_X + 2] = th
                         ew[EW_X + 3] = thd
+                        ew[EW_X + 4] = l
+                        ew[EW_X + 5] = ld
                         ew[EW_U] = u
                         ew[EW_F_DRIVE] = f_drive
+                        ew[EW_U_L] = u_l
+                        ew[EW_FL_DRIVE] = fl_drive
+                        ew[EW_FL_CMD] = fl_cmd
                         ew[EW_J_KICK] = j_kick
                         ew[EW_Q_HEAD] = q_head
                         ew[EW_Q_LEN] = q_len
+                        ew[EW_QH_HEAD] = qh_head
+                        ew[EW_QH_LEN] = qh_len
                         ew[EW_XM] = xm
                         ew[EW_XM + 1] = xdm
                         ew[EW_XM + 2] = thm
                         ew[EW_XM + 3] = thdm
                         ew[EW_XD_SEEN] = xd_seen
+                        ew[EW_LM] = lm
+                        ew[EW_LDM] = ldm
                         ew[EW_ROWS] = rows
                         ew[EW_STATUS] = status
                         ew[EW_REASON] = reason
+                        ew[EW_HAVE_GRAD] = 1.0 if have_grad else 0.0
+                        ew[EW_F_PREV] = f_prev
+                        ew[EW_FL_PREV] = fl_prev
+                        for i in range(12):
+                            ew[EW_RESP + i] = resp[i]
                         return status, reason, rows
+                if ph is not None:
+                    if rope_slot >= 0:
+                        cp[rope_slot] = lm  # the hoist encoder's reading, for the law
                 F_cmd = LAW(s_k, xm, xdm, thm, thdm, cp, z, zdot)
                 if not math.isfinite(F_cmd):
                     # never clip a NaN into a full-scale force: the run ends here
@@ -323,6 +519,8 @@ def run_sampled(p, cp, z, s0, T, substeps, n_periods, stop, max_swing,
                     reason = REASON_NONFINITE_FORCE
                     done = True
                     break
+                if ph is not None:
+                    acc[M_ROPE] = l  # the monitor's load uses the rope's current length
                 LAW_MONITOR(s_k, x, xd, th, thd, xm, xdm, thm, thdm, cp, acc)
                 F_ctrl = F_cmd
                 if gp is not None:
@@ -336,6 +534,16 @@ def run_sampled(p, cp, z, s0, T, substeps, n_periods, stop, max_swing,
                 else:
                     q_head, q_len = queue_push(q_t, q_f, q_head, q_len,
                                                command_time(k, T, jit, dg), F_cmd)
+                if ph is not None:
+                    if not locked:
+                        # the demand; the hoist drive (drive_step on dgh) limits it
+                        fl_cmd = hoist_demand(s_k, lm, ldm, hc, hp, ph, scratch)
+                        if immediate_h:
+                            u_l = fl_cmd
+                        else:
+                            qh_head, qh_len = queue_push(qh_t, qh_f, qh_head, qh_len,
+                                                         command_time(k, T, jit, dgh),
+                                                         fl_cmd)
                 if record:
                     t_out[k] = s_k
                     s_out[k, 0] = x
@@ -350,6 +558,11 @@ def run_sampled(p, cp, z, s0, T, substeps, n_periods, stop, max_swing,
                     dig_out[k, 3] = thm
                     dig_out[k, 4] = thdm
                     dig_out[k, 5] = F_cmd
+                    if ph is not None:
+                        h_out[k, 0] = l
+                        h_out[k, 1] = ld
+                        dig_out[k, N_DIGITAL_CHANNELS] = lm
+                        dig_out[k, N_DIGITAL_CHANNELS + 1] = fl_cmd
                     row_pending = True
                 rows = k + 1
                 if not last:
@@ -357,56 +570,118 @@ def run_sampled(p, cp, z, s0, T, substeps, n_periods, stop, max_swing,
                         z[i] += T * zdot[i]
                 sampled = True
             u, q_head, q_len = queue_release(q_t, q_f, q_head, q_len, t, u)
-            if last:
-                f_app = u
-                if rng is not None:
-                    if digital:
-                        f_app = drive_step(f_drive, u, 0.0, dg)
-                metrics_update(acc, t, x, xd, th, f_app)
-                if row_pending:
-                    f_out[k] = f_app
-                break
-            if t >= t_end:
-                break
-            # the end of this segment: next grid point, or an earlier event
-            t_next, next_on_grid, dt = segment_end(
-                t, t0, t_end, j, substeps, h, on_grid, np.inf if sampled else s_k,
-                queue_next(q_t, q_head, q_len))
+            if ph is not None:
+                u_l, qh_head, qh_len = queue_release(qh_t, qh_f, qh_head, qh_len, t, u_l)
+            dt = 0.0
+            t_next = t
+            next_on_grid = True
+            if not last:
+                if t >= t_end:
+                    break
+                # the end of this segment: next grid point, or an earlier event of a
+                # drive's queue
+                t_q = queue_next(q_t, q_head, q_len)
+                if ph is not None:
+                    t_q = min(t_q, queue_next(qh_t, qh_head, qh_len))
+                t_next, next_on_grid, dt = segment_end(
+                    t, t0, t_end, j, substeps, h, on_grid, np.inf if sampled else s_k, t_q)
             f_app = u
             if rng is not None:
                 if digital:
                     f_app = drive_step(f_drive, u, dt, dg)
-            f_drive = f_app
+            slack = False
+            if ph is not None:
+                if locked:
+                    fl_app = brake_force_c(x, xd, th, thd, l, f_app, c)
+                elif rng is not None:
+                    fl_app = drive_step(fl_drive, u_l, dt, dgh)
+                else:  # the ideal hoist drive: the command within the force limit
+                    fl_app = hoist_force_applied(u_l, ph)
+                    if not have_grad or f_app != f_prev or fl_app != fl_prev:
+                        # new inputs change the tension at once: check it before
+                        # integrating
+                        slack = not tension_now(have_grad, resp, f_prev, fl_prev, x, xd,
+                                                th, thd, l, ld, f_app, fl_app, c) > 0.0
+                        if gp is not None:
+                            if gp[GP_ON] != 0.0:  # the rope's acceleration under them
+                                guard_check_rope(l, hoist_accelerations_c(
+                                    x, xd, th, thd, l, ld, f_app, fl_app, c)[2], gp, acc)
+                acc[M_ROPE] = l  # the payload metrics use the rope's current length
             metrics_update(acc, t, x, xd, th, f_app)
             if row_pending:
                 f_out[k] = f_app
-                row_pending = False
-            x, xd, th, thd = rk4_step_c(x, xd, th, thd, f_app, pc, dt)
+                if ph is not None:
+                    h_out[k, 2] = fl_app
+                    h_out[k, 3] = hoist_tension_c(x, xd, th, thd, l, ld, f_app, fl_app, c)
+            elif slack and record and k + 1 <= n_periods:
+                # a slack rope between two samples: the instant where it failed is the
+                # last row
+                _stop_row(k + 1, t, x, xd, th, thd, f_app, cp, z, p, t_out, s_out, f_out,
+                          tel_out, dig_out)
+                if ph is not None:
+                    hoist_stop_row(k + 1, x, xd, th, thd, l, ld, f_app, fl_app, c, h_out)
+                rows = k + 2
+            if slack:
+                status = STATUS_DIVERGED
+                reason = REASON_SLACK_ROPE
+                done = True
+                break
+            if last:
+                break
+            row_pending = False
+            f_drive = f_app
+            if ph is None:
+                x, xd, th, thd = rk4_step_c(x, xd, th, thd, f_app, pc, dt)
+            else:
+                if not locked:
+                    fl_drive = fl_app
+                if locked:
+                    x, xd, th, thd = rk4_step_c(x, xd, th, thd, f_app, pc, dt)
+                elif have_grad:
+                    # the first stage from the last taut-rope check at this very state:
+                    # its accelerations, moved by the slopes to this segment's inputs
+                    # (affine)
+                    a1, b1, e1 = first_stage(resp, f_app - f_prev, fl_app - fl_prev)
+                    x, xd, th, thd, l, ld = hoist_rk4_from_c(x, xd, th, thd, l, ld, f_app,
+                                                              fl_app, c, dt, a1, b1, e1)
+                else:
+                    x, xd, th, thd, l, ld = hoist_rk4_step_c(x, xd, th, thd, l, ld, f_app,
+                                                              fl_app, c, dt)
             if gp is not None:
                 if gp[GP_ON] != 0.0:
                     guard_check_swing(th, thd, gp, acc)
+                    if ph is not None:
+                        if not locked:
+                            guard_check_rope(l, hoist_accelerations_c(
+                                x, xd, th, thd, l, ld, f_app, fl_app, c)[2], gp, acc)
             t = t_next
             if next_on_grid:
                 j += 1
             on_grid = next_on_grid
             reason = stop_reason(x, xd, th, thd, stop, max_swing)
+            if ph is not None:
+                if reason == REASON_NONE and not locked:
+                    # (when a check fails the run ends here: the response is not used
+                    # again)
+                    reason, resp = rope_checks(x, xd, th, thd, l, ld, f_app, fl_app, c,
+                                               lmin, lmax)
+                    have_grad = True
+                    f_prev = f_app
+                    fl_prev = fl_app
             if reason != REASON_NONE:
                 status = STATUS_DIVERGED
                 done = True
                 if reason != REASON_NONFINITE_STATE:
                     # the last state is finite: it belongs to the record and the metrics
+                    if ph is not None:
+                        acc[M_ROPE] = l
                     metrics_update(acc, t, x, xd, th, f_app)
                     if record and k + 1 <= n_periods:
-                        t_out[k + 1] = t
-                        s_out[k + 1, 0] = x
-                        s_out[k + 1, 1] = xd
-                        s_out[k + 1, 2] = th
-                        s_out[k + 1, 3] = thd
-                        f_out[k + 1] = f_app
-                        if tel_out is not None:
-                            LAW_TELEMETRY(t, x, xd, th, thd, cp, z, p, tel_out[k + 1])
-                        for c in range(N_DIGITAL_CHANNELS):
-                            dig_out[k + 1, c] = np.nan
+                        _stop_row(k + 1, t, x, xd, th, thd, f_app, cp, z, p, t_out, s_out,
+                                  f_out, tel_out, dig_out)
+                        if ph is not None:
+                            hoist_stop_row(k + 1, x, xd, th, thd, l, ld, f_app, fl_app, c,
+                                            h_out)
                         rows = k + 2
                 break
         if done or last:
@@ -418,10 +693,28 @@ def run_sampled(p, cp, z, s0, T, substeps, n_periods, stop, max_swing,
         ew[EW_X + 1] = xd
         ew[EW_X + 2] = th
         ew[EW_X + 3] = thd
+        ew[EW_X + 4] = l
+        ew[EW_X + 5] = ld
         ew[EW_ROWS] = rows
         ew[EW_STATUS] = status
         ew[EW_REASON] = reason
     return status, reason, rows
+
+
+@kernel
+def _stop_row(r, t, x, xd, th, thd, F, cp, z, p, t_out, s_out, f_out, tel_out, dig_out):
+    """Write the row ``r`` of a run that stopped at ``t`` between two samples (the digital
+    channels NaN: nothing was sampled there)."""
+    t_out[r] = t
+    s_out[r, 0] = x
+    s_out[r, 1] = xd
+    s_out[r, 2] = th
+    s_out[r, 3] = thd
+    f_out[r] = F
+    if tel_out is not None:
+        LAW_TELEMETRY(t, x, xd, th, thd, cp, z, p, tel_out[r])
+    for i in range(dig_out.shape[1]):
+        dig_out[r, i] = np.nan
 
 
 @parallel_kernel
@@ -515,6 +808,100 @@ def telemetry_rows(ts, Y, cp, nz, p, out):
         y = Y[i]
         z = y[4:4 + nz] if nz > 0 else z_empty
         LAW_TELEMETRY(ts[i], y[0], y[1], y[2], y[3], cp, z, p, out[i])
+
+
+# --------------------------------------------------------------------------------------
+# The hoisting crane: its batch paths and its continuous closed loop
+# --------------------------------------------------------------------------------------
+
+@parallel_kernel
+def run_hoist_batch(P, PH, HC, HP, CP, Z, S0, T, SUBSTEPS, n_periods, stop, max_swing,
+                    KICK_PERIOD, KICK_RATE, ACC, rope_slot, STATUS):
+    """Many ideal runs of the hoisting crane (metrics only), in parallel over samples.
+
+    Row i of every array is run i, exactly the arguments :func:`run_crane` takes
+    for a single ideal run (``rng=None``, ``gp=None``); ``SUBSTEPS[i]`` its RK4 steps per
+    period (raised per plant to resolve the hoist's stiffest rate).  Each run is the
+    single-run kernel, so a row equals that run alone bit for bit.  ``CP`` and ``Z`` rows
+    are each run's own copies (a law's rope slot is written into them).  ``STATUS[i]`` =
+    (status, reason, rows).  The digital runs have their own batch kernel
+    (:func:`run_hoist_batch_digital`): an ideal campaign compiles none of the effects'
+    kernels.
+    """
+    n = P.shape[0]
+    dummy_t = np.zeros(1)
+    dummy_s = np.zeros((1, 4))
+    dummy_h = np.zeros((1, 4))
+    dummy_d = np.zeros((1, N_HOIST_DIGITAL))
+    neutral = np.zeros(N_DIGITAL)  # no effect, no delay (the ideal loop reads no more)
+    for i in prange(n):
+        st, rs, rows = run_crane(
+            P[i], PH[i], HC[i], HP[i], CP[i], Z[i], S0[i], T, SUBSTEPS[i], n_periods,
+            stop[i], max_swing, KICK_PERIOD[i], KICK_RATE[i], neutral, neutral, None, None,
+            False, dummy_t, dummy_s, dummy_t, dummy_h, None, dummy_d, ACC[i], rope_slot)
+        STATUS[i, 0] = st
+        STATUS[i, 1] = rs
+        STATUS[i, 2] = rows
+
+
+@parallel_kernel
+def run_hoist_batch_digital(P, PH, HC, HP, CP, Z, S0, T, SUBSTEPS, n_periods, stop,
+                            max_swing, KICK_PERIOD, KICK_RATE, DG, DGH, RNG, GP, ACC,
+                            rope_slot, STATUS):
+    """Many runs of the hoisting crane's digital loop (:func:`run_crane`), as
+    :func:`run_hoist_batch`; ``GP`` the rows of the packed rail guard, or None (no guard:
+    numba compiles the guarded and the unguarded batch separately, each when first
+    used)."""
+    n = P.shape[0]
+    dummy_t = np.zeros(1)
+    dummy_s = np.zeros((1, 4))
+    dummy_h = np.zeros((1, 4))
+    dummy_d = np.zeros((1, N_HOIST_DIGITAL))
+    for i in prange(n):
+        if GP is not None:
+            st, rs, rows = run_crane(
+                P[i], PH[i], HC[i], HP[i], CP[i], Z[i], S0[i], T, SUBSTEPS[i], n_periods,
+                stop[i], max_swing, KICK_PERIOD[i], KICK_RATE[i], DG[i], DGH[i], RNG[i],
+                GP[i], False, dummy_t, dummy_s, dummy_t, dummy_h, None, dummy_d, ACC[i],
+                rope_slot)
+        else:
+            st, rs, rows = run_crane(
+                P[i], PH[i], HC[i], HP[i], CP[i], Z[i], S0[i], T, SUBSTEPS[i], n_periods,
+                stop[i], max_swing, KICK_PERIOD[i], KICK_RATE[i], DG[i], DGH[i], RNG[i], None,
+                False, dummy_t, dummy_s, dummy_t, dummy_h, None, dummy_d, ACC[i], rope_slot)
+        STATUS[i, 0] = st
+        STATUS[i, 1] = rs
+        STATUS[i, 2] = rows
+
+
+@kernel
+def hoist_closed_loop_rhs(t, y, p, ph, hc, c, cp, nz, out, rope_slot):
+    """Right side of the continuous closed loop of the hoisting crane,
+    ``y = [x, xdot, theta, thetadot, l, ldot, z(nz)]``: the law and the hoist position
+    loop inside the ODE (no hold).  Writes dy/dt into ``out`` and returns the force."""
+    z = y[6:6 + nz]
+    zdot = out[6:6 + nz]
+    if rope_slot >= 0:
+        cp[rope_slot] = y[4]  # the measured rope length, for a law that reads it
+    F = LAW(t, y[0], y[1], y[2], y[3], cp, z, zdot)
+    hoist_plant_rhs(t, y, F, ph, hc, c, out)
+    return F
+
+
+@kernel
+def hoist_closed_loop_rows(ts, Y, p, ph, hc, c, cp, nz, F, H, tel, rope_slot):
+    """At each row of ``Y`` (the continuous state): the force into ``F``, the hoist
+    channels (:data:`HOIST_CHANNELS` at the row's l, ldot, hoist force and tension) into
+    ``H`` and the law's telemetry into ``tel`` (``tel.shape[1] == 0``: none)."""
+    out = np.empty(Y.shape[1])
+    scratch = np.zeros(1)
+    for i in range(Y.shape[0]):
+        y = Y[i]
+        F[i] = hoist_closed_loop_rhs(ts[i], y, p, ph, hc, c, cp, nz, out, rope_slot)
+        hoist_row_channels(ts[i], y, F[i], ph, hc, c, H[i])
+        if tel.shape[1] > 0:
+            z = y[6:6 + nz] if nz > 0 else scratch
+            LAW_TELEMETRY(ts[i], y[0], y[1], y[2], y[3], cp, z, p, tel[i])
 
 
 # --------------------------------------------------------------------------------------
