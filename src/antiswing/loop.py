@@ -1,6 +1,11 @@
-"""The sampled loop and the continuous right-hand side, generic over one control law.
+"""The sampled loop and the continuous right-hand sides, generic over one control law and
+over the plant.
 
-This file is the one source of the loops.  It is not run as it stands: for each control law
+This file is the one source of the loops.  One sampled loop, :func:`run_crane`, runs both
+cranes: the paper's fixed rope (``ph=None``; :func:`run_sampled` is that call) and the
+hoisting crane (``ph`` the packed hoist, the plant and kernels of :mod:`antiswing.hoist`
+and :mod:`antiswing.hoist_loop`), the plant chosen at compile time (numba prunes the
+branches on ``ph is not None``).  It is not run as it stands: for each control law
 :mod:`antiswing.laws` writes a copy of it (into the numba cache folder) whose
 ``LAW``/``LAW_TELEMETRY``/``LAW_CERTIFICATE`` are that law's kernels, and imports the
 copy.  Numba then compiles (and caches on disk, keyed on the copy's file) a loop
