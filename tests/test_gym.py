@@ -219,3 +219,38 @@ def test_vector_env_equals_scalar_envs_bit_for_bit_with_autoreset():
     assert vec.single_action_space == scalars[0].action_space
     with pytest.raises(asw.InputError, match="simulation.t_final: cannot be varied"):
         ag.VectorCraneEnv(2, vary=("simulation.t_final=1:2",))
+
+
+def test_hoisting_crane_env_observes_the_encoders_rope_and_replays_a_run():
+    """CraneEnv on transport-lower (the rope 0.4 -> 0.9 m while the trolley moves): the
+    observation is the trolley's measurement and the hoist encoder's rope length (5
+    values), the checker passes, and acting with the adaptive run's commands walks the
+    run's own trajectory: at every step the fifth value is the rope the run recorded and
+    ``info["true_rope"]`` its (l, ldot), bit for bit."""
+    ov = {"simulation.t_final": 1.0, "hoist.encoder_resolution": 1e-4}
+    env = ag.CraneEnv("transport-lower", overrides=ov)
+    assert env.hoisting and env.observation_space.shape == (5,)
+    made = gymnasium.make(ag.ENV_ID, scenario="transport-lower", overrides=ov,
+                          normalize_action=True)
+    assert _check_env_warnings(made.unwrapped) == []
+    res = asw.load_scenario("transport-lower", ov).simulate("adaptive")
+    cmd, tel = res.telemetry["command"], res.telemetry
+    obs, info = env.reset(seed=0)
+    assert obs.shape == (5,) and obs[4] == tel["rope_length_measured"][0] == 0.4
+    k, done = 0, False
+    while not done:
+        obs, _, terminated, truncated, info = env.step(np.array([cmd[k]]))
+        k += 1
+        done = terminated or truncated
+        assert obs[4] == tel["rope_length_measured"][k]
+        np.testing.assert_array_equal(info["true_rope"],
+                                      [tel["rope_length"][k], tel["rope_rate"][k]])
+        np.testing.assert_array_equal(info["true_state"], res.state[k])
+    assert truncated and k == res.time.size - 1
+
+
+def test_vector_env_refuses_the_hoisting_crane_in_one_line():
+    with pytest.raises(asw.InputError, match=r"^VectorCraneEnv: scenario 'transport-lower' "
+                       r"has a hoist \(\[hoist\] present = true\): the vector environment "
+                       r"steps the fixed rope only; use CraneEnv"):
+        ag.VectorCraneEnv(2, "transport-lower")

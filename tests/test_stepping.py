@@ -187,3 +187,84 @@ def test_finish_ends_the_run_as_a_shorter_horizon_would():
         np.testing.assert_array_equal(crane.trajectory()[key], value)
     with pytest.raises(asw.InputError, match="not waiting"):
         crane.finish(0.0)
+
+
+# --- the hoisting crane: the same loop (loop.run_crane) with the hoist ---------------------
+
+#: the hoist's own digital effects on top of the trolley's
+HOIST_DIGITAL = {**DIGITAL, "hoist.encoder_resolution": 1e-4, "hoist.encoder_noise": 5e-5,
+                 "hoist.drive_lag": 0.005, "hoist.drive_delay": 0.002}
+
+
+def _assert_same_hoisting_run(crane, result):
+    _assert_same_run(crane, result)
+    tr = crane.trajectory()
+    for name in ("rope_length", "rope_rate", "hoist_force", "rope_tension"):
+        np.testing.assert_array_equal(tr[name], result.telemetry[name], err_msg=name)
+    for name in ("rope_length_measured", "hoist_command"):
+        if name in result.telemetry:  # (the digital channels: recorded by a digital run)
+            np.testing.assert_array_equal(tr[name], result.telemetry[name], err_msg=name)
+
+
+@pytest.mark.parametrize("digital", [False, True], ids=["ideal", "every-digital-effect"])
+def test_hoisting_crane_replay_reproduces_the_run_bit_for_bit(digital):
+    """transport-lower (the rope 0.4 -> 0.9 m during the move) stepped with the commands
+    the adaptive law issued: the same states, rope channels, accumulator and metrics as
+    the run itself, ideal and with every trolley and hoist effect and the guard; and at
+    each instant :attr:`Crane.rope_length` is the encoder's reading the run recorded."""
+    sc = asw.load_scenario("transport-lower", {
+        "simulation.t_final": 3.0, **(HOIST_DIGITAL if digital else {})})
+    res = sc.simulate("adaptive")
+    assert res.status == "ok"
+    cmd = res.telemetry.get("command", res.force)
+    crane = asw.Crane(sc, record=True)
+    assert crane.hoisting
+    crane.reset()
+    seen = []
+    while not crane.done:
+        seen.append(crane.rope_length)
+        crane.step(cmd[crane.k])
+    _assert_same_hoisting_run(crane, res)
+    if digital:
+        np.testing.assert_array_equal(seen, res.telemetry["rope_length_measured"])
+        assert res.metrics["guard_interventions"] == crane.guard_interventions
+    else:
+        np.testing.assert_array_equal(seen, res.telemetry["rope_length"])
+    # the rope moved during the run: the 0.5 m lowering at 0.25 m/s is done by t = 3 s, the
+    # hoist loop within 1 cm of its target
+    assert abs(crane.true_rope[0] - 0.9) < 0.01
+
+
+@pytest.mark.parametrize("name,overrides,t_stop", [
+    ("transport-lift", {"hoist.acceleration": 12.0, "hoist.speed": 0.5}, 1.0),
+    ("transport-lower", {"hoist.equivalent_mass": 0.1, "hoist.acceleration": 15.0}, 0.0),
+], ids=["braking-a-lift", "first-instant"])
+def test_hoisting_crane_replay_of_a_slack_rope_stops_where_the_run_does(name, overrides,
+                                                                          t_stop):
+    """The two slack-rope runs of tests/test_hoist_run.py (tension (H7) <= 0 while braking
+    a lift at 12 m/s^2 > g; and at t = 0 lowering at 15 m/s^2): stepped, the crane stops
+    at the same instant with the same rows; the stepped loop checks the tension at a
+    segment start before it integrates (a step on a slack rope would leave the taut-rope
+    model)."""
+    sc = asw.load_scenario(name, overrides)
+    res = sc.simulate()
+    assert res.status == "diverged" and res.time[-1] == t_stop
+    crane = asw.Crane(sc, record=True)
+    crane.reset()
+    while not crane.done:
+        crane.step(res.force[crane.k])
+    _assert_same_hoisting_run(crane, res)
+    assert crane.trajectory()["rope_tension"][-1] <= 0.0
+    assert "slack rope" in crane.message
+
+
+def test_fixed_rope_crane_rope_is_the_plant_rope():
+    crane = asw.Crane("exp1", overrides={"plant.rope_length": 0.75})
+    assert not crane.hoisting
+    crane.reset()
+    assert crane.rope_length == 0.75
+    np.testing.assert_array_equal(crane.true_rope, [0.75, 0.0])
+    recorded = asw.Crane("exp1", record=True)
+    recorded.reset()
+    assert set(recorded.trajectory()) == {"time", "state", "force", "command", "measured",
+                                          "guarded_command"}

@@ -6,7 +6,9 @@ and (optionally) the rail guard:
 
 * **observation**: what the sensors give at the sampling instant, ``(x [m], xdot [m/s],
   theta [rad], thetadot [rad/s])`` as measured (float64; the true state with the
-  scenario's sensors ideal);
+  scenario's sensors ideal); on the hoisting crane (``[hoist] present = true``) a fifth
+  value, the hoist encoder's rope length ``l_m`` [m] (the rope moves under the hoist's
+  own loop, or the operator's stick; the agent commands the trolley);
 * **action**: the force command [N], a ``Box(-F_max, F_max, (1,))`` where F_max is the
   drive's ``force_limit`` (else the guard's, else the ``force_limit`` argument); actions
   outside are clipped to it.  ``normalize_action=True`` makes it ``Box(-1, 1)`` (the
@@ -33,8 +35,8 @@ and (optionally) the rail guard:
   ``section.key=lo:hi`` syntax of ``campaign --vary`` (its parser and checks), drawn
   uniformly per episode (integer keys among lo..hi).
 
-``info`` holds ``time`` [s], ``true_state``, ``status``, ``guard_interventions`` and, at
-the end of an episode, the run's ``metrics`` (up to the last instant: the loop takes an
+``info`` holds ``time`` [s], ``true_state``, ``status``, ``guard_interventions``, on the
+hoisting crane ``true_rope`` (l [m], ldot [m/s]), and, at the end of an episode, the run's ``metrics`` (up to the last instant: the loop takes an
 instant's own integration node into the metrics when the next command is applied).
 
 :class:`GuardWrapper` puts the rail guard (docs/GUARD.md) between any agent and the crane:
@@ -155,9 +157,13 @@ class CraneEnv(gymnasium.Env):
         # physical bound the sensors respect
         x_hi = max([self.crane.hard_stop, *self._range_hard_stop()]) + \
             base.sensors.encoder_resolution
-        self.observation_space = spaces.Box(
-            low=np.array([-x_hi, -big, -big, -big]), high=np.array([x_hi, big, big, big]),
-            dtype=np.float64)
+        low, high = [-x_hi, -big, -big, -big], [x_hi, big, big, big]
+        self.hoisting = self.crane.hoisting
+        if self.hoisting:  # the encoder's reading of the rope (noise: no tighter bound)
+            low.append(-big)
+            high.append(big)
+        self.observation_space = spaces.Box(low=np.array(low), high=np.array(high),
+                                            dtype=np.float64)
         self.normalize_action = bool(normalize_action)
         a_max = 1.0 if self.normalize_action else self.force_limit
         self.action_space = spaces.Box(low=-a_max, high=a_max, shape=(1,), dtype=np.float64)
@@ -196,14 +202,21 @@ class CraneEnv(gymnasium.Env):
         if sc is not self.crane.scenario:
             self.crane = Crane(sc)
         run_seed = int(self.np_random.integers(0, 2**63 - 1))
-        obs = self.crane.reset(seed=run_seed)
+        obs = self._observe(self.crane.reset(seed=run_seed))
         self._episode_over = False
         return obs, self._info()
+
+    def _observe(self, measured: np.ndarray) -> np.ndarray:
+        if self.hoisting:
+            return np.append(measured, self.crane.rope_length)
+        return measured
 
     def _info(self) -> dict:
         c = self.crane
         info = {"time": c.time, "true_state": c.true_state, "status": c.status,
                 "guard_interventions": c.guard_interventions}
+        if self.hoisting:
+            info["true_rope"] = c.true_rope
         if self._episode_over:
             info["metrics"] = c.metrics
         return info
@@ -253,6 +266,7 @@ class CraneEnv(gymnasium.Env):
             truncated = not terminated and (c.done or c.k >= c.n_periods)
             if terminated or truncated:
                 break
+        obs = self._observe(obs)
         if self.reward_fn is not None:
             reward = float(self.reward_fn(self, obs, force, c.true_state))
         elif terminated:
@@ -336,6 +350,11 @@ class VectorCraneEnv(VectorEnv):
                              "integer in [1, 100000]")
         proto = CraneEnv(scenario, overrides, vary, reward_weights, None, force_limit,
                          action_repeat, guard, normalize_action)
+        if proto.hoisting:
+            raise InputError(f"VectorCraneEnv: scenario '{proto.base_scenario.name}' has a "
+                             "hoist ([hoist] present = true): the vector environment steps "
+                             "the fixed rope only; use CraneEnv (one hoisting crane), or "
+                             "gymnasium.vector.SyncVectorEnv over it")
         for v in proto.vary:
             if v.key.startswith(_VECTOR_FIXED):
                 raise InputError(f"VectorCraneEnv: vary {v.key}: cannot be varied across "

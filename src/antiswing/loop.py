@@ -286,9 +286,12 @@ def run_crane(p, ph, hc, hp, cp, z, s0, T, substeps, n_periods, stop, max_swing,
     and the taut rope (tension (H7) > 0 at the new state under the held inputs:
     :func:`antiswing.hoist_loop.rope_checks`); the first that fails ends the run as
     ``diverged`` with its reason, and the state where it failed is the last row.  The
-    taut rope is checked again, in the ideal loop, at every segment start whose inputs
-    differ from the last step's (:func:`antiswing.hoist_loop.tension_now`): a slack rope
-    there ends the run at that instant (its row is the last).
+    taut rope is checked again at every segment start whose inputs (the two drives'
+    outputs, held over the segment) differ from the last step's
+    (:func:`antiswing.hoist_loop.tension_now`): a slack rope there ends the run at that
+    instant, before a step is integrated on it (its row is the last).  The ideal and the
+    digital loop do both checks alike, so a digital loop with every effect neutral ends a
+    slack run where the ideal loop does.
     """
     x = s0[0]
     xd = s0[1]
@@ -598,13 +601,14 @@ def run_crane(p, ph, hc, hp, cp, z, s0, T, substeps, n_periods, stop, max_swing,
             if ph is not None:
                 if locked:
                     fl_app = brake_force_c(x, xd, th, thd, l, f_app, c)
-                elif rng is not None:
-                    fl_app = drive_step(fl_drive, u_l, dt, dgh)
-                else:  # the ideal hoist drive: the command within the force limit
-                    fl_app = hoist_force_applied(u_l, ph)
+                else:
+                    if rng is not None:
+                        fl_app = drive_step(fl_drive, u_l, dt, dgh)
+                    else:  # the ideal hoist drive: the command within the force limit
+                        fl_app = hoist_force_applied(u_l, ph)
                     if not have_grad or f_app != f_prev or fl_app != fl_prev:
-                        # new inputs change the tension at once: check it before
-                        # integrating
+                        # new inputs (both drives hold theirs over the segment) change the
+                        # tension at once: check it before integrating
                         slack = not tension_now(have_grad, resp, f_prev, fl_prev, x, xd,
                                                 th, thd, l, ld, f_app, fl_app, c) > 0.0
                         if gp is not None:

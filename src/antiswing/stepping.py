@@ -37,6 +37,7 @@ from .controllers.base import LawModule
 from .errors import InputError, short_repr
 from .loop import (
     EW_K,
+    EW_LM,
     EW_PHASE,
     EW_REASON,
     EW_ROWS,
@@ -146,9 +147,18 @@ class Crane:
                              "sampled mode (the loop's sampling instants are the steps)")
         self.scenario = sc
         self._seed = _check_seed(seed, "Crane")
-        self._setup(packed_external(sc.plant, sc.friction, sc.rail, sc.initial, sc.simulation,
-                                    sc.disturbance, sc.drive, sc.sensors, sc.timing,
-                                    sc.packed_guard()), record)
+        if sc.has_hoist:
+            # the hoisting crane: the packing of a Python controller's hoisting run (the
+            # same loop, run_crane, in its external mode; the hoist follows its own loop)
+            from .controllers import PDController
+            from .hoist_run import pack_hoist_sample
+
+            hk = pack_hoist_sample(sc, PDController(), external=True)
+            self._setup(hk.pr, record, hk)
+        else:
+            self._setup(packed_external(sc.plant, sc.friction, sc.rail, sc.initial,
+                                        sc.simulation, sc.disturbance, sc.drive, sc.sensors,
+                                        sc.timing, sc.packed_guard()), record)
 
     @classmethod
     def from_packed(cls, pr, record: bool = False) -> Crane:
@@ -160,17 +170,25 @@ class Crane:
         self._setup(pr, record)
         return self
 
-    def _setup(self, pr, record: bool) -> None:
+    def _setup(self, pr, record: bool, hoist=None) -> None:
+        from .digital import N_DIGITAL_CHANNELS
+        from .hoist_loop import N_HOIST_DIGITAL
+
         self.record = bool(record)
         self._packed = pr
-        self._run = ExternalLaw.loops().run_sampled
-        self._ew = np.zeros(external_work_size(pr.T, pr.dg))
+        self._hoist = hoist  # the packed hoisting run (HoistPacked), or None: fixed rope
+        loops = ExternalLaw.loops()
+        self._run = loops.run_sampled if hoist is None else loops.run_crane
+        self._ew = np.zeros(external_work_size(pr.T, pr.dg,
+                                               None if hoist is None else hoist.dgh))
         self._acc = np.zeros(N_METRICS)
         rows = pr.n_periods + 1 if self.record else 1
         self._t_out = np.zeros(rows)
         self._s_out = np.zeros((rows, 4))
         self._f_out = np.zeros(rows)
-        self._dig_out = np.zeros((rows, 6))
+        self._h_out = np.zeros((rows, 4))
+        self._dig_out = np.zeros((rows, N_DIGITAL_CHANNELS if hoist is None
+                                  else N_HOIST_DIGITAL))
         self._rng = pr.rng.copy()
         self._z = np.zeros(1)
         self._cp = np.zeros(1)
@@ -219,16 +237,27 @@ class Crane:
     # -- running ----------------------------------------------------------------------------
     def _bind(self) -> None:
         pr = self._packed
+        hk = self._hoist
         # the loop's arguments, built once per run: a step only rewrites cp[0] in place
-        self._args = (pr.p, self._cp, self._z, pr.s0, pr.T, pr.substeps, pr.n_periods,
-                      pr.stop, pr.max_swing, pr.kick_period, pr.kick_rate, pr.dg, self._rng,
-                      pr.gp, self.record, self._t_out, self._s_out, self._f_out, None,
-                      self._dig_out, self._acc, self._ew)
+        if hk is None:
+            self._args = (pr.p, self._cp, self._z, pr.s0, pr.T, pr.substeps, pr.n_periods,
+                          pr.stop, pr.max_swing, pr.kick_period, pr.kick_rate, pr.dg,
+                          self._rng, pr.gp, self.record, self._t_out, self._s_out,
+                          self._f_out, None, self._dig_out, self._acc, self._ew)
+            self._i_periods = 6
+        else:
+            self._args = (pr.p, hk.ph, hk.hc, hk.hp, self._cp, self._z, hk.s0, pr.T,
+                          hk.substeps, pr.n_periods, pr.stop, pr.max_swing, pr.kick_period,
+                          pr.kick_rate, pr.dg, hk.dgh, self._rng, hk.gp, self.record,
+                          self._t_out, self._s_out, self._f_out, self._h_out, None,
+                          self._dig_out, self._acc, -1, self._ew)
+            self._i_periods = 9
 
     def _call(self, n_periods: int | None = None) -> None:
         args = self._args
         if n_periods is not None:
-            args = args[:6] + (n_periods,) + args[7:]
+            i = self._i_periods
+            args = args[:i] + (n_periods,) + args[i + 1:]
         self._result = self._run(*args)
 
     def reset(self, seed: int | None = None) -> np.ndarray:
@@ -314,6 +343,31 @@ class Crane:
         return self._ew[i:i + 4].copy()
 
     @property
+    def hoisting(self) -> bool:
+        """Whether this is the hoisting crane (``[hoist] present = true``): the rope moves
+        under its own position loop (or the operator's stick, or an open-loop hoist
+        force) while you command the trolley."""
+        return self._hoist is not None
+
+    @property
+    def rope_length(self) -> float:
+        """[m]: the rope length the controller knows at the current instant: on the
+        hoisting crane the hoist encoder's reading l_m (its noise and counts; the reading
+        a law with ``set_rope_length`` gets), on the fixed rope the plant's rope."""
+        if self._hoist is None:
+            return float(self._packed.p[P_l])
+        return float(self._ew[EW_LM])
+
+    @property
+    def true_rope(self) -> np.ndarray:
+        """The true (l [m], ldot [m/s]) at the current instant (once done: at the end of
+        the run); on the fixed rope (l, 0)."""
+        i = EW_X + 4
+        if self._hoist is None:
+            return np.array([float(self._packed.p[P_l]), 0.0])
+        return self._ew[i:i + 2].copy()
+
+    @property
     def status(self) -> str:
         """``ok`` or ``diverged`` (the run stopped)."""
         return STATUS_NAMES[int(self._ew[EW_STATUS])]
@@ -355,11 +409,23 @@ class Crane:
     def trajectory(self) -> dict:
         """The rows recorded so far (``record=True``): ``time`` [s], ``state`` (true),
         ``force`` [N] applied, ``command`` [N] given, ``measured`` (what the sensors gave),
-        ``guarded_command`` [N]."""
+        ``guarded_command`` [N]; on the hoisting crane also the hoist channels
+        (:data:`antiswing.hoist_loop.HOIST_CHANNELS`: ``rope_length`` [m], ``rope_rate``
+        [m/s], ``hoist_force`` [N], ``rope_tension`` [N]) and ``rope_length_measured`` [m],
+        ``hoist_command`` [N], as ``simulate`` records them."""
         if not self.record:
             raise InputError("Crane.trajectory: build the crane with record=True")
         n = int(self._ew[EW_ROWS])
-        return {"time": self._t_out[:n].copy(), "state": self._s_out[:n].copy(),
-                "force": self._f_out[:n].copy(), "command": self._dig_out[:n, 0].copy(),
-                "measured": self._dig_out[:n, 1:5].copy(),
-                "guarded_command": self._dig_out[:n, 5].copy()}
+        out = {"time": self._t_out[:n].copy(), "state": self._s_out[:n].copy(),
+               "force": self._f_out[:n].copy(), "command": self._dig_out[:n, 0].copy(),
+               "measured": self._dig_out[:n, 1:5].copy(),
+               "guarded_command": self._dig_out[:n, 5].copy()}
+        if self._hoist is not None:
+            from .digital import N_DIGITAL_CHANNELS
+            from .hoist_loop import HOIST_CHANNELS, HOIST_DIGITAL_CHANNELS
+
+            for i, name in enumerate(HOIST_CHANNELS):
+                out[name] = self._h_out[:n, i].copy()
+            for i, name in enumerate(HOIST_DIGITAL_CHANNELS):
+                out[name] = self._dig_out[:n, N_DIGITAL_CHANNELS + i].copy()
+        return out
