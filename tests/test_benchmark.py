@@ -253,3 +253,24 @@ def test_the_cached_plan_is_the_fresh_solve():
                               start=-0.3)
     np.testing.assert_array_equal(fresh.time, a.plan.time)
     np.testing.assert_array_equal(fresh.state, a.plan.state)
+
+
+def test_leaderboard_on_the_hoisting_crane_varies_the_rope_travel(tmp_path):
+    """The leaderboard of transport-lower: its design varies hoist.target_length over the
+    hoist's range less 5 cm (stated in summary.json and leaderboard.md; plant.rope_length
+    is l(0) there and may not differ from hoist.initial_length), the N samples have N
+    distinct targets, and sample i has the same target, payload and seed in every cell."""
+    out = tmp_path / "lb"
+    res = run_benchmark("transport-lower", out, n=N, n_slow=N_SLOW, levels="ideal",
+                        safety="none,guard", controllers="pd", reference="pd/none",
+                        seed=3, t_final=8.0,
+                        progress=False, timing=False)
+    assert res["vary"] == ["plant.payload_mass=0.5:3", "hoist.target_length=0.35:1.15"]
+    assert "hoist.target_length=0.35:1.15" in (out / "leaderboard.md").read_text()
+    table = pd.read_parquet(out / "results.parquet")
+    keys = ["plant.payload_mass", "hoist.target_length", "seed"]
+    ref = table[table["cell"] == "pd/none"].set_index("sample")[keys]
+    assert ref["hoist.target_length"].between(0.35, 1.15).all()
+    assert ref["hoist.target_length"].nunique() == N
+    for _cell, rows in table.groupby("cell"):
+        pd.testing.assert_frame_equal(rows.set_index("sample")[keys], ref, check_exact=True)

@@ -393,3 +393,35 @@ def test_payload_settling_uses_the_moving_rope():
                                                           <= np.radians(0.5))
     last_out = np.flatnonzero(~inside)[-1]
     assert tp == pytest.approx(r.time[last_out + 1], abs=1e-12)
+
+
+def test_two_values_of_the_initial_rope_are_refused():
+    """plant.rope_length and hoist.initial_length are both l(0) on the hoisting crane: a
+    scenario (or an override, a campaign's --vary) that gives them different values is
+    refused in one line naming both (it used to run at hoist.initial_length, ignoring
+    the other silently); equal values, or plant.rope_length alone, run."""
+    with pytest.raises(InputError) as exc:
+        load_scenario("transport-lower", {"plant.rope_length": 1.0})
+    assert str(exc.value) == (
+        "plant.rope_length = 1 and hoist.initial_length = 0.4 differ: on the hoisting crane "
+        "both are the rope at t = 0; set them equal (or give only plant.rope_length)")
+    ok = load_scenario("transport-lower", {"plant.rope_length": 0.6,
+                                           "hoist.initial_length": 0.6})
+    assert ok.hoist.lengths(ok.plant.rope_length) == (0.6, 0.9)
+    alone = load_scenario("exp1", {"hoist.present": True, "plant.rope_length": 0.7})
+    assert alone.hoist.lengths(alone.plant.rope_length) == (0.7, 0.7)
+
+
+def test_the_paired_box_on_the_hoisting_crane_varies_the_rope_travel():
+    """Studies and the leaderboard vary payload and rope length; on the hoisting crane the
+    rope's varied length is where the hoist takes it (hoist.target_length, over the
+    hoist's range less 5 cm at each end), since plant.rope_length is l(0) there."""
+    from antiswing.campaign import PAIRED_BOX, paired_box
+
+    assert paired_box(load_scenario("exp1")) == PAIRED_BOX
+    assert paired_box(load_scenario("transport-lower")) == (
+        "plant.payload_mass=0.5:3", "hoist.target_length=0.35:1.15")
+    narrow = load_scenario("transport-lower", {"hoist.min_length": 0.35,
+                                               "hoist.max_length": 0.42,
+                                               "hoist.target_length": 0.4})
+    assert paired_box(narrow)[1] == "hoist.target_length=0.35:0.42"

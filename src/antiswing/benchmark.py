@@ -53,8 +53,6 @@ import numpy as np
 from .errors import InputError, short_repr
 from .io import atomic_write_bytes, atomic_write_text
 
-#: The varied box of every cell (the paired design of study.py).
-VARY = ("plant.payload_mass=0.5:3", "plant.rope_length=0.4:1.5")
 SAFETY = ("none", "guard", "cbf")
 DEFAULT_CONTROLLERS = ("adaptive", "active", "smc", "pd", "shaper", "mpc", "nmpc",
                        "planner")
@@ -154,9 +152,11 @@ def plan(scenario: str, n: int, n_slow: int, levels, safety, controllers, seed: 
          t_final, overrides) -> dict:
     """Validate every campaign of the benchmark: ``{(level, safety, tier): CampaignSpec}``
     (tier ``fast``/``slow``), every sample of each built once."""
-    from .campaign import build_spec, make_design, validate_samples
+    from .campaign import build_spec, make_design, paired_box, validate_samples
     from .guard import guard_overrides
+    from .scenario import load_scenario
 
+    vary = paired_box(load_scenario(scenario, overrides))
     specs = {}
     fast = [c for c in controllers if _is_fast(c)]
     slow = [c for c in controllers if not _is_fast(c)]
@@ -173,7 +173,7 @@ def plan(scenario: str, n: int, n_slow: int, levels, safety, controllers, seed: 
                 if not names:
                     continue
                 spec = build_spec(scenario, n=n if tier == "fast" else n_slow,
-                                  controllers=names, vary=VARY, sampler="sobol", seed=seed,
+                                  controllers=names, vary=vary, sampler="sobol", seed=seed,
                                   overrides=over, t_final=t_final)
                 validate_samples(spec, make_design(spec))
                 specs[level, layer, tier] = spec
@@ -260,7 +260,7 @@ def _benchmark_into(out: Path, base, specs, levels, safety, labels, n, n_slow, s
                     t_final, reference, progress, timing) -> dict:
     import pandas as pd
 
-    from .campaign import run_campaign
+    from .campaign import paired_box, run_campaign
     from .guard import guard_info
 
     t0 = time.perf_counter()
@@ -282,7 +282,7 @@ def _benchmark_into(out: Path, base, specs, levels, safety, labels, n, n_slow, s
     table = pd.concat(frames, ignore_index=True)
     wall = time.perf_counter() - t0
     summary = {"scenario": base.name, "seed": seed, "n": n, "n_slow": n_slow,
-               "t_final": t_final or base.simulation.t_final, "vary": list(VARY),
+               "t_final": t_final or base.simulation.t_final, "vary": list(paired_box(base)),
                "sampler": "sobol", "reference": reference,
                "controllers": labels, "safety": list(safety),
                "ranking": RANKING_RULE, "levels": {}, "wall_s": wall,
@@ -636,7 +636,7 @@ def _interventions(c: dict) -> str:
 def leaderboard_markdown(summary: dict) -> str:
     """``leaderboard.md``: the setting, the ranking rule, one table per level."""
     lines = [f"# Leaderboard: `{summary['scenario']}`", "",
-             f"Paired design: payload mass and rope length over {', '.join(VARY)} by a "
+             f"Paired design: payload mass and rope length over {', '.join(summary['vary'])} by a "
              f"scrambled Sobol design, seed {summary['seed']}; sample i is the same plant "
              "and noise seed in every cell. Fast cells (compiled laws) run "
              f"{summary['n']} samples, slow cells (Python controllers: the baselines, "

@@ -286,6 +286,28 @@ def default_controllers(scenario, overrides=None) -> str:
     return "operator" if kind == "operator" else PAPER_CONTROLLERS
 
 
+#: The paired design's box of the studies and the leaderboard: payload mass and rope length.
+PAIRED_BOX = ("plant.payload_mass=0.5:3", "plant.rope_length=0.4:1.5")
+#: On the hoisting crane the rope at t = 0 is ``hoist.initial_length``; the box varies where
+#: the hoist takes the rope, ``hoist.target_length``, over the hoist's range less this
+#: margin [m] at each end (the position loop's overshoot stays inside it).
+HOIST_BOX_MARGIN = 0.05
+
+
+def paired_box(base) -> tuple[str, ...]:
+    """The varied box of a study or leaderboard on the scenario ``base``: :data:`PAIRED_BOX`
+    on the fixed rope; on the hoisting crane the payload mass and ``hoist.target_length``
+    over ``[min_length + margin, max_length - margin]`` (so the rope is lowered or lifted
+    by a sample's amount during the move; ``plant.rope_length`` is not l(0) there)."""
+    if not base.has_hoist:
+        return PAIRED_BOX
+    h = base.hoist
+    lo, hi = h.min_length + HOIST_BOX_MARGIN, h.max_length - HOIST_BOX_MARGIN
+    if not lo < hi:  # a hoist range narrower than the margins: the whole range
+        lo, hi = h.min_length, h.max_length
+    return (PAIRED_BOX[0], f"hoist.target_length={lo:g}:{hi:g}")
+
+
 def build_spec(scenario, n: int, controllers=None, vary=(),
                sampler: str = "lhs", seed: int | None = None, overrides=None,
                t_final: float | None = None, mode: str | None = None) -> CampaignSpec:

@@ -88,6 +88,12 @@ def check_hoist_scenario(scn) -> None:
         raise ValueError(f"hoist.initial_length (default plant.rope_length) = {l0:g}: must "
                          f"be within [hoist.min_length, hoist.max_length] = "
                          f"[{hoist.min_length:g}, {hoist.max_length:g}]")
+    if hoist.initial_length is not None and scn.plant.rope_length != hoist.initial_length:
+        # two values of l(0): running either would silently ignore the other
+        raise ValueError(f"plant.rope_length = {scn.plant.rope_length:g} and "
+                         f"hoist.initial_length = {hoist.initial_length:g} differ: on the "
+                         "hoisting crane both are the rope at t = 0; set them equal (or give "
+                         "only plant.rope_length)")
 
 
 def hoist_stiffest_rate(p, ph, position_gain: float, velocity_gain: float) -> float:

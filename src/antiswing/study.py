@@ -32,7 +32,6 @@ from .errors import InputError
 from .io import atomic_write_text
 
 CONTROLLERS = ("adaptive", "active", "smc")
-VARY = ("plant.payload_mass=0.5:3", "plant.rope_length=0.4:1.5")
 
 #: factor -> (label, unit, [(level label, numeric value or None, overrides), ...])
 FACTORS = {
@@ -229,7 +228,7 @@ def run_study(scenario: str, out, n: int = 200, seed: int = 0, t_final: float | 
     written; the study is written into a temporary folder beside ``out`` and moved into
     place when it is complete (:mod:`antiswing.outdir`).
     """
-    from .campaign import build_spec, make_design, validate_samples
+    from .campaign import build_spec, make_design, paired_box, validate_samples
     from .guard import guard_info, guard_overrides
     from .outdir import StagedDir, check_target
     from .scenario import load_scenario
@@ -253,10 +252,10 @@ def run_study(scenario: str, out, n: int = 200, seed: int = 0, t_final: float | 
     for factor in factors:
         for lev_label, _value, over in FACTORS[factor][2]:
             level_over = {**base_over, **over}
-            arms = [build_spec(scenario, n=n, controllers=controllers, vary=VARY, seed=seed,
+            arms = [build_spec(scenario, n=n, controllers=controllers, vary=paired_box(base), seed=seed,
                                overrides=level_over, t_final=t_final)]
             if guard:
-                arms.append(build_spec(scenario, n=n, controllers=controllers, vary=VARY,
+                arms.append(build_spec(scenario, n=n, controllers=controllers, vary=paired_box(base),
                                        seed=seed,
                                        # the level's own drive limit stays (in level_over)
                                        overrides={**level_over, "guard.enabled": True},
@@ -274,13 +273,13 @@ def run_study(scenario: str, out, n: int = 200, seed: int = 0, t_final: float | 
 def _study_into(out: Path, base, base_over, plans, factors, n, seed, t_final, guard,
                 progress, guarded_base=None) -> dict:
     """The body of :func:`run_study`: run the planned campaigns and write into ``out``."""
-    from .campaign import run_campaign
+    from .campaign import paired_box, run_campaign
     from .guard import guard_info
 
     results: dict = {"scenario": base.name, "samples_per_level": n, "seed": seed,
                      "baseline": base_over, "guard": guard,
                      # the guard's bound where a level sets no force limit (None: no guard)
-                     "guard_base": guarded_base, "vary": list(VARY),
+                     "guard_base": guarded_base, "vary": list(paired_box(base)),
                      "t_final": t_final or base.simulation.t_final,
                      "mechanisms": mechanism_numbers(base), "factors": {},
                      "controllers": list(next(iter(plans.values()))[0].controllers)}
