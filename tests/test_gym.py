@@ -249,8 +249,46 @@ def test_hoisting_crane_env_observes_the_encoders_rope_and_replays_a_run():
     assert truncated and k == res.time.size - 1
 
 
-def test_vector_env_refuses_the_hoisting_crane_in_one_line():
-    with pytest.raises(asw.InputError, match=r"^VectorCraneEnv: scenario 'transport-lower' "
-                       r"has a hoist \(\[hoist\] present = true\): the vector environment "
-                       r"steps the fixed rope only; use CraneEnv"):
-        ag.VectorCraneEnv(2, "transport-lower")
+def test_vector_env_on_the_hoisting_crane_equals_scalar_envs_bit_for_bit():
+    """VectorCraneEnv on transport-lower (run_crane_steps: the one loop with the hoist, in
+    parallel over cranes): with noise, jitter, a hoist encoder and drive lag, the hoist's
+    speed varied per episode and two autoresets per crane, its observations (5 values:
+    the encoder's rope last), rewards, terminations and truncations equal n scalar
+    CraneEnvs seeded seed + i, bit for bit; the hoist drive's delay cannot be varied
+    across the cranes of one call."""
+    kw = {"scenario": "transport-lower",
+          "overrides": {"simulation.t_final": 0.05, "sensors.angle_noise_deg": 0.1,
+                        "timing.jitter": 2e-4, "hoist.encoder_resolution": 1e-4,
+                        "hoist.drive_lag": 0.004},
+          "vary": ("hoist.speed=0.1:0.6", "plant.payload_mass=0.5:2"), "action_repeat": 2}
+    n = 3
+    vec = ag.VectorCraneEnv(n, **kw)
+    scalars = [ag.CraneEnv(**kw) for _ in range(n)]
+    obs_v, _ = vec.reset(seed=4)
+    assert obs_v.shape == (n, 5)
+    obs_s = [env.reset(seed=4 + i)[0] for i, env in enumerate(scalars)]
+    np.testing.assert_array_equal(obs_v, np.array(obs_s))
+    rng = np.random.default_rng(1)
+    ended = [False] * n
+    n_ended = 0
+    ropes = []
+    for _ in range(60):
+        actions = rng.uniform(-30.0, 30.0, size=(n, 1))
+        obs_v, rew_v, term_v, trunc_v, _ = vec.step(actions)
+        ropes.append(obs_v[:, 4])
+        for i, env in enumerate(scalars):
+            if ended[i]:
+                o, r, te, tr = env.reset()[0], 0.0, False, False
+            else:
+                o, r, te, tr, _ = env.step(actions[i])
+            ended[i] = te or tr
+            n_ended += ended[i]
+            np.testing.assert_array_equal(obs_v[i], o)
+            assert rew_v[i] == r and term_v[i] == te and trunc_v[i] == tr
+    assert n_ended == 2 * n
+    # the rope moved: the reference's 1 m/s^2 start lowers it ~1.2 mm in 50 ms, a dozen of
+    # the encoder's 0.1 mm counts
+    ropes = np.array(ropes)
+    assert np.all(ropes.max(axis=0) - ropes.min(axis=0) > 5e-4)
+    with pytest.raises(asw.InputError, match=r"hoist.drive_delay: cannot be varied"):
+        ag.VectorCraneEnv(2, "transport-lower", vary=("hoist.drive_delay=0:0.01",))

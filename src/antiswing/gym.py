@@ -56,7 +56,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from .errors import InputError, short_repr
-from .loop import EW_K, EW_PHASE, EW_S_K, EW_STATUS, EW_X, EW_XM
+from .loop import EW_K, EW_LM, EW_PHASE, EW_S_K, EW_STATUS, EW_X, EW_XM
 from .metrics import M_G_INTERVENTIONS, M_VIOLATED, N_METRICS
 from .stepping import Crane
 
@@ -316,6 +316,8 @@ class GuardWrapper(gymnasium.Wrapper):
 
 #: Keys a vectorised environment cannot vary: its cranes share one clock and layout.
 _VECTOR_FIXED = ("simulation.", "drive.delay", "sensors.delay", "disturbance")
+#: and on the hoisting crane (the hoist drive's queue is in the work array)
+_VECTOR_FIXED_HOIST = ("hoist.drive_delay",)
 
 
 class VectorCraneEnv(VectorEnv):
@@ -329,7 +331,10 @@ class VectorCraneEnv(VectorEnv):
     after a crane's episode ended resets it (its action is ignored, reward 0).
 
     ``vary`` may not touch ``simulation.*``, ``drive.delay``, ``sensors.delay`` or the
-    disturbances (the cranes share the clock and the work-array layout).
+    disturbances (the cranes share the clock and the work-array layout), nor on the
+    hoisting crane ``hoist.drive_delay``.  On a hoisting scenario the compiled call is
+    ``run_crane_steps`` (the same loop with the hoist) and each observation has the
+    encoder's rope length as its fifth value, as :class:`CraneEnv`'s.
 
     ``num_threads``: threads of the compiled call (default: one per 1024 cranes, at most
     numba's thread count).  A call takes ~2 us per crane, so a thread only pays with
@@ -350,15 +355,11 @@ class VectorCraneEnv(VectorEnv):
                              "integer in [1, 100000]")
         proto = CraneEnv(scenario, overrides, vary, reward_weights, None, force_limit,
                          action_repeat, guard, normalize_action)
-        if proto.hoisting:
-            raise InputError(f"VectorCraneEnv: scenario '{proto.base_scenario.name}' has a "
-                             "hoist ([hoist] present = true): the vector environment steps "
-                             "the fixed rope only; use CraneEnv (one hoisting crane), or "
-                             "gymnasium.vector.SyncVectorEnv over it")
+        fixed = _VECTOR_FIXED + (_VECTOR_FIXED_HOIST if proto.hoisting else ())
         for v in proto.vary:
-            if v.key.startswith(_VECTOR_FIXED):
+            if v.key.startswith(fixed):
                 raise InputError(f"VectorCraneEnv: vary {v.key}: cannot be varied across "
-                                 f"the cranes of one call ({', '.join(_VECTOR_FIXED)})")
+                                 f"the cranes of one call ({', '.join(fixed)})")
         self._proto = proto
         self.num_envs = num_envs
         self.single_observation_space = proto.observation_space
@@ -382,7 +383,22 @@ class VectorCraneEnv(VectorEnv):
         self._RNG = np.zeros((n, 4), dtype=np.uint64)
         self._GP = np.zeros((n, pr.gp.shape[0]))
         self._ACC = np.zeros((n, N_METRICS))
-        self._EW = np.zeros((n, external_work_size(pr.T, pr.dg)))
+        self._hoisting = proto.hoisting
+        hk = proto.crane._hoist
+        self._hk0 = hk
+        if hk is None:
+            self._EW = np.zeros((n, external_work_size(pr.T, pr.dg)))
+        else:  # the hoist's arrays, row i crane i's (the loop's arguments of run_crane)
+            from .guard import N_GUARD
+
+            self._PH = np.zeros((n, hk.ph.shape[0]))
+            self._HC = np.zeros((n, hk.hc.shape[0]))
+            self._HP = np.zeros((n, hk.hp.shape[0]))
+            self._S0 = np.zeros((n, 6))
+            self._SUB = np.zeros(n, dtype=np.int64)
+            self._DGH = np.zeros((n, hk.dgh.shape[0]))
+            self._GP = np.zeros((n, N_GUARD))  # (a guard that is off: zeros, flag 0)
+            self._EW = np.zeros((n, external_work_size(pr.T, pr.dg, hk.dgh)))
         self._ACTIVE = np.zeros(n, dtype=np.bool_)
         self._STATUS = np.zeros((n, 3), dtype=np.int64)
         self._chi = np.zeros(n)
@@ -392,7 +408,8 @@ class VectorCraneEnv(VectorEnv):
         self._needs_reset = np.ones(n, dtype=np.bool_)
         from .stepping import ExternalLaw
 
-        self._kernel = ExternalLaw.loops().run_sampled_steps
+        loops = ExternalLaw.loops()
+        self._kernel = loops.run_sampled_steps if hk is None else loops.run_crane_steps
         import numba
 
         most = numba.get_num_threads()
@@ -414,22 +431,39 @@ class VectorCraneEnv(VectorEnv):
 
         rng = self._rngs[i]
         proto = self._proto
+        hk = self._hk0
         if proto.vary:
             sc = proto._draw_scenario(rng)
-            pr = packed_external(sc.plant, sc.friction, sc.rail, sc.initial, sc.simulation,
-                                 sc.disturbance, sc.drive, sc.sensors, sc.timing,
-                                 sc.packed_guard())
+            if self._hoisting:
+                from .controllers import PDController
+                from .hoist_run import pack_hoist_sample
+
+                hk = pack_hoist_sample(sc, PDController(), external=True)
+                pr = hk.pr
+            else:
+                pr = packed_external(sc.plant, sc.friction, sc.rail, sc.initial,
+                                     sc.simulation, sc.disturbance, sc.drive, sc.sensors,
+                                     sc.timing, sc.packed_guard())
         else:
             pr = self._pr0
         run_seed = int(rng.integers(0, 2**63 - 1))
         self._P[i] = pr.p
-        self._S0[i] = pr.s0
+        if hk is None:
+            self._S0[i] = pr.s0
+            self._GP[i] = pr.gp
+        else:
+            self._S0[i] = hk.s0
+            self._PH[i] = hk.ph
+            self._HC[i] = hk.hc
+            self._HP[i] = hk.hp
+            self._SUB[i] = hk.substeps
+            self._DGH[i] = hk.dgh
+            self._GP[i] = 0.0 if hk.gp is None else hk.gp
         self._STOP[i] = pr.stop
         nk = pr.kick_period.shape[0]
         self._KP[i, :nk] = pr.kick_period
         self._KR[i, :nk] = pr.kick_rate
         self._DG[i] = pr.dg
-        self._GP[i] = pr.gp
         self._RNG[i] = rng_state(run_seed)
         self._chi[i] = pr.chi
         self._xf[i] = pr.x_f
@@ -447,9 +481,17 @@ class VectorCraneEnv(VectorEnv):
         threads = numba.get_num_threads()
         numba.set_num_threads(self.num_threads)
         try:
-            self._kernel(self._P, self._CP, self._Z, self._S0, pr.T, pr.substeps,
-                         pr.n_periods, self._STOP, pr.max_swing, self._KP, self._KR, self._DG,
-                         self._RNG, self._GP, self._ACC, self._EW, self._ACTIVE, self._STATUS)
+            if self._hoisting:
+                self._kernel(self._P, self._PH, self._HC, self._HP, self._CP, self._Z,
+                             self._S0, pr.T, self._SUB, pr.n_periods, self._STOP,
+                             pr.max_swing, self._KP, self._KR, self._DG, self._DGH,
+                             self._RNG, self._GP, self._ACC, self._EW, self._ACTIVE,
+                             self._STATUS)
+            else:
+                self._kernel(self._P, self._CP, self._Z, self._S0, pr.T, pr.substeps,
+                             pr.n_periods, self._STOP, pr.max_swing, self._KP, self._KR,
+                             self._DG, self._RNG, self._GP, self._ACC, self._EW,
+                             self._ACTIVE, self._STATUS)
         finally:
             numba.set_num_threads(threads)
 
@@ -473,7 +515,15 @@ class VectorCraneEnv(VectorEnv):
         self._ACTIVE[:] = True
         self._run()
         self._needs_reset[:] = False
-        return self._EW[:, EW_XM:EW_XM + 4].copy(), self._infos()
+        return self._observations(), self._infos()
+
+    def _observations(self) -> np.ndarray:
+        """Each crane's observation (as :class:`CraneEnv`'s: on the hoisting crane with
+        the encoder's rope length)."""
+        if self._hoisting:
+            return np.concatenate([self._EW[:, EW_XM:EW_XM + 4], self._EW[:, EW_LM:EW_LM + 1]],
+                                  axis=1)
+        return self._EW[:, EW_XM:EW_XM + 4].copy()
 
     def _infos(self) -> dict:
         g = self._ACC[:, M_G_INTERVENTIONS]
@@ -526,7 +576,7 @@ class VectorCraneEnv(VectorEnv):
         left = np.maximum(n_periods - EW[:, EW_K], 0.0)
         reward[term] -= self._cmax[term] * left[term]
         self._needs_reset = term | trunc
-        return (EW[:, EW_XM:EW_XM + 4].copy(), reward, term, trunc, self._infos())
+        return (self._observations(), reward, term, trunc, self._infos())
 
 
 def make_env(**kwargs) -> CraneEnv:

@@ -777,6 +777,31 @@ def run_sampled_steps(P, CP, Z, S0, T, substeps, n_periods, stop, max_swing, KIC
             STATUS[i, 2] = rows
 
 
+@parallel_kernel
+def run_crane_steps(P, PH, HC, HP, CP, Z, S0, T, SUBSTEPS, n_periods, stop, max_swing,
+                    KICK_PERIOD, KICK_RATE, DG, DGH, RNG, GP, ACC, EW, ACTIVE, STATUS):
+    """:func:`run_sampled_steps` on the hoisting crane: one external-mode call of
+    :func:`run_crane` for each crane i with ``ACTIVE[i]``, in parallel (the vectorised
+    environment on a hoisting scenario).  Row i of every array is crane i's arguments
+    (``SUBSTEPS[i]`` its RK4 steps per period, ``GP[i]`` its packed guard, off by its
+    flag); each crane runs exactly the single-run kernel."""
+    n = P.shape[0]
+    dummy_t = np.zeros(1)
+    dummy_s = np.zeros((1, 4))
+    dummy_h = np.zeros((1, 4))
+    dummy_d = np.zeros((1, N_HOIST_DIGITAL))
+    for i in prange(n):
+        if ACTIVE[i]:
+            st, rs, rows = run_crane(
+                P[i], PH[i], HC[i], HP[i], CP[i], Z[i], S0[i], T, SUBSTEPS[i], n_periods,
+                stop[i], max_swing, KICK_PERIOD[i], KICK_RATE[i], DG[i], DGH[i], RNG[i],
+                GP[i], False, dummy_t, dummy_s, dummy_t, dummy_h, None, dummy_d, ACC[i], -1,
+                EW[i])
+            STATUS[i, 0] = st
+            STATUS[i, 1] = rs
+            STATUS[i, 2] = rows
+
+
 @kernel
 def closed_loop_rhs(t, y, p, cp, nz, out):
     """Right side of the continuous closed loop, ``y = [state(4), z(nz), q]``.
