@@ -700,8 +700,9 @@ def census(lat: dict, t_final: float | None = None) -> dict:
     direct_kernel_call(pr, False, acc_c)()
     # the replay
     _T = _Trace(lat)
-    run_sampled = pr.law.loops().run_sampled
-    names = list(inspect.signature(run_sampled.py_func).parameters)
+    # the one loop's Python twin, with the fixed rope's Nones (as loop.run_sampled passes)
+    run_crane = pr.law.loops().run_crane
+    names = list(inspect.signature(run_crane.py_func).parameters)
     acc0 = np.zeros(N_METRICS)
     metrics_init(acc0, pr.chi, pr.x_f, pr.p[P_l], pr.release, pr.quiet,
                      pr.sway_band)
@@ -723,15 +724,19 @@ def census(lat: dict, t_final: float | None = None) -> dict:
             args.append(pr.rng.copy())
         elif n == "record":
             args.append(False)
+        elif n in ("ph", "hc", "hp", "dgh", "h_out", "ew"):
+            args.append(None)  # no hoist, not the external mode
+        elif n == "rope_slot":
+            args.append(-1)
         elif n.endswith("_out"):
             args.append(np.zeros((1, 16)) if n != "t_out" and n != "f_out" else np.zeros(1))
         elif hasattr(pr, n):
             args.append(getattr(pr, n))
         else:
-            raise LookupError(f"run_sampled has a parameter this bench cannot fill: {n}")
+            raise LookupError(f"run_crane has a parameter this bench cannot fill: {n}")
     t0 = time.perf_counter()
     with _PyTwins():
-        status = run_sampled.py_func(*args)
+        status = run_crane.py_func(*args)
     wall = time.perf_counter() - t0
     acc_r = np.array([float(v) for v in acc_t])
     identical = bool(np.array_equal(acc_r, acc_c, equal_nan=True))

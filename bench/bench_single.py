@@ -96,7 +96,7 @@ def direct_kernel_call(pr, record: bool, acc: np.ndarray):
     buffers = {k: np.zeros(rows if w is None else (rows, w)) for k, w in widths.items()}
     fields = set(pr.__dataclass_fields__)
     run_sampled = pr.law.loops().run_sampled
-    names = list(inspect.signature(run_sampled.py_func).parameters)
+    names = list(inspect.signature(run_sampled).parameters)  # (a plain function)
     unknown = [n for n in names if n not in fields | set(buffers) | {"z", "rng", "record", "acc"}]
     if unknown:
         raise LookupError(f"run_sampled has parameters this bench cannot fill: {unknown}")

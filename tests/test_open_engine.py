@@ -272,7 +272,7 @@ def test_an_edited_law_is_recompiled_never_a_stale_cached_loop(tmp_path):
             "c = s.make_controller('law.py:Gain')\n"
             "r = s.simulate(controller=c, record=False)\n"
             "print(repr(r.metrics['max_abs_force']), "
-            "sum(c.loops().run_sampled.stats.cache_hits.values()))\n")
+            "sum(c.loops().run_crane.stats.cache_hits.values()))\n")
     env = {"NUMBA_CACHE_DIR": str(cache)}
     law.write_text(LAW_V.format(expr="-gains[0] * (x - ctx[asw.CTX_TARGET])"))
     f1, hits1 = _python(code, env, tmp_path).split()

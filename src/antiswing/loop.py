@@ -164,7 +164,6 @@ LAW = LAW_TELEMETRY = LAW_CERTIFICATE = LAW_MONITOR = None
 # LAW-BINDING-END
 
 
-@kernel
 def run_sampled(p, cp, z, s0, T, substeps, n_periods, stop, max_swing,
                 kick_period, kick_rate, dg, rng, gp, record, t_out, s_out, f_out, tel_out,
                 dig_out, acc, ew=None):
@@ -175,7 +174,15 @@ def run_sampled(p, cp, z, s0, T, substeps, n_periods, stop, max_swing,
     plant of :mod:`antiswing.dynamics` alone.  Arguments as :func:`run_crane`'s;
     ``s0`` is ``(x, xdot, theta, thetadot)``, ``dig_out`` has
     :data:`antiswing.digital.N_DIGITAL_CHANNELS` columns.
+
+    A plain Python function (a compiled wrapper would be one more function to compile and
+    cache on a first run); compiled callers (the batches) call :func:`run_crane` with
+    the same Nones.
     """
+    if ew is None:  # (omitted, as the batches omit it: one compiled specialisation)
+        return run_crane(p, None, None, None, cp, z, s0, T, substeps, n_periods, stop,
+                         max_swing, kick_period, kick_rate, dg, None, rng, gp, record, t_out,
+                         s_out, f_out, None, tel_out, dig_out, acc, -1)
     return run_crane(p, None, None, None, cp, z, s0, T, substeps, n_periods, stop,
                      max_swing, kick_period, kick_rate, dg, None, rng, gp, record, t_out,
                      s_out, f_out, None, tel_out, dig_out, acc, -1, ew)
@@ -461,6 +468,7 @@ def run_crane(p, ph, hc, hp, cp, z, s0, T, substeps, n_periods, stop, max_swing,
             on_grid = True
         sampled = False
         row_pending = False
+        stop_row = False
         while True:
             if not sampled and s_k <= t:
                 if resume:
@@ -623,13 +631,7 @@ def run_crane(p, ph, hc, hp, cp, z, s0, T, substeps, n_periods, stop, max_swing,
                     h_out[k, 2] = fl_app
                     h_out[k, 3] = hoist_tension_c(x, xd, th, thd, l, ld, f_app, fl_app, c)
             elif slack and record and k + 1 <= n_periods:
-                # a slack rope between two samples: the instant where it failed is the
-                # last row
-                _stop_row(k + 1, t, x, xd, th, thd, f_app, cp, z, p, t_out, s_out, f_out,
-                          tel_out, dig_out)
-                if ph is not None:
-                    hoist_stop_row(k + 1, x, xd, th, thd, l, ld, f_app, fl_app, c, h_out)
-                rows = k + 2
+                stop_row = True  # a slack rope between two samples
             if slack:
                 status = STATUS_DIVERGED
                 reason = REASON_SLACK_ROPE
@@ -686,13 +688,25 @@ def run_crane(p, ph, hc, hp, cp, z, s0, T, substeps, n_periods, stop, max_swing,
                         acc[M_ROPE] = l
                     metrics_update(acc, t, x, xd, th, f_app)
                     if record and k + 1 <= n_periods:
-                        _stop_row(k + 1, t, x, xd, th, thd, f_app, cp, z, p, t_out, s_out,
-                                  f_out, tel_out, dig_out)
-                        if ph is not None:
-                            hoist_stop_row(k + 1, x, xd, th, thd, l, ld, f_app, fl_app, c,
-                                            h_out)
-                        rows = k + 2
+                        stop_row = True
                 break
+        if stop_row:
+            # the run stopped between two samples, at t: the state where it failed is the
+            # last row (the digital channels NaN: nothing was sampled there)
+            r = k + 1
+            t_out[r] = t
+            s_out[r, 0] = x
+            s_out[r, 1] = xd
+            s_out[r, 2] = th
+            s_out[r, 3] = thd
+            f_out[r] = f_app
+            if tel_out is not None:
+                LAW_TELEMETRY(t, x, xd, th, thd, cp, z, p, tel_out[r])
+            for i in range(dig_out.shape[1]):
+                dig_out[r, i] = np.nan
+            if ph is not None:
+                hoist_stop_row(r, x, xd, th, thd, l, ld, f_app, fl_app, c, h_out)
+            rows = k + 2
         if done or last:
             break
     if ew is not None:
@@ -710,22 +724,6 @@ def run_crane(p, ph, hc, hp, cp, z, s0, T, substeps, n_periods, stop, max_swing,
     return status, reason, rows
 
 
-@kernel
-def _stop_row(r, t, x, xd, th, thd, F, cp, z, p, t_out, s_out, f_out, tel_out, dig_out):
-    """Write the row ``r`` of a run that stopped at ``t`` between two samples (the digital
-    channels NaN: nothing was sampled there)."""
-    t_out[r] = t
-    s_out[r, 0] = x
-    s_out[r, 1] = xd
-    s_out[r, 2] = th
-    s_out[r, 3] = thd
-    f_out[r] = F
-    if tel_out is not None:
-        LAW_TELEMETRY(t, x, xd, th, thd, cp, z, p, tel_out[r])
-    for i in range(dig_out.shape[1]):
-        dig_out[r, i] = np.nan
-
-
 @parallel_kernel
 def run_sampled_batch(P, CP, Z, S0, T, substeps, n_periods, stop, max_swing,
                       KICK_PERIOD, KICK_RATE, DG, RNG, GP, ACC, STATUS):
@@ -741,11 +739,10 @@ def run_sampled_batch(P, CP, Z, S0, T, substeps, n_periods, stop, max_swing,
     dummy_s = np.zeros((1, 4))
     dummy_dig = np.zeros((1, N_DIGITAL_CHANNELS))
     for i in prange(n):
-        st, rs, rows = run_sampled(P[i], CP[i], Z[i], S0[i], T, substeps, n_periods,
-                                   stop[i], max_swing, KICK_PERIOD[i], KICK_RATE[i], DG[i],
-                                   RNG[i],
-                                   GP[i], False, dummy_t, dummy_s, dummy_t, None,
-                                   dummy_dig, ACC[i])
+        st, rs, rows = run_crane(P[i], None, None, None, CP[i], Z[i], S0[i], T, substeps,
+                                 n_periods, stop[i], max_swing, KICK_PERIOD[i],
+                                 KICK_RATE[i], DG[i], None, RNG[i], GP[i], False, dummy_t,
+                                 dummy_s, dummy_t, None, None, dummy_dig, ACC[i], -1)
         STATUS[i, 0] = st
         STATUS[i, 1] = rs
         STATUS[i, 2] = rows
@@ -768,10 +765,11 @@ def run_sampled_steps(P, CP, Z, S0, T, substeps, n_periods, stop, max_swing, KIC
     dummy_dig = np.zeros((1, N_DIGITAL_CHANNELS))
     for i in prange(n):
         if ACTIVE[i]:
-            st, rs, rows = run_sampled(P[i], CP[i], Z[i], S0[i], T, substeps, n_periods,
-                                       stop[i], max_swing, KICK_PERIOD[i], KICK_RATE[i],
-                                       DG[i], RNG[i], GP[i], False, dummy_t, dummy_s,
-                                       dummy_t, None, dummy_dig, ACC[i], EW[i])
+            st, rs, rows = run_crane(P[i], None, None, None, CP[i], Z[i], S0[i], T,
+                                     substeps, n_periods, stop[i], max_swing,
+                                     KICK_PERIOD[i], KICK_RATE[i], DG[i], None, RNG[i],
+                                     GP[i], False, dummy_t, dummy_s, dummy_t, None, None,
+                                     dummy_dig, ACC[i], -1, EW[i])
             STATUS[i, 0] = st
             STATUS[i, 1] = rs
             STATUS[i, 2] = rows
