@@ -1,8 +1,9 @@
 """Step the crane yourself: the compiled sampled loop, one sampling instant at a time.
 
-:class:`Crane` runs exactly the loop every simulation runs (:func:`antiswing.loop.run_sampled`,
+:class:`Crane` runs exactly the loop every simulation runs (:func:`antiswing.loop.run_crane`,
 with its sensors, drive delay, lag, slew and limit, jitter, sensor delay, disturbances,
-rail guard and metric accumulator) in its *external mode*: the loop stops at every sampling
+rail guard and metric accumulator; on a hoisting scenario with the hoist, its encoder and
+drive, the rope moving under the hoist's own loop) in its *external mode*: the loop stops at every sampling
 instant right after the sensors have been read, hands back what they measured, and resumes
 from exactly that point with the force command you give.  There is no second copy of the
 loop's timing: a normal run and a stepped one are the same compiled code, so stepping the
@@ -115,7 +116,10 @@ class Crane:
     Parameters
     ----------
     scenario : Scenario, str or path
-        The scenario (sampled mode); its controller section is not used.  A bundled name
+        The scenario (sampled mode); its controller section is not used.  With
+        ``[hoist] present = true`` the crane hoists: you command the trolley, the hoist
+        follows its position loop (or the operator's stick, or an open-loop hoist force),
+        and :attr:`rope_length` is the hoist encoder's reading.  A bundled name
         (``"exp1"``) or a TOML path is loaded with ``overrides`` (dotted keys, as
         ``--set``).
     seed : int, optional
