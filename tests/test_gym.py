@@ -190,24 +190,27 @@ def test_readme_gymnasium_example_runs():
     assert scope["terminated"] or scope["truncated"]
 
 
-def test_vector_env_equals_scalar_envs_bit_for_bit_with_autoreset():
-    kw = {"overrides": {"simulation.t_final": 0.05, "sensors.angle_noise_deg": 0.1,
-                        "timing.jitter": 2e-4, "drive.lag": 0.003},
-          "vary": ("plant.payload_mass=0.5:2",), "action_repeat": 2}
-    n = 3
-    vec = ag.VectorCraneEnv(n, **kw)
-    scalars = [ag.CraneEnv(**kw) for _ in range(n)]
-    obs_v, _ = vec.reset(seed=10)
-    obs_s = [env.reset(seed=10 + i)[0] for i, env in enumerate(scalars)]
+def _assert_vector_equals_scalars(vec, scalars, seed: int, force: float, rng_seed: int,
+                                  steps: int = 60) -> np.ndarray:
+    """Reset ``vec`` with ``seed`` and scalar i with ``seed + i``, step both ``steps``
+    times with the same random forces in [-force, force] (NEXT_STEP autoreset: the step
+    after an episode's end resets the scalar env, reward 0) and assert every observation,
+    reward, termination and truncation equal, bit for bit, and two autoresets per crane
+    (25 steps an episode).  Returns the vector observations, (steps, n, n_obs)."""
+    n = len(scalars)
+    obs_v, _ = vec.reset(seed=seed)
+    obs_s = [env.reset(seed=seed + i)[0] for i, env in enumerate(scalars)]
     np.testing.assert_array_equal(obs_v, np.array(obs_s))
-    rng = np.random.default_rng(0)
+    rng = np.random.default_rng(rng_seed)
     ended = [False] * n
     n_ended = 0
-    for _ in range(60):  # 25 steps an episode: two autoresets each
-        actions = rng.uniform(-50.0, 50.0, size=(n, 1))
+    seen = []
+    for _ in range(steps):
+        actions = rng.uniform(-force, force, size=(n, 1))
         obs_v, rew_v, term_v, trunc_v, _ = vec.step(actions)
+        seen.append(obs_v)
         for i, env in enumerate(scalars):
-            if ended[i]:  # NEXT_STEP autoreset: this step resets, reward 0
+            if ended[i]:
                 o, r, te, tr = env.reset()[0], 0.0, False, False
             else:
                 o, r, te, tr, _ = env.step(actions[i])
@@ -216,6 +219,17 @@ def test_vector_env_equals_scalar_envs_bit_for_bit_with_autoreset():
             np.testing.assert_array_equal(obs_v[i], o)
             assert rew_v[i] == r and term_v[i] == te and trunc_v[i] == tr
     assert n_ended == 2 * n
+    return np.array(seen)
+
+
+def test_vector_env_equals_scalar_envs_bit_for_bit_with_autoreset():
+    kw = {"overrides": {"simulation.t_final": 0.05, "sensors.angle_noise_deg": 0.1,
+                        "timing.jitter": 2e-4, "drive.lag": 0.003},
+          "vary": ("plant.payload_mass=0.5:2",), "action_repeat": 2}
+    n = 3
+    vec = ag.VectorCraneEnv(n, **kw)
+    scalars = [ag.CraneEnv(**kw) for _ in range(n)]
+    _assert_vector_equals_scalars(vec, scalars, seed=10, force=50.0, rng_seed=0)
     assert vec.single_action_space == scalars[0].action_space
     with pytest.raises(asw.InputError, match="simulation.t_final: cannot be varied"):
         ag.VectorCraneEnv(2, vary=("simulation.t_final=1:2",))
@@ -264,31 +278,10 @@ def test_vector_env_on_the_hoisting_crane_equals_scalar_envs_bit_for_bit():
     n = 3
     vec = ag.VectorCraneEnv(n, **kw)
     scalars = [ag.CraneEnv(**kw) for _ in range(n)]
-    obs_v, _ = vec.reset(seed=4)
-    assert obs_v.shape == (n, 5)
-    obs_s = [env.reset(seed=4 + i)[0] for i, env in enumerate(scalars)]
-    np.testing.assert_array_equal(obs_v, np.array(obs_s))
-    rng = np.random.default_rng(1)
-    ended = [False] * n
-    n_ended = 0
-    ropes = []
-    for _ in range(60):
-        actions = rng.uniform(-30.0, 30.0, size=(n, 1))
-        obs_v, rew_v, term_v, trunc_v, _ = vec.step(actions)
-        ropes.append(obs_v[:, 4])
-        for i, env in enumerate(scalars):
-            if ended[i]:
-                o, r, te, tr = env.reset()[0], 0.0, False, False
-            else:
-                o, r, te, tr, _ = env.step(actions[i])
-            ended[i] = te or tr
-            n_ended += ended[i]
-            np.testing.assert_array_equal(obs_v[i], o)
-            assert rew_v[i] == r and term_v[i] == te and trunc_v[i] == tr
-    assert n_ended == 2 * n
+    ropes = _assert_vector_equals_scalars(vec, scalars, seed=4, force=30.0, rng_seed=1)[:, :, 4]
+    assert ropes.shape == (60, n)
     # the rope moved: the reference's 1 m/s^2 start lowers it ~1.2 mm in 50 ms, a dozen of
     # the encoder's 0.1 mm counts
-    ropes = np.array(ropes)
     assert np.all(ropes.max(axis=0) - ropes.min(axis=0) > 5e-4)
     with pytest.raises(asw.InputError, match=r"hoist.drive_delay: cannot be varied"):
         ag.VectorCraneEnv(2, "transport-lower", vary=("hoist.drive_delay=0:0.01",))

@@ -784,10 +784,7 @@ def run_crane_steps(P, PH, HC, HP, CP, Z, S0, T, SUBSTEPS, n_periods, stop, max_
     (``SUBSTEPS[i]`` its RK4 steps per period, ``GP[i]`` its packed guard, off by its
     flag); each crane runs exactly the single-run kernel."""
     n = P.shape[0]
-    dummy_t = np.zeros(1)
-    dummy_s = np.zeros((1, 4))
-    dummy_h = np.zeros((1, 4))
-    dummy_d = np.zeros((1, N_HOIST_DIGITAL))
+    dummy_t, dummy_s, dummy_h, dummy_d = _hoist_dummies()
     for i in prange(n):
         if ACTIVE[i]:
             st, rs, rows = run_crane(
@@ -846,6 +843,12 @@ def telemetry_rows(ts, Y, cp, nz, p, out):
 # The hoisting crane: its batch paths and its continuous closed loop
 # --------------------------------------------------------------------------------------
 
+@kernel
+def _hoist_dummies():
+    """The record arrays a hoisting batch passes with ``record=False`` (never written)."""
+    return np.zeros(1), np.zeros((1, 4)), np.zeros((1, 4)), np.zeros((1, N_HOIST_DIGITAL))
+
+
 @parallel_kernel
 def run_hoist_batch(P, PH, HC, HP, CP, Z, S0, T, SUBSTEPS, n_periods, stop, max_swing,
                     KICK_PERIOD, KICK_RATE, ACC, rope_slot, STATUS):
@@ -861,10 +864,7 @@ def run_hoist_batch(P, PH, HC, HP, CP, Z, S0, T, SUBSTEPS, n_periods, stop, max_
     kernels.
     """
     n = P.shape[0]
-    dummy_t = np.zeros(1)
-    dummy_s = np.zeros((1, 4))
-    dummy_h = np.zeros((1, 4))
-    dummy_d = np.zeros((1, N_HOIST_DIGITAL))
+    dummy_t, dummy_s, dummy_h, dummy_d = _hoist_dummies()
     neutral = np.zeros(N_DIGITAL)  # no effect, no delay (the ideal loop reads no more)
     for i in prange(n):
         st, rs, rows = run_crane(
@@ -885,10 +885,7 @@ def run_hoist_batch_digital(P, PH, HC, HP, CP, Z, S0, T, SUBSTEPS, n_periods, st
     numba compiles the guarded and the unguarded batch separately, each when first
     used)."""
     n = P.shape[0]
-    dummy_t = np.zeros(1)
-    dummy_s = np.zeros((1, 4))
-    dummy_h = np.zeros((1, 4))
-    dummy_d = np.zeros((1, N_HOIST_DIGITAL))
+    dummy_t, dummy_s, dummy_h, dummy_d = _hoist_dummies()
     for i in prange(n):
         if GP is not None:
             st, rs, rows = run_crane(
