@@ -278,8 +278,9 @@ def test_vector_env_on_the_hoisting_crane_equals_scalar_envs_bit_for_bit():
     n = 3
     vec = ag.VectorCraneEnv(n, **kw)
     scalars = [ag.CraneEnv(**kw) for _ in range(n)]
-    ropes = _assert_vector_equals_scalars(vec, scalars, seed=4, force=30.0, rng_seed=1)[:, :, 4]
-    assert ropes.shape == (60, n)
+    seen = _assert_vector_equals_scalars(vec, scalars, seed=4, force=30.0, rng_seed=1)
+    assert seen.shape == (60, n, 5) and vec.single_observation_space.shape == (5,)
+    ropes = seen[:, :, 4]
     # the rope moved: the reference's 1 m/s^2 start lowers it ~1.2 mm in 50 ms, a dozen of
     # the encoder's 0.1 mm counts
     assert np.all(ropes.max(axis=0) - ropes.min(axis=0) > 5e-4)
