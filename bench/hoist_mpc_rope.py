@@ -11,7 +11,10 @@ times are wall-clock and machine-dependent; the other columns are deterministic.
     python bench/hoist_mpc_rope.py [--speed 0.25] [--t-final 15] [--kind mpc|nmpc]
 
 ``--kind nmpc``: the nonlinear MPC, whose rope length is a parameter of its NLP (nothing
-is rebuilt; the "rebuilds" column is then "-").
+is rebuilt; the "rebuilds" column is then "-"), in three variants: the rope a state of
+the prediction moving at the encoder's rate ("measured + rate", the default
+``rope_rate = true``), the measured rope held over the horizon ("measured, held":
+``rope_rate = false``) and the nominal rope.
 """
 
 from __future__ import annotations
@@ -38,9 +41,13 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|---|---|")
     for name in ("transport-lower", "transport-lift"):
         for wname, q in weights.items():
-            for measured in (True, False):
+            variants = [(True, None), (False, None)] if kind == "mpc" else \
+                [(True, True), (True, False), (False, False)]
+            for measured, rate in variants:
                 over = {"hoist.speed": args.speed, "simulation.t_final": args.t_final,
                         f"controller.{kind}.measured_rope": measured}
+                if rate is not None:
+                    over[f"controller.{kind}.rope_rate"] = rate
                 if q is not None:
                     over[f"controller.{kind}.q"] = q
                 scn = load_scenario(name, over)
@@ -51,7 +58,9 @@ def main() -> None:
                 tail = r.time >= r.time[-1] - 3.0
                 res = np.degrees(np.max(np.abs(r.state[tail, 2])))
                 l0 = scn.hoist.initial_length
-                print(f"| {name} | {wname} | {'measured' if measured else f'nominal ({l0:g} m)'}"
+                label = ("measured" + {None: "", True: " + rate", False: ", held"}[rate]
+                         if measured else f"nominal ({l0:g} m)")
+                print(f"| {name} | {wname} | {label}"
                       f" | {r.status} | {m['max_abs_theta_deg']:.3f} | {res:.4f} "
                       f"| {1e3 * m['final_error']:.1f} | {getattr(ctrl, 'rebuilds', '-')} "
                       f"| {st['median'] * 1e3:.2f} / {st['p99'] * 1e3:.2f} / "

@@ -314,6 +314,78 @@ def test_nmpc_parametric_model_is_the_kernel_at_every_rope():
         assert np.all(np.abs(got - want) <= 1e-12 * (1.0 + np.abs(want))), (rope, y, F)
 
 
+def test_nmpc_moving_rope_model_is_the_hoisting_plant_at_zero_rope_acceleration():
+    """The NMPC's prediction with the rope as a state (l' = v, l'' = 0:
+    ``symbolic_accelerations(model, l, v)``) against the hoisting plant's own kernel, an
+    independent derivation ((H4)-(H6) by Lagrange, not the fixed plant plus a term): at
+    300 random states, ropes and rates, under the hoist force that makes l'' = 0 (affine
+    in F_l: two evaluations give it), hoist_accelerations_c's xddot and thetaddot equal the
+    model's to 1e-11 relative (floor 1 m/s^2 / rad/s^2; the kernel's l'' there is
+    ~1e-14, rounding).  With v = 0 the model is the fixed plant's exactly."""
+    ca = pytest.importorskip("casadi")
+
+    import antiswing as asw
+    from antiswing.controllers.cbf import pack_nominal
+    from antiswing.controllers.nmpc import symbolic_accelerations
+    from antiswing.hoist import HoistParams, hoist_accelerations_c, hoist_constants, pack_hoist
+    from antiswing.params import P_l
+
+    rng = np.random.default_rng(11)
+    model = asw.ModelParams(trolley_mass=7.0, payload_mass=1.5, rope_length=0.8,
+                            gravity=9.8, pivot_damping=0.1)
+    acc = symbolic_accelerations(model, ca.SX.sym("l"), ca.SX.sym("v"))
+    fixed = symbolic_accelerations(model, ca.SX.sym("l"))
+    ph = pack_hoist(HoistParams(present=True, min_length=0.1, max_length=4.0))
+    for _ in range(300):
+        rope, v = rng.uniform(0.2, 3.0), rng.uniform(-1.0, 1.0)
+        y = rng.uniform([-1, -3, -1.4, -5], [1, 3, 1.4, 5])
+        F = rng.uniform(-100, 100)
+        p = np.array(pack_nominal(model))
+        p[P_l] = rope
+        c = hoist_constants(p, ph)
+        ldd0 = hoist_accelerations_c(*y, rope, v, F, 0.0, c)[2]
+        ldd1 = hoist_accelerations_c(*y, rope, v, F, 1.0, c)[2]
+        xdd, thdd, ldd = hoist_accelerations_c(*y, rope, v, F, -ldd0 / (ldd1 - ldd0), c)
+        assert abs(ldd) < 1e-9, ldd
+        got = np.array(acc(y, F, rope, v), dtype=float).ravel()
+        want = np.array([xdd, thdd])
+        assert np.all(np.abs(got - want) <= 1e-11 * (1.0 + np.abs(want))), (rope, v, y, F)
+        at_rest = np.array(acc(y, F, rope, 0.0), dtype=float).ravel()
+        assert np.array_equal(at_rest, np.array(fixed(y, F, rope), dtype=float).ravel())
+
+
+def test_nmpc_rope_rate_is_the_encoders_between_solves():
+    """On transport-lower the NMPC's rope rate is the encoder's readings' difference
+    between two solves over their time (the reference's cruise, 0.25 m/s, by the middle
+    of the lowering), 0 before the second solve and with ``rope_rate = false``; on the
+    fixed rope it stays 0."""
+    scn = load_scenario("transport-lower", {"simulation.t_final": 1.5})
+    ctrl = scn.make_controller("nmpc")
+    rates = []
+    solve = ctrl._solve
+
+    def spy(y0):
+        rates.append((ctrl._rope_at_solve, ctrl.rope_rate))
+        solve(y0)
+
+    ctrl._solve = spy
+    assert scn.simulate(controller=ctrl).status == "ok"
+    assert rates[0][1] == 0.0
+    (t1, l1), v1 = rates[20]  # t = 1.0 s: cruising at 0.25 m/s since 0.25 s
+    (t0, l0), _ = rates[19]
+    assert v1 == (l1 - l0) / (t1 - t0)
+    assert v1 == pytest.approx(0.25, abs=0.01)
+    off = load_scenario("transport-lower", {"simulation.t_final": 0.3,
+                                            "controller.nmpc.rope_rate": False})
+    c_off = off.make_controller("nmpc")
+    off.simulate(controller=c_off)
+    assert c_off.rope_rate == 0.0 and c_off.rope_length > 0.4
+    fixed = load_scenario("exp1", {"simulation.t_final": 0.3})
+    c_fix = fixed.make_controller("nmpc")
+    fixed.simulate(controller=c_fix)
+    assert c_fix.rope_rate == 0.0
+
+
 def test_cbf_hands_the_measured_rope_to_its_inner_controller():
     """``cbf:X`` on the hoist: the filter passes the hook on to its inner controller, which
     receives the encoder's reading at every instant."""

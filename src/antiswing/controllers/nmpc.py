@@ -5,7 +5,9 @@ Model: the nominal crane of eqs. (27)-(28), no friction (the model the linear MP
 linearises), built on CasADi symbols from the compiled kernel's own arithmetic
 (:func:`antiswing.dynamics.equations_of_motion`'s ``py_func``, as the planner does): there
 is no second copy of the physics.  ``tests/test_nmpc.py`` pins the symbolic model to
-:func:`antiswing.dynamics.accelerations` at random states.
+:func:`antiswing.dynamics.accelerations` at random states.  On the hoisting crane the rope
+is a state of the prediction, moving at the encoder's rate (``rope_rate``; with l'' = 0
+the rope adds ``-2 l' theta' / l`` to (27): :func:`symbolic_accelerations`).
 
 Every ``Ts`` the controller solves, by direct multiple shooting (the input held on each of
 the ``N`` shooting intervals of length ``Ts``, each integrated by ``rk4_steps`` RK4 steps)::
@@ -79,9 +81,11 @@ class NMPCGains(MPCProblem):
     rk4_steps: int = Field(1, ge=1, le=20, description="RK4 steps per shooting interval")
     max_iter: int = Field(100, ge=1, le=10000, description="IPOPT iteration cap per solve")
     time_limit: float = Field(0.0, ge=0, description="IPOPT wall-time limit [s]; 0: none")
+    rope_rate: bool = Field(True, description="on the hoisting crane, predict the rope as a "
+                            "state moving at its measured rate (with measured_rope)")
 
 
-def symbolic_accelerations(model: ModelParams, rope_symbol=None):
+def symbolic_accelerations(model: ModelParams, rope_symbol=None, rate_symbol=None):
     """CasADi function ``acc(y[4], F) -> [xddot, thetaddot]`` of the nominal crane (no
     friction), from the kernel's arithmetic (:func:`~antiswing.dynamics.equations_of_motion`
     ``.py_func`` and :func:`~antiswing.dynamics.plant_constants` on
@@ -89,7 +93,17 @@ def symbolic_accelerations(model: ModelParams, rope_symbol=None):
 
     With ``rope_symbol`` (a CasADi SX scalar) the rope length is that symbol instead of
     the model's, and the function is ``acc(y[4], F, l)``: one NLP serves every rope length
-    (the hoisting crane's measured one)."""
+    (the hoisting crane's measured one).
+
+    With ``rate_symbol`` too, the rope is paid out at that rate v = l' [m/s] with l'' = 0
+    (a rope moving at a constant speed), and the function is ``acc(y[4], F, l, v)``.
+    Eliminating thetaddot from (H1) with (H3) (docs/HOISTING.md) at l'' = 0, the rope's
+    rate terms cancel in xddot (``2 m l' c theta'`` enters (H1) and, through (H3)'s
+    ``-2 m l l' theta'``, leaves it again), so xddot is the fixed plant's (28) at the
+    current l, and thetaddot is (27) plus ``-2 l' theta' / l``.
+    ``tests/test_hoist_python.py`` pins this to the hoisting plant's own kernel
+    (:func:`antiswing.hoist.hoist_accelerations_c` under the hoist force that makes
+    l'' = 0)."""
     ca = _casadi()
     from ..dynamics import equations_of_motion, plant_constants
     from ..params import P_l
@@ -105,7 +119,10 @@ def symbolic_accelerations(model: ModelParams, rope_symbol=None):
     xdd, thdd = equations_of_motion.py_func(F, ca.sin(y[2]), ca.cos(y[2]), y[3], 0.0, c)
     if rope_symbol is None:
         return ca.Function("acc", [y, F], [ca.vertcat(xdd, thdd)])
-    return ca.Function("acc", [y, F, rope_symbol], [ca.vertcat(xdd, thdd)])
+    if rate_symbol is None:
+        return ca.Function("acc", [y, F, rope_symbol], [ca.vertcat(xdd, thdd)])
+    thdd = thdd - 2.0 * rate_symbol * y[3] * c[5]  # (H3)'s -2 m l l' theta' / (m l^2)
+    return ca.Function("acc", [y, F, rope_symbol, rate_symbol], [ca.vertcat(xdd, thdd)])
 
 
 class NonlinearMPCController(Controller):
@@ -143,6 +160,12 @@ class NonlinearMPCController(Controller):
         On the hoisting crane, predict with the rope length the hoist measures
         (:meth:`set_rope_length`; the rope length is a parameter of the NLP, so nothing is
         rebuilt).  On the fixed rope nothing calls the hook: the model's rope.
+    rope_rate : bool
+        With ``measured_rope``: the rope is a state of the prediction, l(t_k + tau) =
+        l_m + v tau with v the rate of the encoder's readings between the last two solves
+        (l'' = 0 over the horizon; :func:`symbolic_accelerations` with the rate), instead
+        of l held at l_m.  The first solve of a run, and every solve on the fixed rope,
+        has v = 0.
     """
 
     name = "nmpc"
@@ -154,7 +177,8 @@ class NonlinearMPCController(Controller):
                  q=(10.0, 20.0, 150.0, 0.0), r: float = 0.15, force_limit: float = 30.0,
                  rail_margin: float = 0.0005, max_swing_deg: float = 10.0,
                  swing_penalty: float = 100.0, max_iter: int = 100,
-                 time_limit: float = 0.0, measured_rope: bool = True) -> None:
+                 time_limit: float = 0.0, measured_rope: bool = True,
+                 rope_rate: bool = True) -> None:
         ca = _casadi()
         from scipy.linalg import solve_discrete_are
 
@@ -168,7 +192,8 @@ class NonlinearMPCController(Controller):
             sample_period=sample_period, horizon=horizon, rk4_steps=rk4_steps, q=tuple(q),
             r=r, force_limit=force_limit, rail_margin=rail_margin,
             max_swing_deg=max_swing_deg, swing_penalty=swing_penalty, max_iter=max_iter,
-            time_limit=time_limit, measured_rope=measured_rope), "controller.nmpc")
+            time_limit=time_limit, measured_rope=measured_rope, rope_rate=rope_rate),
+            "controller.nmpc")
         self.name = f"nmpc@{1.0 / g.sample_period:g}Hz"
         lim = self.rail.limit - g.rail_margin
         if not abs(self.rail.target) < lim:
@@ -182,34 +207,38 @@ class NonlinearMPCController(Controller):
         P = solve_discrete_are(A, B, Q, np.array([[g.r]]))
         N, S = g.horizon, g.rk4_steps
         self._N = N
-        # the rope length is a parameter of the NLP: the model's, or on the hoisting crane
-        # the measured one (set_rope_length), with no rebuild
-        rope = ca.SX.sym("l")
-        acc = symbolic_accelerations(self.model, rope)
+        # the rope length and its rate are parameters of the NLP: the model's rope at rest,
+        # or on the hoisting crane the measured ones (set_rope_length), with no rebuild
+        rope, rate = ca.SX.sym("l"), ca.SX.sym("v")
+        acc = symbolic_accelerations(self.model, rope, rate)
 
-        # one shooting interval: S RK4 steps with the force held (the engine's integrator)
-        ys, us = ca.SX.sym("y", 4), ca.SX.sym("u")
+        # one shooting interval: S RK4 steps with the force held (the engine's integrator),
+        # of the state [y, l] with l' = v (the rope a state of the prediction: l moves
+        # with each stage's time, exactly as RK4 of the augmented system moves it)
+        ys, us, ls = ca.SX.sym("y", 4), ca.SX.sym("u"), ca.SX.sym("l0")
 
-        def rhs(y):
-            a = acc(y, us, rope)
+        def rhs(y, length):
+            a = acc(y, us, length, rate)
             return ca.vertcat(y[1], a[0], y[3], a[1])
 
         def rk4(y, duration, steps):
             h = duration / steps
+            length = ls
             for _ in range(steps):
-                k1 = rhs(y)
-                k2 = rhs(y + 0.5 * h * k1)
-                k3 = rhs(y + 0.5 * h * k2)
-                k4 = rhs(y + h * k3)
+                k1 = rhs(y, length)
+                k2 = rhs(y + 0.5 * h * k1, length + 0.5 * h * rate)
+                k3 = rhs(y + 0.5 * h * k2, length + 0.5 * h * rate)
+                k4 = rhs(y + h * k3, length + h * rate)
                 y = y + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+                length = length + h * rate
             return y
 
-        step = ca.Function("step", [ys, us, rope], [rk4(ys, g.sample_period, S)])
+        step = ca.Function("step", [ys, us, ls, rate], [rk4(ys, g.sample_period, S)])
         # x at the middle of the interval: with the rail bound there as well as at the
         # nodes, x between two of these points (h/2 apart) exceeds both by at most
         # |xddot|_max (Ts/2)^2 / 8 (0.36 mm at 4.6 m/s^2, 20 Hz): inside the margin
-        mid = ca.Function("mid", [ys, us, rope], [rk4(ys, 0.5 * g.sample_period,
-                                                       max(1, (S + 1) // 2))[0]])
+        mid = ca.Function("mid", [ys, us, ls, rate], [rk4(ys, 0.5 * g.sample_period,
+                                                           max(1, (S + 1) // 2))[0]])
 
         # variables w = [y_0 .. y_N (4 each), u_0 .. u_{N-1}, s_1 .. s_N]
         Y = ca.SX.sym("Y", 4, N + 1)
@@ -221,8 +250,9 @@ class NonlinearMPCController(Controller):
         gaps = []
         x_mid = []
         for k in range(N):
-            gaps.append(Y[:, k + 1] - step(Y[:, k], U[k], rope))
-            x_mid.append(mid(Y[:, k], U[k], rope))
+            l_k = rope + (k * g.sample_period) * rate  # the rope at the interval's start
+            gaps.append(Y[:, k + 1] - step(Y[:, k], U[k], l_k, rate))
+            x_mid.append(mid(Y[:, k], U[k], l_k, rate))
             e = Y[:, k + 1] - ca.DM([xf, 0.0, 0.0, 0.0])
             W = Pd if k == N - 1 else Qd
             cost = cost + ca.mtimes([e.T, W, e])
@@ -251,7 +281,8 @@ class NonlinearMPCController(Controller):
                 "warm_start_mult_bound_push": 1e-6, "mu_init": 1e-3}
         if g.time_limit > 0:
             opts["max_wall_time"] = float(g.time_limit)
-        self.solver = ca.nlpsol("nmpc", "ipopt", {"x": w, "f": cost, "g": gcon, "p": rope},
+        self.solver = ca.nlpsol("nmpc", "ipopt", {"x": w, "f": cost, "g": gcon,
+                                                  "p": ca.vertcat(rope, rate)},
                                 {"ipopt": opts, "print_time": False, "error_on_fail": False})
         self.A, self.B, self.P = A, B, P
         super().__init__()
@@ -277,6 +308,8 @@ class NonlinearMPCController(Controller):
         self.statuses: list[str] = []
         self.fallbacks = 0
         self.rope_length = self.model.rope_length  # the prediction's rope [m]
+        self.rope_rate = 0.0  # and its rate [m/s] (rope_rate: from the encoder's readings)
+        self._rope_at_solve = None  # (t [s], l [m]) at the last solve
         self._w = None  # the last feasible solution (primal, multipliers) it was found at
         self._lam_x = None
         self._lam_g = None
@@ -318,7 +351,8 @@ class NonlinearMPCController(Controller):
         lbx[:4] = ubx[:4] = y0
         t0 = _time.perf_counter()
         sol = self.solver(x0=w0, lbx=lbx, ubx=ubx, lbg=self._lbg, ubg=self._ubg,
-                          lam_x0=lam_x0, lam_g0=lam_g0, p=self.rope_length)
+                          lam_x0=lam_x0, lam_g0=lam_g0,
+                          p=[self.rope_length, self.rope_rate])
         self.solve_times.append(_time.perf_counter() - t0)
         st = self.solver.stats()
         status = str(st.get("return_status", "unknown"))
@@ -342,6 +376,13 @@ class NonlinearMPCController(Controller):
 
     def law(self, t, state, internal):
         if t >= self.next_solve - 1e-9 * self.gains.sample_period:
+            g = self.gains
+            if g.measured_rope and g.rope_rate:
+                # the rope's rate: the encoder's readings at this solve and the last one
+                last = self._rope_at_solve
+                if last is not None and t > last[0]:
+                    self.rope_rate = (self.rope_length - last[1]) / (t - last[0])
+                self._rope_at_solve = (float(t), self.rope_length)
             self._solve(np.array([state[0], state[1], state[2], state[3]], dtype=float))
             self.next_solve = (t if self.next_solve == -math.inf else self.next_solve) \
                 + self.gains.sample_period
