@@ -427,7 +427,7 @@ class VectorCraneEnv(VectorEnv):
         from .metrics import metrics_init
         from .params import P_l
         from .rng import rng_state
-        from .stepping import packed_external
+        from .stepping import packed_external, packed_external_hoist
 
         rng = self._rngs[i]
         proto = self._proto
@@ -435,10 +435,7 @@ class VectorCraneEnv(VectorEnv):
         if proto.vary:
             sc = proto._draw_scenario(rng)
             if self._hoisting:
-                from .controllers import PDController
-                from .hoist_run import pack_hoist_sample
-
-                hk = pack_hoist_sample(sc, PDController(), external=True)
+                hk = packed_external_hoist(sc)
                 pr = hk.pr
             else:
                 pr = packed_external(sc.plant, sc.friction, sc.rail, sc.initial,

@@ -110,6 +110,17 @@ def packed_external(plant, friction, rail, initial, settings, disturbances=(), d
     return replace(pr, law=ExternalLaw, cp=np.zeros(1), z0=np.zeros(1))
 
 
+def packed_external_hoist(scenario):
+    """The hoisting crane's packing for the external mode
+    (:class:`antiswing.hoist_run.HoistPacked`): a Python controller's hoisting run, the
+    same loop (``run_crane``) in its external mode, the hoist following its own loop."""
+    from .controllers import PDController
+    from .hoist_run import pack_hoist_sample
+
+    # the PD only stands in for "a compiled law" while packing (as in packed_external)
+    return pack_hoist_sample(scenario, PDController(), external=True)
+
+
 class Crane:
     """A crane you step yourself: reset, then one force command per sampling instant.
 
@@ -152,12 +163,7 @@ class Crane:
         self.scenario = sc
         self._seed = _check_seed(seed, "Crane")
         if sc.has_hoist:
-            # the hoisting crane: the packing of a Python controller's hoisting run (the
-            # same loop, run_crane, in its external mode; the hoist follows its own loop)
-            from .controllers import PDController
-            from .hoist_run import pack_hoist_sample
-
-            hk = pack_hoist_sample(sc, PDController(), external=True)
+            hk = packed_external_hoist(sc)
             self._setup(hk.pr, record, hk)
         else:
             self._setup(packed_external(sc.plant, sc.friction, sc.rail, sc.initial,
